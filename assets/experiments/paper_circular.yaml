@@ -1,0 +1,20 @@
+# The paper's circular-ring experiment (section 4.1, Table 3): 20 rings
+# (70 mm outer, 55 mm hole, 10 mm high) randomly piled in a box.
+# Paths are relative to this file. Units: mm, s, degrees.
+name: paper_circular
+seed: 1
+bin:
+  # The paper gives no box size; this one holds a 20-ring pile one to two
+  # rings deep, as in its Fig. 4 and 11.
+  inner_size_mm: [260, 200]
+  wall_height_mm: 100
+  wall_thickness_mm: 10
+  floor_thickness_mm: 10
+  friction: 0.5
+  restitution: 0.1
+objects:
+  - model: ../objects/circular_ring
+    count: 20
+physics:
+  substep_hz: 480
+  wave_size: 10

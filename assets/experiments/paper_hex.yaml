@@ -1,0 +1,20 @@
+# The paper's hexagonal-ring experiment (section 4.1, Table 2): 30 rings
+# (45 mm across flats, 30 mm hole, 5 mm high) randomly piled in a box.
+# Paths are relative to this file. Units: mm, s, degrees.
+name: paper_hex
+seed: 1
+bin:
+  # The paper gives no box size; this one holds a 30-ring pile one to two
+  # rings deep, as in its Fig. 4 and 11.
+  inner_size_mm: [260, 200]
+  wall_height_mm: 100
+  wall_thickness_mm: 10
+  floor_thickness_mm: 10
+  friction: 0.5
+  restitution: 0.1
+objects:
+  - model: ../objects/hex_ring
+    count: 30
+physics:
+  substep_hz: 480
+  wave_size: 10

@@ -1,0 +1,29 @@
+# bench/config: experiment YAML -> ExperimentSpec (strict, errors name file + key path).
+add_library(binpick_bench_config config/experiment.cpp)
+target_link_libraries(binpick_bench_config PUBLIC binpick_types binpick_model binpick_physics
+                      PRIVATE binpick_config_yaml nlohmann_json::nlohmann_json)
+
+# bench/report: images and summaries (OpenCV).
+add_library(binpick_report report/height_map.cpp)
+target_link_libraries(binpick_report PUBLIC binpick_types binpick_model ${OpenCV_LIBS})
+target_include_directories(binpick_report PUBLIC ${OpenCV_INCLUDE_DIRS})
+
+# bench/experiments: jobs behind the CLI commands (scene, ...).
+add_library(binpick_experiments experiments/scene_job.cpp)
+target_link_libraries(binpick_experiments PUBLIC binpick_bench_config binpick_sim binpick_report
+                      PRIVATE nlohmann_json::nlohmann_json)
+
+add_library(binpick_bench INTERFACE)
+target_link_libraries(binpick_bench INTERFACE binpick_experiments)
+
+# The CLI: CLI11 is seen only by this file (compile cost, TOOLCHAIN.md).
+add_executable(binpick cli/main.cpp)
+target_link_libraries(binpick PRIVATE binpick_bench CLI11::CLI11 spdlog::spdlog)
+
+if(BINPICK_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED)
+  add_executable(binpick_perf_physics perf/physics_bench.cpp)
+  target_link_libraries(binpick_perf_physics PRIVATE binpick_bench benchmark::benchmark)
+  target_compile_definitions(binpick_perf_physics PRIVATE
+                             BINPICK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+endif()

@@ -1,0 +1,106 @@
+// The `binpick` command line. CLI11 is seen only by this file.
+#include <CLI/CLI.hpp>
+#include <spdlog/spdlog.h>
+
+#include <cstdio>
+#include <iostream>
+#include <optional>
+
+#include "bench/experiments/scene_job.hpp"
+#include "pipeline/model/object_model.hpp"
+#include "pipeline/types/atomic_file.hpp"
+#include "pipeline/types/error.hpp"
+
+namespace fs = std::filesystem;
+using namespace binpick;
+
+namespace {
+
+std::string command_line(int argc, char** argv) {
+  std::string s = "binpick";
+  for (int i = 1; i < argc; ++i) s += std::string(" ") + argv[i];
+  return s;
+}
+
+int model_ring(const RingParams& p, const RingMaterial& mat, std::string name, const fs::path& out,
+               const std::string& command) {
+  if (name.empty()) name = out.filename().string();
+  if (name.empty() || name == "." || name == "..")
+    throw make_error("--out " + out.string(), "cannot derive a class name from the folder", "Pass --name");
+  const ObjectModel model = make_ring_model(name, p, mat);  // validates first: nothing written on bad input
+  const std::string ply = mesh_to_ply(model.mesh, "binpick ring, mm; made by: " + command);
+  const std::string yaml = object_yaml(model, name + ".ply", command);
+  const auto created = create_directories_tracked(out);
+  try {
+    write_file_atomic(out / (name + ".ply"), ply);
+    write_file_atomic(out / "object.yaml", yaml);
+  } catch (...) {
+    std::error_code ec;
+    fs::remove(out / (name + ".ply"), ec);
+    remove_created_directories(created);
+    throw;
+  }
+  std::printf("wrote %s (%zu vertices, %zu faces) and object.yaml: diameter %.4f mm, volume %.1f mm^3, mass %.2f g\n",
+              (out / (name + ".ply")).c_str(), model.mesh.vertices.size(), model.mesh.faces.size(),
+              model.diameter_mm, model.volume_mm3, model.mass_g);
+  return 0;
+}
+
+int scene(const fs::path& config, std::optional<uint64_t> seed, const fs::path& out) {
+  const ExperimentSpec spec = load_experiment(config);
+  const ExperimentModels models = load_models(spec);
+  const SceneResult result = run_scene(spec, models, seed.value_or(spec.seed));
+  write_scene(out, spec, result);
+  std::cout << scene_summary(spec, result);
+  std::cout << "  wrote " << (out / "scene.json").string() << " and " << (out / "topview.png").string() << "\n";
+  return 0;  // escaped objects are reported in the summary and scene.json, not an error
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"binpick: simulation and benchmark harness for robotic bin picking"};
+  app.require_subcommand(1);
+
+  auto* model = app.add_subcommand("model", "Generate object models")->require_subcommand(1);
+  auto* ring = model->add_subcommand("ring", "A ring with an n-gon or round outer boundary and a round hole");
+  RingParams rp;
+  RingMaterial mat;
+  std::string name;
+  fs::path ring_out;
+  ring->add_option("--outer-mm", rp.outer_mm, "Outer size: across flats (n-gon) or diameter (round)")->required();
+  ring->add_option("--inner-mm", rp.inner_mm, "Hole diameter")->required();
+  ring->add_option("--height-mm", rp.height_mm, "Thickness along the axis")->required();
+  ring->add_option("--sides", rp.sides, "Outer boundary: n-gon sides, 0 = round")->capture_default_str();
+  ring->add_option("--segments", rp.segments, "Angular samples, 0 = auto")->capture_default_str();
+  ring->add_option("--name", name, "Class name (default: the --out folder's name)");
+  ring->add_option("--ir-albedo", mat.ir_albedo, "IR reflectance in [0, 1]")->capture_default_str();
+  ring->add_option("--density-g-cm3", mat.density_g_cm3, "Material density")->capture_default_str();
+  ring->add_option("--friction", mat.friction, "Friction coefficient")->capture_default_str();
+  ring->add_option("--restitution", mat.restitution, "Restitution")->capture_default_str();
+  ring->add_option("--out", ring_out, "Output folder (assets/objects/NAME)")->required();
+
+  auto* sc = app.add_subcommand("scene", "Drop an experiment's pile and write scene.json + topview.png");
+  fs::path config, scene_out;
+  std::optional<uint64_t> seed;
+  sc->add_option("--config", config, "Experiment YAML (assets/experiments/*.yaml)")->required();
+  sc->add_option("--seed", seed, "Seed (default: the config's seed)");
+  sc->add_option("--out", scene_out, "Output folder")->required();
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  try {
+    if (ring->parsed()) return model_ring(rp, mat, name, ring_out, command_line(argc, argv));
+    if (sc->parsed()) return scene(config, seed, scene_out);
+  } catch (const Error& e) {
+    std::fprintf(stderr, "binpick: error: %s\n", e.what());
+    return 1;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "binpick: internal error: %s (please report it)\n", e.what());
+    return 3;
+  }
+  return 0;
+}

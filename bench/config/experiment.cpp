@@ -1,0 +1,100 @@
+#include "bench/config/experiment.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include "pipeline/config/yaml_reader.hpp"
+#include "pipeline/types/error.hpp"
+
+namespace binpick {
+namespace {
+
+ExperimentSpec from_yaml(YamlMap y, const std::filesystem::path& file) {
+  ExperimentSpec s;
+  s.config_file = file;
+  s.name = y.string("name", file.stem().string());
+  s.seed = static_cast<uint64_t>(y.integer("seed", 1, 0));
+
+  YamlMap b = y.map("bin");
+  const physics::BinSpec db;
+  const auto inner = b.numbers("inner_size_mm", std::vector<double>{db.inner_x_mm, db.inner_y_mm}, 2,
+                               NumberRange::positive());
+  s.bin.inner_x_mm = inner[0];
+  s.bin.inner_y_mm = inner[1];
+  s.bin.wall_height_mm = b.number("wall_height_mm", db.wall_height_mm, NumberRange::positive());
+  s.bin.wall_thickness_mm = b.number("wall_thickness_mm", db.wall_thickness_mm, NumberRange::positive());
+  s.bin.floor_thickness_mm = b.number("floor_thickness_mm", db.floor_thickness_mm, NumberRange::positive());
+  s.bin.friction = b.number("friction", db.friction, NumberRange::closed(0, 10));
+  s.bin.restitution = b.number("restitution", db.restitution, NumberRange::closed(0, 1));
+
+  YamlMap p = y.map("physics");
+  const physics::PhysicsParams dp;
+  s.physics.substep_hz = p.number("substep_hz", dp.substep_hz, NumberRange::closed(60, 10000));
+  s.physics.solver_iterations = static_cast<int>(p.integer("solver_iterations", dp.solver_iterations, 1, 1000));
+  s.physics.collision_margin_mm = p.number("collision_margin_mm", dp.collision_margin_mm, {0.01, 5.0});
+  s.physics.wave_size = static_cast<int>(p.integer("wave_size", dp.wave_size, 1, 1000));
+  s.physics.spawn_gap_mm = p.number("spawn_gap_mm", dp.spawn_gap_mm, NumberRange::non_negative());
+  s.physics.wave_interval_s = p.number("wave_interval_s", dp.wave_interval_s, NumberRange::positive());
+  s.physics.rest_linear_mm_s = p.number("rest_linear_mm_s", dp.rest_linear_mm_s, NumberRange::positive());
+  s.physics.rest_angular_deg_s = p.number("rest_angular_deg_s", dp.rest_angular_deg_s, NumberRange::positive());
+  s.physics.rest_hold_s = p.number("rest_hold_s", dp.rest_hold_s, NumberRange::positive());
+  s.physics.max_settle_s = p.number("max_settle_s", dp.max_settle_s, NumberRange::positive());
+  s.physics.linear_damping = p.number("linear_damping", dp.linear_damping, NumberRange::closed(0, 1));
+  s.physics.angular_damping = p.number("angular_damping", dp.angular_damping, NumberRange::closed(0, 1));
+  s.physics.ccd = p.boolean("ccd", dp.ccd);
+
+  int total = 0;
+  for (YamlMap o : y.list_of_maps("objects", true)) {
+    ObjectRequest r;
+    r.model_ref = o.string("model", std::nullopt);
+    r.model_dir = (file.parent_path() / r.model_ref).lexically_normal();
+    r.count = static_cast<int>(o.integer("count", std::nullopt, 0, 10000));
+    total += r.count;
+    s.objects.push_back(r);
+  }
+  if (total == 0)
+    throw make_error(y.where("objects"), "the experiment has zero objects",
+                     "Give at least one entry with count >= 1");
+  y.finish();
+  return s;
+}
+
+}  // namespace
+
+ExperimentSpec load_experiment(const std::filesystem::path& file) {
+  return from_yaml(YamlMap::load_file(file), file);
+}
+
+ExperimentSpec parse_experiment(const std::string& yaml_text, const std::filesystem::path& file) {
+  return from_yaml(YamlMap::load_string(yaml_text, file.string()), file);
+}
+
+std::string experiment_to_json(const ExperimentSpec& s) {
+  nlohmann::ordered_json j;
+  j["name"] = s.name;
+  j["seed"] = s.seed;
+  j["bin"] = {{"inner_size_mm", {s.bin.inner_x_mm, s.bin.inner_y_mm}},
+              {"wall_height_mm", s.bin.wall_height_mm},
+              {"wall_thickness_mm", s.bin.wall_thickness_mm},
+              {"floor_thickness_mm", s.bin.floor_thickness_mm},
+              {"friction", s.bin.friction},
+              {"restitution", s.bin.restitution}};
+  const auto& p = s.physics;
+  j["physics"] = {{"substep_hz", p.substep_hz},
+                  {"solver_iterations", p.solver_iterations},
+                  {"collision_margin_mm", p.collision_margin_mm},
+                  {"wave_size", p.wave_size},
+                  {"spawn_gap_mm", p.spawn_gap_mm},
+                  {"wave_interval_s", p.wave_interval_s},
+                  {"rest_linear_mm_s", p.rest_linear_mm_s},
+                  {"rest_angular_deg_s", p.rest_angular_deg_s},
+                  {"rest_hold_s", p.rest_hold_s},
+                  {"max_settle_s", p.max_settle_s},
+                  {"linear_damping", p.linear_damping},
+                  {"angular_damping", p.angular_damping},
+                  {"ccd", p.ccd}};
+  j["objects"] = nlohmann::ordered_json::array();
+  for (const auto& o : s.objects) j["objects"].push_back({{"model", o.model_ref}, {"count", o.count}});
+  return j.dump();
+}
+
+}  // namespace binpick

@@ -1,0 +1,38 @@
+#pragma once
+// Experiment configs (assets/experiments/*.yaml) -> ExperimentSpec. A
+// description first, the built world later (pbrt's SceneEntity -> Create).
+// Model paths are relative to the config file.
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "pipeline/model/object_model.hpp"
+#include "sim/physics/pile.hpp"
+
+namespace binpick {
+
+struct ObjectRequest {
+  std::filesystem::path model_dir;  // resolved path of NAME/ (object.yaml + mesh)
+  std::string model_ref;            // as written in the config
+  int count = 0;
+};
+
+struct ExperimentSpec {
+  std::filesystem::path config_file;
+  std::string name;
+  uint64_t seed = 1;
+  physics::BinSpec bin;
+  physics::PhysicsParams physics;
+  std::vector<ObjectRequest> objects;
+};
+
+// Strict: unknown keys, wrong types and out-of-range values throw
+// binpick::Error naming the file, line and key path.
+ExperimentSpec load_experiment(const std::filesystem::path& file);
+ExperimentSpec parse_experiment(const std::string& yaml_text, const std::filesystem::path& file);
+
+// The resolved config (every default filled in) as JSON text.
+std::string experiment_to_json(const ExperimentSpec& spec);
+
+}  // namespace binpick

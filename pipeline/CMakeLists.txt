@@ -1,0 +1,13 @@
+# pipeline/types: plain data + errors + atomic file output (Eigen only).
+add_library(binpick_types types/atomic_file.cpp)
+target_include_directories(binpick_types PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(binpick_types PUBLIC Eigen3::Eigen)
+
+# pipeline/config: the one place that knows YAML (strict reader: file, key path, line).
+add_library(binpick_config_yaml config/yaml_reader.cpp)
+target_link_libraries(binpick_config_yaml PUBLIC binpick_types PRIVATE yaml-cpp)
+
+# pipeline/model: object models (mesh + object.yaml), ring generator, mesh checks.
+# assimp appears only here.
+add_library(binpick_model model/mesh.cpp model/mesh_io.cpp model/ring.cpp model/object_model.cpp)
+target_link_libraries(binpick_model PUBLIC binpick_types PRIVATE binpick_config_yaml assimp::assimp yaml-cpp)

@@ -1,0 +1,282 @@
+#include "pipeline/config/yaml_reader.hpp"
+
+#include <yaml-cpp/yaml.h>
+
+#include <cmath>
+#include <fstream>
+#include <set>
+#include <sstream>
+
+#include "pipeline/types/error.hpp"
+
+namespace binpick {
+
+struct YamlMap::Impl {
+  YAML::Node node;  // a map (or null for an absent optional map)
+  std::string file;
+  std::string path;  // key path of this map, "" at top level
+  YAML::Mark mark;
+  std::set<std::string> used;
+  std::vector<std::shared_ptr<Impl>> children;
+};
+
+namespace {
+
+std::string mark_str(const std::string& file, const YAML::Mark& m) {
+  if (m.is_null()) return file;
+  return file + ":" + std::to_string(m.line + 1) + ":" + std::to_string(m.column + 1);
+}
+
+std::string scalar_text(const YAML::Node& n) {
+  if (n.IsScalar()) return "'" + n.Scalar() + "'";
+  if (n.IsSequence()) return "a list";
+  if (n.IsMap()) return "a map";
+  return "nothing";
+}
+
+std::string fmt(double v) {
+  std::ostringstream s;
+  s << v;
+  return s.str();
+}
+
+}  // namespace
+
+YamlMap YamlMap::load_string(const std::string& text, const std::string& file) {
+  YAML::Node root;
+  try {
+    root = YAML::Load(text);
+  } catch (const YAML::Exception& e) {
+    throw make_error(mark_str(file, e.mark), "YAML syntax error: " + e.msg, "Fix the file's syntax");
+  }
+  if (!root.IsMap())
+    throw make_error(file, "the top level must be a map of keys, got " + scalar_text(root),
+                     "See assets/experiments/ for examples");
+  auto impl = std::make_shared<Impl>();
+  impl->node = root;
+  impl->file = file;
+  impl->mark = root.Mark();
+  return YamlMap(impl);
+}
+
+YamlMap YamlMap::load_file(const std::filesystem::path& file) {
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(file, ec))
+    throw make_error(file.string(), "config file not found", "Check the path");
+  YAML::Node root;
+  std::string text;
+  {
+    std::ifstream in(file);
+    if (!in) throw make_error(file.string(), "cannot read config file", "Check its permissions");
+    std::stringstream ss;
+    ss << in.rdbuf();
+    text = ss.str();
+  }
+  return load_string(text, file.string());
+}
+
+bool YamlMap::has(const std::string& key) const {
+  return impl_->node.IsMap() && impl_->node[key].IsDefined() && !impl_->node[key].IsNull();
+}
+
+const std::string& YamlMap::file() const { return impl_->file; }
+
+std::string YamlMap::key_path(const std::string& key) const {
+  return impl_->path.empty() ? key : impl_->path + "." + key;
+}
+
+std::string YamlMap::where(const std::string& key) const {
+  YAML::Mark m = impl_->mark;
+  if (has(key)) m = impl_->node[key].Mark();
+  return mark_str(impl_->file, m) + ": " + key_path(key);
+}
+
+double YamlMap::number(const std::string& key, std::optional<double> def, NumberRange r) {
+  impl_->used.insert(key);
+  double v = 0;
+  if (!has(key)) {
+    if (!def) throw make_error(where(key), "required number is missing", "Add the key");
+    v = *def;
+  } else {
+    const YAML::Node n = impl_->node[key];
+    if (!n.IsScalar())
+      throw make_error(where(key), "expected a number, got " + scalar_text(n), "Write a number");
+    try {
+      v = n.as<double>();
+    } catch (const YAML::Exception&) {
+      throw make_error(where(key), "expected a number, got " + scalar_text(n), "Write a number");
+    }
+    if (!std::isfinite(v))
+      throw make_error(where(key), "must be finite, got " + scalar_text(n), "Write a finite number");
+  }
+  const bool below = r.min_exclusive ? !(v > r.min) : !(v >= r.min);
+  if (below || v > r.max) {
+    std::string range = std::string(r.min_exclusive ? "> " : ">= ") + fmt(r.min);
+    if (std::isfinite(r.max)) range += " and <= " + fmt(r.max);
+    throw make_error(where(key), "must be " + range + ", got " + fmt(v), "Fix the value");
+  }
+  return v;
+}
+
+int64_t YamlMap::integer(const std::string& key, std::optional<int64_t> def, int64_t min, int64_t max) {
+  impl_->used.insert(key);
+  int64_t v = 0;
+  if (!has(key)) {
+    if (!def) throw make_error(where(key), "required integer is missing", "Add the key");
+    v = *def;
+  } else {
+    const YAML::Node n = impl_->node[key];
+    try {
+      if (!n.IsScalar()) throw YAML::Exception(YAML::Mark(), "");
+      v = n.as<int64_t>();
+    } catch (const YAML::Exception&) {
+      throw make_error(where(key), "expected an integer, got " + scalar_text(n), "Write a whole number");
+    }
+  }
+  if (v < min || v > max) {
+    std::string range = ">= " + std::to_string(min);
+    if (max != std::numeric_limits<int64_t>::max()) range += " and <= " + std::to_string(max);
+    throw make_error(where(key), "must be " + range + ", got " + std::to_string(v), "Fix the value");
+  }
+  return v;
+}
+
+bool YamlMap::boolean(const std::string& key, std::optional<bool> def) {
+  impl_->used.insert(key);
+  if (!has(key)) {
+    if (!def) throw make_error(where(key), "required true/false is missing", "Add the key");
+    return *def;
+  }
+  const YAML::Node n = impl_->node[key];
+  try {
+    if (!n.IsScalar()) throw YAML::Exception(YAML::Mark(), "");
+    return n.as<bool>();
+  } catch (const YAML::Exception&) {
+    throw make_error(where(key), "expected true or false, got " + scalar_text(n), "Write true or false");
+  }
+}
+
+std::string YamlMap::string(const std::string& key, std::optional<std::string> def) {
+  impl_->used.insert(key);
+  if (!has(key)) {
+    if (!def) throw make_error(where(key), "required text is missing", "Add the key");
+    return *def;
+  }
+  const YAML::Node n = impl_->node[key];
+  if (!n.IsScalar()) throw make_error(where(key), "expected text, got " + scalar_text(n), "Write a string");
+  return n.Scalar();
+}
+
+std::vector<double> YamlMap::numbers(const std::string& key, std::optional<std::vector<double>> def,
+                                     size_t expected_size, NumberRange r) {
+  impl_->used.insert(key);
+  if (!has(key)) {
+    if (!def) throw make_error(where(key), "required list of numbers is missing", "Add the key");
+    return *def;
+  }
+  const YAML::Node n = impl_->node[key];
+  if (!n.IsSequence() || n.size() != expected_size)
+    throw make_error(where(key), "expected a list of " + std::to_string(expected_size) + " numbers",
+                     "Write e.g. [1, 2" + std::string(expected_size > 2 ? ", ..." : "") + "]");
+  std::vector<double> out;
+  for (const auto& e : n) {
+    double v = 0;
+    try {
+      v = e.as<double>();
+    } catch (const YAML::Exception&) {
+      throw make_error(where(key), "expected numbers, got " + scalar_text(e), "Write numbers");
+    }
+    const bool below = r.min_exclusive ? !(v > r.min) : !(v >= r.min);
+    if (!std::isfinite(v) || below || v > r.max)
+      throw make_error(where(key), "value " + fmt(v) + " is out of range (must be " +
+                                       (r.min_exclusive ? "> " : ">= ") + fmt(r.min) + ")",
+                       "Fix the value");
+    out.push_back(v);
+  }
+  return out;
+}
+
+std::vector<std::vector<double>> YamlMap::list_of_number_lists(const std::string& key, size_t inner_size) {
+  impl_->used.insert(key);
+  std::vector<std::vector<double>> out;
+  if (!has(key)) return out;
+  const YAML::Node n = impl_->node[key];
+  if (!n.IsSequence()) throw make_error(where(key), "expected a list, got " + scalar_text(n), "");
+  for (size_t i = 0; i < n.size(); ++i) {
+    const YAML::Node e = n[i];
+    const std::string at = mark_str(impl_->file, e.Mark()) + ": " + key_path(key) + "[" + std::to_string(i) + "]";
+    if (!e.IsSequence() || e.size() != inner_size)
+      throw make_error(at, "expected a list of " + std::to_string(inner_size) + " numbers", "");
+    std::vector<double> row;
+    for (const auto& x : e) {
+      try {
+        row.push_back(x.as<double>());
+      } catch (const YAML::Exception&) {
+        throw make_error(at, "expected numbers, got " + scalar_text(x), "");
+      }
+      if (!std::isfinite(row.back())) throw make_error(at, "values must be finite", "");
+    }
+    out.push_back(row);
+  }
+  return out;
+}
+
+YamlMap YamlMap::map(const std::string& key, bool required) {
+  impl_->used.insert(key);
+  auto child = std::make_shared<Impl>();
+  child->file = impl_->file;
+  child->path = key_path(key);
+  child->mark = impl_->mark;
+  if (has(key)) {
+    const YAML::Node n = impl_->node[key];
+    if (!n.IsMap()) throw make_error(where(key), "expected a map of keys, got " + scalar_text(n), "");
+    child->node = n;
+    child->mark = n.Mark();
+  } else if (required) {
+    throw make_error(where(key), "required section is missing", "Add it");
+  }
+  impl_->children.push_back(child);
+  return YamlMap(child);
+}
+
+std::vector<YamlMap> YamlMap::list_of_maps(const std::string& key, bool required) {
+  impl_->used.insert(key);
+  std::vector<YamlMap> out;
+  if (!has(key)) {
+    if (required) throw make_error(where(key), "required list is missing", "Add it");
+    return out;
+  }
+  const YAML::Node n = impl_->node[key];
+  if (!n.IsSequence()) throw make_error(where(key), "expected a list, got " + scalar_text(n), "");
+  for (size_t i = 0; i < n.size(); ++i) {
+    const YAML::Node e = n[i];
+    const std::string path = key_path(key) + "[" + std::to_string(i) + "]";
+    if (!e.IsMap())
+      throw make_error(mark_str(impl_->file, e.Mark()) + ": " + path,
+                       "expected a map of keys, got " + scalar_text(e), "");
+    auto child = std::make_shared<Impl>();
+    child->node = e;
+    child->file = impl_->file;
+    child->path = path;
+    child->mark = e.Mark();
+    impl_->children.push_back(child);
+    out.push_back(YamlMap(child));
+  }
+  return out;
+}
+
+void YamlMap::finish() const {
+  if (impl_->node.IsMap()) {
+    for (const auto& kv : impl_->node) {
+      const std::string k = kv.first.Scalar();
+      if (impl_->used.count(k)) continue;
+      std::string known;
+      for (const auto& u : impl_->used) known += (known.empty() ? "" : ", ") + u;
+      throw make_error(mark_str(impl_->file, kv.first.Mark()) + ": " + key_path(k),
+                       "unknown key", "Known keys here: " + (known.empty() ? "(none)" : known));
+    }
+  }
+  for (const auto& c : impl_->children) YamlMap(c).finish();
+}
+
+}  // namespace binpick

@@ -1,0 +1,51 @@
+#pragma once
+// Triangle meshes in millimetres, and the geometric facts binpick needs from
+// them: volume and inertia (physics), diameter (BOP), watertightness (tests).
+#include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "pipeline/types/pose.hpp"
+
+namespace binpick {
+
+struct Mesh {
+  std::vector<Eigen::Vector3d> vertices;  // mm, object frame
+  std::vector<Eigen::Vector3i> faces;     // counter-clockwise seen from outside
+};
+
+struct MassProperties {
+  double volume_mm3 = 0;
+  Eigen::Vector3d centroid_mm = Eigen::Vector3d::Zero();
+  // Inertia tensor about the centroid for unit density (mm^5); multiply by
+  // density to get mass * mm^2.
+  Eigen::Matrix3d inertia_unit_density = Eigen::Matrix3d::Zero();
+};
+
+// Exact for a closed, consistently oriented mesh (signed tetrahedra).
+MassProperties mass_properties(const Mesh& mesh);
+
+// BOP's diameter: the largest distance between any two vertices (exact).
+double mesh_diameter(const Mesh& mesh);
+
+Eigen::AlignedBox3d mesh_bbox(const Mesh& mesh);
+double mesh_area(const Mesh& mesh);
+
+// Every edge is shared by exactly two faces with opposite orientation.
+bool is_watertight(const Mesh& mesh);
+
+Mesh transformed(const Mesh& mesh, const Isometry3& T_b_a);
+
+// Throws binpick::Error naming `source` if the mesh is empty, has
+// non-finite vertices or bad indices, is degenerate, or is absurdly large (> 10 m).
+void validate_mesh(const Mesh& mesh, const std::string& source);
+
+// Reads PLY / STL / OBJ (anything assimp reads) and validates it.
+Mesh load_mesh(const std::filesystem::path& file);
+
+// ASCII PLY as BOP models use (x y z float, vertex_indices), deterministic.
+std::string mesh_to_ply(const Mesh& mesh, const std::string& comment);
+
+}  // namespace binpick

@@ -1,0 +1,81 @@
+#include "pipeline/types/atomic_file.hpp"
+
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+
+#include "pipeline/types/error.hpp"
+
+namespace binpick {
+namespace fs = std::filesystem;
+
+void write_file_atomic(const fs::path& path, std::string_view bytes) {
+  const fs::path tmp = path.parent_path() / ("." + path.filename().string() + "." +
+                                             std::to_string(::getpid()) + ".tmp");
+  {
+    std::FILE* f = std::fopen(tmp.c_str(), "wb");
+    if (!f)
+      throw make_error(path.string(), std::string("cannot create file: ") + std::strerror(errno),
+                       "Check that the folder exists and is writable");
+    const size_t n = std::fwrite(bytes.data(), 1, bytes.size(), f);
+    const bool ok = n == bytes.size() && std::fflush(f) == 0 && ::fsync(::fileno(f)) == 0;
+    std::fclose(f);
+    if (!ok) {
+      std::remove(tmp.c_str());
+      throw make_error(path.string(), "write failed (disk full?)", "Free space and rerun");
+    }
+  }
+  std::error_code ec;
+  fs::rename(tmp, path, ec);
+  if (ec) {
+    std::remove(tmp.c_str());
+    throw make_error(path.string(), "cannot move temporary file into place: " + ec.message(), "");
+  }
+}
+
+void write_file_atomic(const fs::path& path, const std::vector<unsigned char>& bytes) {
+  write_file_atomic(path, std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()));
+}
+
+std::vector<fs::path> create_directories_tracked(const fs::path& dir) {
+  std::vector<fs::path> missing;
+  for (fs::path p = fs::absolute(dir).lexically_normal(); !p.empty() && !fs::exists(p);
+       p = p.parent_path()) {
+    missing.push_back(p);
+    if (p == p.parent_path()) break;
+  }
+  std::vector<fs::path> created;
+  for (auto it = missing.rbegin(); it != missing.rend(); ++it) {
+    std::error_code ec;
+    if (!fs::create_directory(*it, ec) && ec) {
+      remove_created_directories(created);
+      throw make_error(it->string(), "cannot create folder: " + ec.message(),
+                       "Choose an output folder you can write to");
+    }
+    created.push_back(*it);
+  }
+  if (!fs::is_directory(dir))
+    throw make_error(dir.string(), "output path exists and is not a folder", "Choose another --out");
+  return created;
+}
+
+void remove_created_directories(const std::vector<fs::path>& created) {
+  for (auto it = created.rbegin(); it != created.rend(); ++it) {
+    std::error_code ec;
+    fs::remove(*it, ec);  // only removes empty folders
+  }
+}
+
+std::string read_file(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw make_error(path.string(), "cannot open file", "Check the path");
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+}  // namespace binpick

@@ -1,0 +1,24 @@
+#pragma once
+// Atomic output: write to a temporary file beside the target, then rename.
+// A reader never sees a half-written file and a crash leaves no partial output.
+#include <filesystem>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace binpick {
+
+void write_file_atomic(const std::filesystem::path& path, std::string_view bytes);
+void write_file_atomic(const std::filesystem::path& path, const std::vector<unsigned char>& bytes);
+
+// Creates `dir` (and parents) and returns the folders it had to create, so that
+// a failing command can remove exactly what it made.
+std::vector<std::filesystem::path> create_directories_tracked(const std::filesystem::path& dir);
+
+// Removes the folders created by create_directories_tracked (deepest first),
+// only if they are empty. Used on failure to leave nothing behind.
+void remove_created_directories(const std::vector<std::filesystem::path>& created);
+
+std::string read_file(const std::filesystem::path& path);
+
+}  // namespace binpick

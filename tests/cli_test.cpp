@@ -1,0 +1,136 @@
+// The `binpick` command end to end: byte-identical output for one seed, and
+// bad input gives a clear error, a non-zero exit and no output files.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+
+#include "pipeline/types/atomic_file.hpp"
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct CmdResult {
+  int exit_code;
+  std::string output;  // stdout + stderr
+};
+
+CmdResult run(const std::string& args) {
+  const fs::path log = fs::temp_directory_path() / "binpick_cli_test.log";
+  const std::string cmd = std::string("cd ") + BINPICK_SOURCE_DIR + " && " + BINPICK_EXE + " " + args + " > " +
+                          log.string() + " 2>&1";
+  const int status = std::system(cmd.c_str());
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, binpick::read_file(log)};
+}
+
+fs::path fresh(const std::string& name) {
+  const fs::path d = fs::temp_directory_path() / ("binpick_cli_" + name);
+  fs::remove_all(d);
+  return d;
+}
+
+void write(const fs::path& p, const std::string& text) {
+  fs::create_directories(p.parent_path());
+  std::ofstream(p) << text;
+}
+
+// The folder does not exist, or exists and is empty.
+bool nothing_written(const fs::path& d) { return !fs::exists(d) || fs::is_empty(d); }
+
+const std::string kSmallHex =
+    std::string("objects:\n  - model: ") + BINPICK_SOURCE_DIR + "/assets/objects/hex_ring\n    count: 8\n";
+
+}  // namespace
+
+TEST(Cli, SceneIsByteIdenticalForOneSeedAndDiffersForAnother) {
+  const fs::path cfg = fresh("det") / "small.yaml";
+  write(cfg, kSmallHex);
+  const fs::path a = fresh("det_a"), b = fresh("det_b"), c = fresh("det_c");
+  ASSERT_EQ(run("scene --config " + cfg.string() + " --seed 11 --out " + a.string()).exit_code, 0);
+  ASSERT_EQ(run("scene --config " + cfg.string() + " --seed 11 --out " + b.string()).exit_code, 0);
+  ASSERT_EQ(run("scene --config " + cfg.string() + " --seed 12 --out " + c.string()).exit_code, 0);
+  const std::string ja = binpick::read_file(a / "scene.json");
+  EXPECT_EQ(ja, binpick::read_file(b / "scene.json"));
+  EXPECT_EQ(binpick::read_file(a / "topview.png"), binpick::read_file(b / "topview.png"));
+  EXPECT_NE(ja, binpick::read_file(c / "scene.json"));
+  EXPECT_NE(ja.find("\"seed\": 11"), std::string::npos);
+  EXPECT_NE(ja.find("\"T_world_obj\""), std::string::npos);
+  EXPECT_NE(ja.find("\"config\""), std::string::npos);
+  // No temporary files are left behind.
+  for (const auto& e : fs::directory_iterator(a)) EXPECT_EQ(e.path().extension() != ".tmp", true) << e.path();
+}
+
+TEST(Cli, ModelRingWritesMeshAndYaml) {
+  const fs::path d = fresh("ring") / "my_ring";
+  const CmdResult r = run("model ring --outer-mm 40 --inner-mm 20 --height-mm 4 --sides 8 --out " + d.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(fs::exists(d / "my_ring.ply"));
+  const std::string y = binpick::read_file(d / "object.yaml");
+  EXPECT_NE(y.find("class_name: my_ring"), std::string::npos);
+  EXPECT_NE(y.find("binpick model ring --outer-mm 40"), std::string::npos);  // the command, beside the model
+}
+
+struct BadCase {
+  const char* name;
+  std::string args;          // {OUT} is replaced by the output folder
+  std::string config;        // written to {CFG} when not empty
+  std::string expected;      // part of the error message
+};
+void PrintTo(const BadCase& c, std::ostream* os) { *os << c.name; }
+class CliBadInput : public ::testing::TestWithParam<BadCase> {};
+
+TEST_P(CliBadInput, ClearErrorNonZeroExitNoOutput) {
+  BadCase c = GetParam();
+  const fs::path base = fresh(std::string("bad_") + c.name);
+  const fs::path out = base / "out" / "deeper";
+  const fs::path cfg = base / "cfg" / "exp.yaml";
+  if (!c.config.empty()) write(cfg, c.config);
+  auto replace = [](std::string& s, const std::string& k, const std::string& v) {
+    for (size_t p; (p = s.find(k)) != std::string::npos;) s.replace(p, k.size(), v);
+  };
+  replace(c.args, "{OUT}", out.string());
+  replace(c.args, "{CFG}", cfg.string());
+  replace(c.args, "{BASE}", base.string());
+  const CmdResult r = run(c.args);
+  EXPECT_NE(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find(c.expected), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("internal error"), std::string::npos) << r.output;
+  EXPECT_TRUE(nothing_written(base / "out")) << "output left behind for " << c.name;
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Cases, CliBadInput,
+    ::testing::Values(
+        BadCase{"NegativeSize", "model ring --outer-mm -45 --inner-mm 30 --height-mm 5 --out {OUT}", "",
+                "--outer-mm must be a positive size"},
+        BadCase{"InnerNotSmaller", "model ring --outer-mm 30 --inner-mm 30 --height-mm 5 --out {OUT}", "",
+                "must be smaller than --outer-mm"},
+        BadCase{"UnknownYamlKey", "scene --config {CFG} --out {OUT}",
+                "objects:\n  - model: " + std::string(BINPICK_SOURCE_DIR) + "/assets/objects/hex_ring\n    count: 2\nbin:\n  colour: red\n",
+                "exp.yaml:5:3: bin.colour: unknown key"},
+        BadCase{"ZeroObjects", "scene --config {CFG} --out {OUT}",
+                "objects:\n  - model: " + std::string(BINPICK_SOURCE_DIR) + "/assets/objects/hex_ring\n    count: 0\n",
+                "zero objects"},
+        BadCase{"MissingMesh", "scene --config {CFG} --out {OUT}",
+                "objects:\n  - model: ../obj\n    count: 2\n", "object model not found"},
+        BadCase{"MissingConfig", "scene --config {BASE}/nope.yaml --out {OUT}", "", "config file not found"}),
+    [](const auto& info) { return std::string(info.param.name); });
+
+TEST(Cli, GarbageMeshNamesTheMesh) {
+  const fs::path base = fresh("garbage");
+  write(base / "obj/object.yaml", "class_name: junk\nmesh: junk.stl\n");
+  write(base / "obj/junk.stl", "solid junk\n this is not an stl file\n");
+  write(base / "exp.yaml", "objects:\n  - model: obj\n    count: 2\n");
+  const CmdResult r = run("scene --config " + (base / "exp.yaml").string() + " --out " + (base / "out").string());
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("junk.stl"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(base / "out"));
+}
+
+TEST(Cli, UsageErrorsAreNonZero) {
+  EXPECT_NE(run("scene --out /tmp/x").exit_code, 0);  // --config missing
+  EXPECT_NE(run("frobnicate").exit_code, 0);
+}

@@ -1,0 +1,81 @@
+// Experiment configs: defaults, strictness, and messages that name the file,
+// line and key path.
+#include <gtest/gtest.h>
+
+#include "bench/config/experiment.hpp"
+#include "pipeline/types/error.hpp"
+
+using namespace binpick;
+
+namespace {
+
+std::string error_of(const std::string& yaml) {
+  try {
+    parse_experiment(yaml, "/cfg/exp.yaml");
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "no error";
+}
+
+const char* kMinimal = "objects:\n  - model: ../objects/hex_ring\n    count: 3\n";
+
+}  // namespace
+
+TEST(Experiment, MinimalConfigGetsDefaults) {
+  const ExperimentSpec s = parse_experiment(kMinimal, "/cfg/exp.yaml");
+  EXPECT_EQ(s.name, "exp");
+  EXPECT_EQ(s.seed, 1u);
+  EXPECT_DOUBLE_EQ(s.bin.inner_x_mm, physics::BinSpec{}.inner_x_mm);
+  EXPECT_DOUBLE_EQ(s.physics.substep_hz, physics::PhysicsParams{}.substep_hz);
+  ASSERT_EQ(s.objects.size(), 1u);
+  EXPECT_EQ(s.objects[0].model_dir, std::filesystem::path("/objects/hex_ring"));  // relative to the config
+  EXPECT_EQ(s.objects[0].count, 3);
+}
+
+TEST(Experiment, PaperConfigsLoad) {
+  const auto hex = load_experiment(std::filesystem::path(BINPICK_SOURCE_DIR) / "assets/experiments/paper_hex.yaml");
+  EXPECT_EQ(hex.objects.at(0).count, 30);
+  const auto circ =
+      load_experiment(std::filesystem::path(BINPICK_SOURCE_DIR) / "assets/experiments/paper_circular.yaml");
+  EXPECT_EQ(circ.objects.at(0).count, 20);
+}
+
+TEST(Experiment, UnknownKeyNamesFileLineAndPath) {
+  const std::string e = error_of(std::string(kMinimal) + "bin:\n  wal_height_mm: 80\n");
+  EXPECT_NE(e.find("/cfg/exp.yaml:5:3: bin.wal_height_mm: unknown key"), std::string::npos) << e;
+  EXPECT_NE(e.find("wall_height_mm"), std::string::npos) << e;  // lists the known keys
+  const std::string top = error_of(std::string(kMinimal) + "sede: 3\n");
+  EXPECT_NE(top.find("exp.yaml:4:1: sede: unknown key"), std::string::npos) << top;
+  const std::string item = error_of("objects:\n  - model: x\n    count: 1\n    cout: 3\n");
+  EXPECT_NE(item.find("objects[0].cout: unknown key"), std::string::npos) << item;
+}
+
+TEST(Experiment, WrongTypeAndRangeNameTheKey) {
+  EXPECT_NE(error_of(std::string(kMinimal) + "bin:\n  wall_height_mm: tall\n")
+                .find("exp.yaml:5:19: bin.wall_height_mm: expected a number, got 'tall'"),
+            std::string::npos);
+  EXPECT_NE(error_of(std::string(kMinimal) + "bin:\n  wall_height_mm: -5\n")
+                .find("bin.wall_height_mm: must be > 0, got -5"),
+            std::string::npos);
+  EXPECT_NE(error_of(std::string(kMinimal) + "physics:\n  substep_hz: 30\n").find("physics.substep_hz: must be >= 60"),
+            std::string::npos);
+  EXPECT_NE(error_of(std::string(kMinimal) + "bin:\n  inner_size_mm: [260]\n").find("bin.inner_size_mm: expected a list of 2"),
+            std::string::npos);
+  EXPECT_NE(error_of("objects:\n  - model: x\n    count: -1\n").find("objects[0].count: must be >= 0"),
+            std::string::npos);
+  EXPECT_NE(error_of("objects: 3\n").find("objects: expected a list"), std::string::npos);
+  EXPECT_NE(error_of("bin: [1, 2\n").find("YAML syntax error"), std::string::npos);
+}
+
+TEST(Experiment, ZeroObjectsIsAnError) {
+  EXPECT_NE(error_of("objects:\n  - model: x\n    count: 0\n").find("zero objects"), std::string::npos);
+  EXPECT_NE(error_of("objects: []\n").find("zero objects"), std::string::npos);
+  EXPECT_NE(error_of("seed: 3\n").find("objects: required list is missing"), std::string::npos);
+}
+
+TEST(Experiment, ResolvedConfigHasEveryDefault) {
+  const std::string j = experiment_to_json(parse_experiment(kMinimal, "/cfg/exp.yaml"));
+  for (const char* key : {"\"wall_height_mm\"", "\"substep_hz\"", "\"rest_hold_s\"", "\"count\":3"})
+    EXPECT_NE(j.find(key), std::string::npos) << key;
+}
