@@ -26,8 +26,9 @@ struct BinSpec {
 };
 
 struct PhysicsParams {
-  // Fixed substep. 60 Hz lets 5 mm rings sink into the floor; 480 Hz keeps
-  // resting heights within 0.2 mm (tests/physics_test.cpp).
+  // Fixed substep. 60 Hz lets 5 mm rings sink into the floor. At 240 Hz a
+  // lone ring rests at h/2 within 0.001 mm, but 30-ring piles jitter and
+  // take longer to come to rest (1 of 8 not within 10 s); 480 Hz settles all.
   double substep_hz = 480;
   int solver_iterations = 20;
   double collision_margin_mm = 0.2;  // pieces are shrunk by it, so contact is at the true surface
