@@ -2,6 +2,7 @@
 // bad input gives a clear error, a non-zero exit and no output files.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <cstdlib>
 #include <filesystem>
@@ -19,15 +20,20 @@ struct CmdResult {
 };
 
 CmdResult run(const std::string& args) {
-  const fs::path log = fs::temp_directory_path() / "binpick_cli_test.log";
+  // One log per call and process: ctest runs tests in parallel.
+  static int calls = 0;
+  const fs::path log = fs::temp_directory_path() /
+                       ("binpick_cli_test_" + std::to_string(::getpid()) + "_" + std::to_string(calls++) + ".log");
   const std::string cmd = std::string("cd ") + BINPICK_SOURCE_DIR + " && " + BINPICK_EXE + " " + args + " > " +
                           log.string() + " 2>&1";
   const int status = std::system(cmd.c_str());
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, binpick::read_file(log)};
+  CmdResult r{WIFEXITED(status) ? WEXITSTATUS(status) : -1, binpick::read_file(log)};
+  fs::remove(log);
+  return r;
 }
 
 fs::path fresh(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("binpick_cli_" + name);
+  const fs::path d = fs::temp_directory_path() / ("binpick_cli_" + std::to_string(::getpid()) + "_" + name);
   fs::remove_all(d);
   return d;
 }

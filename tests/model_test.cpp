@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <fstream>
 #include <set>
+#include <unistd.h>
 
 #include "pipeline/model/object_model.hpp"
 #include "pipeline/types/error.hpp"
@@ -18,7 +19,7 @@ const RingParams kHex{45, 30, 5, 6, 0};
 const RingParams kCircular{70, 55, 10, 0, 0};
 
 fs::path temp_dir(const std::string& name) {
-  fs::path d = fs::temp_directory_path() / ("binpick_model_test_" + name);
+  fs::path d = fs::temp_directory_path() / ("binpick_model_test_" + std::to_string(::getpid()) + "_" + name);
   fs::remove_all(d);
   fs::create_directories(d);
   return d;

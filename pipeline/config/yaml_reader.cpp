@@ -63,7 +63,6 @@ YamlMap YamlMap::load_file(const std::filesystem::path& file) {
   std::error_code ec;
   if (!std::filesystem::is_regular_file(file, ec))
     throw make_error(file.string(), "config file not found", "Check the path");
-  YAML::Node root;
   std::string text;
   {
     std::ifstream in(file);

@@ -304,7 +304,7 @@ SettleReport Pile::drop(const std::vector<int>& model_indices, uint64_t seed) {
   Impl& s = *impl_;
   Rng rng(seed);
   size_t next = 0;
-  SettleReport falling;
+  int64_t falling_steps = 0;
   while (next < model_indices.size()) {
     // One wave: a layer of non-overlapping bounding spheres above everything.
     const double gap = s.params.spawn_gap_mm;
@@ -344,11 +344,11 @@ SettleReport Pile::drop(const std::vector<int>& model_indices, uint64_t seed) {
     if (next < model_indices.size()) {
       const int64_t n = static_cast<int64_t>(std::ceil(s.params.wave_interval_s * s.params.substep_hz));
       for (int64_t k = 0; k < n; ++k) s.step();
-      falling.steps += n;
+      falling_steps += n;
     }
   }
   SettleReport r = s.settle();
-  r.steps += falling.steps;
+  r.steps += falling_steps;
   r.sim_time_s = r.steps * s.dt();
   return r;
 }
