@@ -32,9 +32,12 @@ Symmetries ring_symmetries(const RingParams& p) {
 }
 
 int ring_collision_pieces(const RingParams& p) {
+  // Each sector's hole side is a chord whose ends sit slightly outside the
+  // hole, so the hole is wrong by at most r (1 - cos(pi/n)) / (1 + cos(pi/n))
+  // either way (physics/collision_shapes.cpp). Keep that <= 0.3 mm.
   const double r = p.inner_mm / 2;
-  const double sagitta = std::min(0.25, 0.5 * r);
-  int n = static_cast<int>(std::ceil(M_PI / std::acos(1.0 - sagitta / r)));
+  const double e = std::min(0.3, 0.25 * r);
+  int n = static_cast<int>(std::ceil(M_PI / std::acos((r - e) / (r + e))));
   const int step = p.sides == 0 ? 1 : p.sides;
   n = std::max(n, 8);
   return (n + step - 1) / step * step;

@@ -50,7 +50,7 @@ struct ObjectModel {
 // continuous about z plus a flip.
 Symmetries ring_symmetries(const RingParams& p);
 
-// Ring sectors so that the hole's chord error stays <= 0.25 mm (a multiple of sides).
+// Ring sectors so that the hole's boundary is within 0.3 mm (a multiple of sides).
 int ring_collision_pieces(const RingParams& p);
 
 struct RingMaterial {

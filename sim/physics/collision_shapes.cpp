@@ -9,12 +9,15 @@
 namespace binpick::physics {
 namespace {
 
-// One prism per angular sector [t0, t1]: the hole side is replaced by its
-// chord (error <= 0.25 mm, see ring_collision_pieces), the outer side follows
-// the boundary (n-gon corners included), so the hole stays open.
+// One prism per angular sector [t0, t1]. The hole side is a chord whose ends
+// lie at r_v = 2 r / (1 + cos(pi/n)), just outside the hole, so the chord's
+// middle cuts into the hole by as much as its ends leave open:
+// r (1 - cos) / (1 + cos) either way (<= 0.3 mm, see ring_collision_pieces).
+// The outer side follows the boundary (n-gon corners included).
 std::vector<std::vector<Eigen::Vector3d>> ring_sectors(const RingParams& p, int pieces) {
   std::vector<std::vector<Eigen::Vector3d>> out;
-  const double h2 = p.height_mm / 2, r_in = p.inner_mm / 2;
+  const double h2 = p.height_mm / 2;
+  const double r_in = p.inner_mm / (1 + std::cos(M_PI / pieces));
   const int per_piece = std::max(2, (ring_segments(p) + pieces - 1) / pieces);
   for (int k = 0; k < pieces; ++k) {
     const double t0 = 2 * M_PI * k / pieces, t1 = 2 * M_PI * (k + 1) / pieces;

@@ -26,4 +26,4 @@ physics:
   friction: 0.5
   restitution: 0.1
   collision: ring_sectors   # ring_sectors | hacd | convex_hull
-  collision_pieces: 24
+  collision_pieces: 16

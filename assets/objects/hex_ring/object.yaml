@@ -36,4 +36,4 @@ physics:
   friction: 0.5
   restitution: 0.1
   collision: ring_sectors   # ring_sectors | hacd | convex_hull
-  collision_pieces: 18
+  collision_pieces: 12
