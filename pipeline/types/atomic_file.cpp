@@ -14,8 +14,11 @@ namespace binpick {
 namespace fs = std::filesystem;
 
 void write_file_atomic(const fs::path& path, std::string_view bytes) {
-  const fs::path tmp = path.parent_path() / ("." + path.filename().string() + "." +
-                                             std::to_string(::getpid()) + ".tmp");
+  // Hidden temp name beside the target (built with append: GCC 12 warns
+  // falsely on "." + std::string).
+  std::string name = ".";
+  name.append(path.filename().string()).append(".").append(std::to_string(::getpid())).append(".tmp");
+  const fs::path tmp = path.parent_path() / name;
   {
     std::FILE* f = std::fopen(tmp.c_str(), "wb");
     if (!f)
