@@ -1,6 +1,6 @@
 # bench/config: experiment YAML -> ExperimentSpec (strict, errors name file + key path).
-add_library(binpick_bench_config config/experiment.cpp)
-target_link_libraries(binpick_bench_config PUBLIC binpick_types binpick_model binpick_physics
+add_library(binpick_bench_config config/experiment.cpp config/sensor_profile.cpp)
+target_link_libraries(binpick_bench_config PUBLIC binpick_types binpick_model binpick_physics binpick_sensor
                       PRIVATE binpick_config_yaml nlohmann_json::nlohmann_json)
 
 # bench/report: images and summaries (OpenCV).
@@ -9,7 +9,7 @@ target_link_libraries(binpick_report PUBLIC binpick_types binpick_model ${OpenCV
 target_include_directories(binpick_report PUBLIC ${OpenCV_INCLUDE_DIRS})
 
 # bench/experiments: jobs behind the CLI commands (scene, ...).
-add_library(binpick_experiments experiments/scene_job.cpp)
+add_library(binpick_experiments experiments/scene_job.cpp experiments/render_job.cpp)
 target_link_libraries(binpick_experiments PUBLIC binpick_bench_config binpick_sim binpick_report
                       PRIVATE nlohmann_json::nlohmann_json)
 

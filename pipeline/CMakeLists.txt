@@ -1,7 +1,8 @@
-# pipeline/types: plain data + errors + atomic file output (Eigen only).
-add_library(binpick_types types/atomic_file.cpp)
-target_include_directories(binpick_types PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(binpick_types PUBLIC Eigen3::Eigen)
+# pipeline/types: the sensor contract (Frame, CameraModel), poses, errors,
+# atomic file output (Eigen and OpenCV only).
+add_library(binpick_types types/atomic_file.cpp types/camera.cpp)
+target_include_directories(binpick_types PUBLIC ${PROJECT_SOURCE_DIR} ${OpenCV_INCLUDE_DIRS})
+target_link_libraries(binpick_types PUBLIC Eigen3::Eigen opencv_core)
 
 # pipeline/config: the one place that knows YAML (strict reader: file, key path, line).
 add_library(binpick_config_yaml config/yaml_reader.cpp)

@@ -6,6 +6,7 @@
 #include <iostream>
 #include <optional>
 
+#include "bench/experiments/render_job.hpp"
 #include "bench/experiments/scene_job.hpp"
 #include "pipeline/model/object_model.hpp"
 #include "pipeline/types/atomic_file.hpp"
@@ -46,7 +47,7 @@ int model_ring(const RingParams& p, const RingMaterial& mat, std::string name, c
   return 0;
 }
 
-int scene(const fs::path& config, std::optional<uint64_t> seed, const fs::path& out) {
+int scene_cmd(const fs::path& config, std::optional<uint64_t> seed, const fs::path& out) {
   const ExperimentSpec spec = load_experiment(config);
   const ExperimentModels models = load_models(spec);
   const SceneResult result = run_scene(spec, models, seed.value_or(spec.seed));
@@ -54,6 +55,27 @@ int scene(const fs::path& config, std::optional<uint64_t> seed, const fs::path& 
   std::cout << scene_summary(spec, result);
   std::cout << "  wrote " << (out / "scene.json").string() << " and " << (out / "topview.png").string() << "\n";
   return 0;  // escaped objects are reported in the summary and scene.json, not an error
+}
+
+int render_frame(const fs::path& config, std::optional<uint64_t> seed, const fs::path& out) {
+  const ExperimentSpec spec = load_experiment(config);
+  const ExperimentModels models = load_models(spec);
+  const RenderResult r = run_render(spec, models, seed.value_or(spec.seed));
+  write_render(out, spec, r);
+  int topmost = 0, visible = 0, valid = 0;
+  for (const auto& o : r.frame.gt.objects) {
+    topmost += o.topmost;
+    visible += o.px_count_visib > 0;
+  }
+  const cv::Mat& d = r.frame.sensor.frame.depth_mm;
+  for (int v = 0; v < d.rows; ++v)
+    for (int u = 0; u < d.cols; ++u) valid += d.at<float>(v, u) > 0;
+  std::cout << scene_summary(spec, r.scene);
+  std::printf("  frame %dx%d, S = %d: %d objects visible, %d topmost, %.1f %% valid depth pixels\n", d.cols, d.rows,
+              spec.sensor.samples_per_pixel, visible, topmost, 100.0 * valid / (d.rows * d.cols));
+  std::printf("  render + ground truth: %.3f s\n", r.render_wall_s);
+  std::cout << "  wrote depth.png, ir.png, mask.png and gt.json in " << out.string() << "\n";
+  return 0;
 }
 
 }  // namespace
@@ -87,6 +109,13 @@ int main(int argc, char** argv) {
   sc->add_option("--seed", seed, "Seed (default: the config's seed)");
   sc->add_option("--out", scene_out, "Output folder")->required();
 
+  auto* rd = app.add_subcommand("render", "Drop a pile and render one Kinect v2 frame with ground truth");
+  fs::path render_config, render_out;
+  std::optional<uint64_t> render_seed;
+  rd->add_option("--config", render_config, "Experiment YAML")->required();
+  rd->add_option("--seed", render_seed, "Seed (default: the config's seed)");
+  rd->add_option("--out", render_out, "Output folder")->required();
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -94,7 +123,8 @@ int main(int argc, char** argv) {
   }
   try {
     if (ring->parsed()) return model_ring(rp, mat, name, ring_out, command_line(argc, argv));
-    if (sc->parsed()) return scene(config, seed, scene_out);
+    if (sc->parsed()) return scene_cmd(config, seed, scene_out);
+    if (rd->parsed()) return render_frame(render_config, render_seed, render_out);
   } catch (const Error& e) {
     std::fprintf(stderr, "binpick: error: %s\n", e.what());
     return 1;

@@ -2,6 +2,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "bench/config/sensor_profile.hpp"
 #include "pipeline/config/yaml_reader.hpp"
 #include "pipeline/types/error.hpp"
 
@@ -25,6 +26,7 @@ ExperimentSpec from_yaml(YamlMap y, const std::filesystem::path& file) {
   s.bin.floor_thickness_mm = b.number("floor_thickness_mm", db.floor_thickness_mm, NumberRange::positive());
   s.bin.friction = b.number("friction", db.friction, NumberRange::closed(0, 10));
   s.bin.restitution = b.number("restitution", db.restitution, NumberRange::closed(0, 1));
+  s.bin_ir_albedo = b.number("ir_albedo", s.bin_ir_albedo, NumberRange::closed(0, 1));
 
   YamlMap p = y.map("physics");
   const physics::PhysicsParams dp;
@@ -50,6 +52,21 @@ ExperimentSpec from_yaml(YamlMap y, const std::filesystem::path& file) {
     r.count = static_cast<int>(o.integer("count", std::nullopt, 0, 10000));
     total += r.count;
     s.objects.push_back(r);
+  }
+  if (y.has("sensor")) {
+    s.sensor_file = (file.parent_path() / y.string("sensor", std::nullopt)).lexically_normal();
+    s.sensor = load_sensor_profile(s.sensor_file);
+  } else {
+    y.string("sensor", "");
+  }
+  YamlMap cam = y.map("camera");
+  if (cam.has("position_mm") || cam.has("look_at_mm")) {
+    const auto pos = cam.numbers("position_mm", std::nullopt, 3);
+    const auto at = cam.numbers("look_at_mm", std::vector<double>{0, 0, 0}, 3);
+    s.camera_position_mm = Eigen::Vector3d(pos[0], pos[1], pos[2]);
+    s.camera_look_at_mm = Eigen::Vector3d(at[0], at[1], at[2]);
+    if ((*s.camera_position_mm - *s.camera_look_at_mm).norm() < 1)
+      throw make_error(cam.where("look_at_mm"), "camera position and look-at point coincide", "Separate them");
   }
   if (total == 0)
     throw make_error(y.where("objects"), "the experiment has zero objects",
@@ -92,6 +109,12 @@ std::string experiment_to_json(const ExperimentSpec& s) {
                   {"linear_damping", p.linear_damping},
                   {"angular_damping", p.angular_damping},
                   {"ccd", p.ccd}};
+  j["bin"]["ir_albedo"] = s.bin_ir_albedo;
+  j["sensor_file"] = s.sensor_file.string();
+  j["sensor"] = nlohmann::ordered_json::parse(sensor_profile_to_json(s.sensor));
+  if (s.camera_position_mm)
+    j["camera"] = {{"position_mm", {s.camera_position_mm->x(), s.camera_position_mm->y(), s.camera_position_mm->z()}},
+                   {"look_at_mm", {s.camera_look_at_mm->x(), s.camera_look_at_mm->y(), s.camera_look_at_mm->z()}}};
   j["objects"] = nlohmann::ordered_json::array();
   for (const auto& o : s.objects) j["objects"].push_back({{"model", o.model_ref}, {"count", o.count}});
   return j.dump();

@@ -7,8 +7,11 @@
 #include <string>
 #include <vector>
 
+#include <optional>
+
 #include "pipeline/model/object_model.hpp"
 #include "sim/physics/pile.hpp"
+#include "sim/sensor/tof_sensor.hpp"
 
 namespace binpick {
 
@@ -23,8 +26,13 @@ struct ExperimentSpec {
   std::string name;
   uint64_t seed = 1;
   physics::BinSpec bin;
+  double bin_ir_albedo = 0.3;  // grey plastic tote (assumed)
   physics::PhysicsParams physics;
   std::vector<ObjectRequest> objects;
+  std::filesystem::path sensor_file;  // empty: binpick's Kinect v2 defaults (= assets/sensors/kinect_v2.yaml)
+  sensor::ToFParams sensor;
+  // Camera pose; absent: straight down at the bin centre (scene::default_T_world_cam).
+  std::optional<Eigen::Vector3d> camera_position_mm, camera_look_at_mm;
 };
 
 // Strict: unknown keys, wrong types and out-of-range values throw

@@ -17,6 +17,29 @@ inline uint64_t mix_seed(uint64_t seed, uint64_t index) {
   return z ^ (z >> 31);
 }
 
+// A tiny counter-based stream (SplitMix64) for per-pixel noise: seeding it is
+// free, so every pixel gets its own stream mix_seed(frame_seed, pixel) and the
+// result does not depend on how pixels are split across threads.
+class PixelRng {
+ public:
+  explicit PixelRng(uint64_t seed) : state_(seed) {}
+  uint64_t next() {
+    uint64_t z = (state_ += 0x9E3779B97F4A7C15ULL);
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+    return z ^ (z >> 31);
+  }
+  double uniform() { return static_cast<double>(next() >> 11) * 0x1.0p-53; }
+  // Standard normal (Box-Muller; one value per call keeps streams simple).
+  double normal() {
+    const double u1 = 1.0 - uniform(), u2 = uniform();
+    return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2);
+  }
+
+ private:
+  uint64_t state_;
+};
+
 class Rng {
  public:
   explicit Rng(uint64_t seed) : engine_(seed) {}

@@ -1,0 +1,16 @@
+#pragma once
+// Sensor profiles (assets/sensors/*.yaml) -> sensor::ToFParams. Strict like
+// experiment configs: unknown keys are errors naming file, line and key path.
+#include <filesystem>
+#include <string>
+
+#include "sim/sensor/tof_sensor.hpp"
+
+namespace binpick {
+
+sensor::ToFParams load_sensor_profile(const std::filesystem::path& file);
+sensor::ToFParams parse_sensor_profile(const std::string& yaml_text, const std::string& file);
+// The resolved profile as JSON text (scene/frame metadata).
+std::string sensor_profile_to_json(const sensor::ToFParams& p);
+
+}  // namespace binpick

@@ -1,0 +1,137 @@
+#include "bench/experiments/render_job.hpp"
+
+#include <chrono>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "pipeline/types/atomic_file.hpp"
+#include "pipeline/types/error.hpp"
+#include "pipeline/types/rng.hpp"
+
+namespace binpick {
+namespace fs = std::filesystem;
+using json = nlohmann::ordered_json;
+
+Isometry3 experiment_T_world_cam(const ExperimentSpec& spec) {
+  if (spec.camera_position_mm) return scene::look_at(*spec.camera_position_mm, *spec.camera_look_at_mm);
+  return scene::default_T_world_cam(spec.sensor.camera, spec.bin.inner_x_mm + 2 * spec.bin.wall_thickness_mm,
+                                    spec.bin.inner_y_mm + 2 * spec.bin.wall_thickness_mm, spec.bin.wall_height_mm);
+}
+
+RenderResult run_render(const ExperimentSpec& spec, const ExperimentModels& models, uint64_t seed) {
+  RenderResult r;
+  // Build the world before dropping: a camera that misses the bin fails fast.
+  auto pile_check = std::make_unique<physics::Pile>(spec.bin, spec.physics, models.models);
+  scene::SimWorld probe(*pile_check, spec.sensor, experiment_T_world_cam(spec), spec.bin_ir_albedo);
+  r.scene = run_scene(spec, models, seed);
+  r.world = std::make_unique<scene::SimWorld>(*r.scene.pile, spec.sensor, experiment_T_world_cam(spec),
+                                              spec.bin_ir_albedo);
+  const auto t0 = std::chrono::steady_clock::now();
+  r.frame = r.world->render(mix_seed(seed, 0));  // frame 0 of this scene
+  r.render_wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return r;
+}
+
+namespace {
+
+json rect(const cv::Rect& b) { return json::array({b.x, b.y, b.width, b.height}); }
+
+cv::Mat colour_depth(const cv::Mat& depth) {
+  double lo = 1e9, hi = 0;
+  for (int v = 0; v < depth.rows; ++v)
+    for (int u = 0; u < depth.cols; ++u) {
+      const float d = depth.at<float>(v, u);
+      if (d > 0) {
+        lo = std::min(lo, double(d));
+        hi = std::max(hi, double(d));
+      }
+    }
+  cv::Mat norm(depth.size(), CV_8U, cv::Scalar(0)), out;
+  if (hi > lo) depth.convertTo(norm, CV_8U, -255.0 / (hi - lo), 255.0 * hi / (hi - lo));  // near = bright
+  cv::applyColorMap(norm, out, cv::COLORMAP_TURBO);
+  out.setTo(cv::Scalar(0, 0, 0), depth <= 0);
+  return out;
+}
+
+cv::Mat colour_ir(const cv::Mat& ir) {
+  cv::Mat s, norm, out;
+  cv::sqrt(ir, s);
+  double hi = 0;
+  cv::minMaxLoc(s, nullptr, &hi);
+  s.convertTo(norm, CV_8U, hi > 0 ? 255.0 / hi : 0.0);
+  cv::applyColorMap(norm, out, cv::COLORMAP_INFERNO);
+  return out;
+}
+
+cv::Mat colour_ids(const cv::Mat& ids) {
+  cv::Mat out(ids.size(), CV_8UC3, cv::Scalar(0, 0, 0));
+  for (int v = 0; v < ids.rows; ++v)
+    for (int u = 0; u < ids.cols; ++u) {
+      const int id = ids.at<int>(v, u);
+      if (id == render::kStaticHit) {
+        out.at<cv::Vec3b>(v, u) = {60, 60, 60};
+      } else if (id >= 0) {
+        const uint64_t h = mix_seed(12345, static_cast<uint64_t>(id));
+        out.at<cv::Vec3b>(v, u) = {uchar(80 + h % 176), uchar(80 + (h >> 8) % 176), uchar(80 + (h >> 16) % 176)};
+      }
+    }
+  return out;
+}
+
+std::vector<unsigned char> png(const cv::Mat& m) {
+  std::vector<unsigned char> buf;
+  cv::imencode(".png", m, buf);
+  return buf;
+}
+
+}  // namespace
+
+std::string frame_gt_json(const ExperimentSpec& spec, const RenderResult& r) {
+  const auto& cam = spec.sensor.camera;
+  json j;
+  j["format"] = "binpick.frame_gt/1";
+  j["seed"] = r.scene.seed;
+  j["cam_K"] = {cam.fx, 0.0, cam.cx, 0.0, cam.fy, cam.cy, 0.0, 0.0, 1.0};
+  j["distortion"] = {{"k1", cam.k1}, {"k2", cam.k2}, {"p1", cam.p1}, {"p2", cam.p2}, {"k3", cam.k3}};
+  j["width"] = cam.width;
+  j["height"] = cam.height;
+  j["T_world_cam"] = to_row_major(r.frame.gt.T_world_cam);
+  j["topmost_rule"] = "occluded-by-objects pixels of the amodal mask <= max(2, 0.5% of px_count_all)";
+  j["objects"] = json::array();
+  for (const auto& o : r.frame.gt.objects) {
+    const Eigen::Matrix3d R = o.T_cam_obj.linear();
+    json Rj = json::array();
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b) Rj.push_back(R(a, b));
+    const Eigen::Vector3d t = o.T_cam_obj.translation();
+    j["objects"].push_back({{"id", o.id}, {"class", o.class_name}, {"obj_id", o.model_index + 1},
+                            {"cam_R_m2c", Rj}, {"cam_t_m2c", {t.x(), t.y(), t.z()}},
+                            {"px_count_all", o.px_count_all}, {"px_count_valid", o.px_count_valid},
+                            {"px_count_visib", o.px_count_visib}, {"visib_fract", o.visib_fract},
+                            {"bbox_obj", rect(o.bbox_obj)}, {"bbox_visib", rect(o.bbox_visib)},
+                            {"topmost", o.topmost}, {"px_occluded_by_objects", o.px_occluded_by_objects}});
+  }
+  return j.dump(1) + "\n";
+}
+
+void write_render(const fs::path& out_dir, const ExperimentSpec& spec, const RenderResult& r) {
+  // Everything is encoded in memory first: a failure leaves nothing behind.
+  const std::vector<std::pair<std::string, std::vector<unsigned char>>> files = {
+      {"depth.png", png(colour_depth(r.frame.sensor.frame.depth_mm))},
+      {"ir.png", png(colour_ir(r.frame.sensor.frame.ir))},
+      {"mask.png", png(colour_ids(r.frame.gt.instance_ids))}};
+  const std::string gt = frame_gt_json(spec, r);
+  const auto created = create_directories_tracked(out_dir);
+  try {
+    for (const auto& [name, bytes] : files) write_file_atomic(out_dir / name, bytes);
+    write_file_atomic(out_dir / "gt.json", gt);
+  } catch (...) {
+    std::error_code ec;
+    for (const auto& [name, bytes] : files) fs::remove(out_dir / name, ec);
+    remove_created_directories(created);
+    throw;
+  }
+}
+
+}  // namespace binpick

@@ -1,0 +1,250 @@
+#include "sim/sensor/tof_sensor.hpp"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <cmath>
+#include <complex>
+
+#include "pipeline/types/error.hpp"
+#include "pipeline/types/rng.hpp"
+
+namespace binpick::sensor {
+namespace {
+
+constexpr double kSpeedOfLightMmPerUs = 299792.458;  // mm per microsecond
+
+// Sub-pixel sample offsets in [-0.5, 0.5)^2: the R2 low-discrepancy sequence,
+// which starts at the pixel centre (offset 0) for any S.
+std::vector<Eigen::Vector2f> sample_offsets(int S) {
+  const double a1 = 0.7548776662466927, a2 = 0.5698402909980532;
+  std::vector<Eigen::Vector2f> out;
+  for (int i = 0; i < S; ++i) {
+    const double x = std::fmod(0.5 + a1 * i, 1.0) - 0.5, y = std::fmod(0.5 + a2 * i, 1.0) - 0.5;
+    out.emplace_back(static_cast<float>(x), static_cast<float>(y));
+  }
+  return out;
+}
+
+// Cosine-weighted direction about n.
+Eigen::Vector3f cosine_sample(const Eigen::Vector3f& n, PixelRng& rng) {
+  const double u1 = rng.uniform(), u2 = rng.uniform();
+  const double r = std::sqrt(u1), phi = 2 * M_PI * u2;
+  const Eigen::Vector3f t = (std::abs(n.x()) < 0.9f ? Eigen::Vector3f::UnitX() : Eigen::Vector3f::UnitY()).cross(n).normalized();
+  const Eigen::Vector3f b = n.cross(t);
+  return (static_cast<float>(r * std::cos(phi)) * t + static_cast<float>(r * std::sin(phi)) * b +
+          static_cast<float>(std::sqrt(std::max(0.0, 1 - u1))) * n)
+      .normalized();
+}
+
+}  // namespace
+
+ToFParams ToFParams::exact() {
+  ToFParams p;
+  for (Effect* e : {&p.ir_shot_noise, &p.axial_noise, &p.amplitude_noise, &p.lateral_noise, &p.mixed_pixels,
+                    &p.multipath, &p.low_amplitude, &p.range_limits, &p.flying_pixel_filter, &p.quantization,
+                    &p.depth_offset})
+    e->enabled = false;
+  return p;
+}
+
+double ToFSensor::axial_sigma_mm(double z_mm, double theta) {
+  const double z = z_mm / 1000.0;
+  theta = std::min(theta, M_PI / 2 - 1e-3);
+  return 1.5 - 0.5 * z + 0.3 * z * z + 0.1 * std::pow(z, 1.5) * theta * theta / ((M_PI / 2 - theta) * (M_PI / 2 - theta));
+}
+
+ToFSensor::ToFSensor(const ToFParams& p) : params_(p) {
+  if (p.samples_per_pixel < 1 || p.samples_per_pixel > 64)
+    throw make_error("sensor", "samples_per_pixel must be 1..64", "Fix the sensor profile");
+  if (p.camera.width < 1 || p.camera.height < 1 || p.camera.fx <= 0 || p.camera.fy <= 0)
+    throw make_error("sensor", "camera size and focal lengths must be positive", "Fix the sensor profile");
+  offsets_px_ = sample_offsets(p.samples_per_pixel);
+  const int W = p.camera.width, H = p.camera.height, S = p.samples_per_pixel;
+  dirs_cam_.resize(static_cast<size_t>(W) * H * S);
+  // Undistortion is iterative: do it once per camera, not per frame.
+  tbb::parallel_for(tbb::blocked_range<int>(0, H), [&](const tbb::blocked_range<int>& rows) {
+    for (int v = rows.begin(); v < rows.end(); ++v)
+      for (int u = 0; u < W; ++u)
+        for (int s = 0; s < S; ++s) {
+          const Eigen::Vector2d n = p.camera.pixel_to_normalized(
+              Eigen::Vector2d(u + offsets_px_[s].x(), v + offsets_px_[s].y()));
+          dirs_cam_[(static_cast<size_t>(v) * W + u) * S + s] = Eigen::Vector3f(float(n.x()), float(n.y()), 1.f);
+        }
+  });
+}
+
+SensorFrame ToFSensor::capture(const render::RayScene& scene, const Isometry3& T_world_cam, uint64_t seed) const {
+  const ToFParams& p = params_;
+  const int W = p.camera.width, H = p.camera.height, S = p.samples_per_pixel;
+  SensorFrame out;
+  out.frame.camera = p.camera;
+  out.frame.source_id = "sim";
+  cv::Mat depth(H, W, CV_32F, cv::Scalar(0)), ir(H, W, CV_32F, cv::Scalar(0));
+  out.ids = cv::Mat(H, W, CV_32S, cv::Scalar(render::kNoHit));
+  out.depth_exact_mm = cv::Mat(H, W, CV_32F, cv::Scalar(0));
+  const Eigen::Matrix3f R = T_world_cam.linear().cast<float>();
+  const Eigen::Vector3f org = T_world_cam.translation().cast<float>();
+  const int S_used = p.mixed_pixels.enabled ? S : 1;  // sample 0 is the pixel centre
+  const double lateral = p.lateral_noise.factor() * p.lateral_sigma_px;
+
+  tbb::parallel_for(tbb::blocked_range<int>(0, H), [&](const tbb::blocked_range<int>& rows) {
+    std::vector<Eigen::Vector3f> dirs(static_cast<size_t>(W) * S_used), shifted;
+    std::vector<render::Hit> hits, shifted_hits;
+    for (int v = rows.begin(); v < rows.end(); ++v) {
+      std::vector<PixelRng> rngs;
+      rngs.reserve(W);
+      for (int u = 0; u < W; ++u) rngs.emplace_back(mix_seed(seed, static_cast<uint64_t>(v) * W + u));
+      for (int u = 0; u < W; ++u)
+        for (int s = 0; s < S_used; ++s)
+          dirs[u * S_used + s] = R * dirs_cam_[(static_cast<size_t>(v) * W + u) * S + s];
+      scene.cast_many(org, dirs, hits);
+      if (lateral > 0) {
+        // Lateral noise moves a pixel's footprint by a random sub-pixel shift.
+        // It changes which surface a sample sees (edges jitter) but not the
+        // depth of a smooth surface, so a shifted sample is used only where
+        // it lands on another object.
+        shifted.resize(dirs.size());
+        for (int u = 0; u < W; ++u) {
+          const float dx = float(lateral * rngs[u].normal() / p.camera.fx);
+          const float dy = float(lateral * rngs[u].normal() / p.camera.fy);
+          for (int s = 0; s < S_used; ++s) {
+            Eigen::Vector3f d = dirs_cam_[(static_cast<size_t>(v) * W + u) * S + s];
+            d.x() += dx;
+            d.y() += dy;
+            shifted[u * S_used + s] = R * d;
+          }
+        }
+        scene.cast_many(org, shifted, shifted_hits);
+        for (size_t i = 0; i < hits.size(); ++i)
+          if (shifted_hits[i].object_id != hits[i].object_id) hits[i] = shifted_hits[i];
+      }
+      for (int u = 0; u < W; ++u) {
+        PixelRng& rng = rngs[u];
+        const Eigen::Vector3f& d0 = dirs_cam_[(static_cast<size_t>(v) * W + u) * S];
+        const Eigen::Vector3f d0_world = R * d0;
+        // Ground truth from the noise-free centre ray.
+        const render::Hit centre = lateral > 0 ? scene.cast(org, d0_world) : hits[u * S_used];
+        out.ids.at<int>(v, u) = centre.object_id;
+        if (centre.object_id != render::kNoHit) out.depth_exact_mm.at<float>(v, u) = centre.t;
+
+        // ToF measurement: amplitude-weighted phasor sum per modulation
+        // frequency over the sub-samples (mixed pixels) and a one-bounce path.
+        std::array<std::complex<double>, 3> phasor{};
+        auto add_path = [&](double amplitude, double one_way_mm) {
+          for (int f = 0; f < 3; ++f) {
+            const double k = 4 * M_PI * p.modulation_mhz[f] / kSpeedOfLightMmPerUs;  // rad per mm
+            phasor[f] += std::polar(amplitude, k * one_way_mm);
+          }
+        };
+        double theta_sum = 0;
+        int n_hit = 0;
+        for (int s = 0; s < S_used; ++s) {
+          const render::Hit& h = hits[u * S_used + s];
+          if (h.object_id == render::kNoHit) continue;
+          const Eigen::Vector3f dn = dirs[u * S_used + s].normalized();
+          const double cos_t = std::max(0.0, double(-h.normal_world.dot(dn)));
+          const double r_m = h.dist_mm / 1000.0;
+          add_path(p.ir_at_1m * h.albedo * cos_t / (r_m * r_m) / S_used, h.dist_mm);
+          theta_sum += std::acos(std::min(1.0, cos_t));
+          ++n_hit;
+        }
+        if (n_hit == 0) continue;  // nothing in range: no return, depth 0
+        const render::Hit& h0 = hits[u * S_used];
+        if (p.multipath.enabled && h0.object_id != render::kNoHit) {
+          const Eigen::Vector3f P = org + h0.t * dirs[u * S_used];
+          const Eigen::Vector3f wi = cosine_sample(h0.normal_world, rng);
+          const render::Hit q = scene.cast(P + 0.01f * h0.normal_world, wi, 0.01f);
+          if (q.object_id != render::kNoHit) {
+            const Eigen::Vector3f Q = P + 0.01f * h0.normal_world + q.t * wi;
+            const Eigen::Vector3f to_cam = org - Q;
+            const float r_q = to_cam.norm();
+            const render::Hit back = scene.cast(org, -to_cam / r_q);
+            if (back.object_id != render::kNoHit && std::abs(back.dist_mm - r_q) < 0.5f) {  // Q is lit
+              const double cos_q = std::max(0.0f, q.normal_world.dot(to_cam / r_q));
+              const double a = p.multipath.scale * p.ir_at_1m * h0.albedo * q.albedo * cos_q / (r_q * r_q / 1e6);
+              add_path(a, (h0.dist_mm + q.dist_mm + r_q) / 2);
+            }
+          }
+        }
+        // Distance per frequency, unwrapped against the 16 MHz estimate
+        // (unambiguous over 9.4 m), then averaged weighted by amplitude x frequency.
+        std::array<double, 3> dist{}, amp{};
+        for (int f = 0; f < 3; ++f) {
+          const double k = 4 * M_PI * p.modulation_mhz[f] / kSpeedOfLightMmPerUs;
+          double phase = std::arg(phasor[f]);
+          if (phase < 0) phase += 2 * M_PI;
+          dist[f] = phase / k;
+          amp[f] = std::abs(phasor[f]);
+        }
+        double r_mm = 0, wsum = 0;
+        for (int f = 0; f < 3; ++f) {
+          const double unambiguous = 2 * M_PI / (4 * M_PI * p.modulation_mhz[f] / kSpeedOfLightMmPerUs);
+          dist[f] += unambiguous * std::round((dist[1] - dist[f]) / unambiguous);
+          const double w = amp[f] * p.modulation_mhz[f];
+          r_mm += w * dist[f];
+          wsum += w;
+        }
+        r_mm /= wsum;
+        double ir_v = (amp[0] + amp[1] + amp[2]) / 3;
+        const double z0 = r_mm / d0.norm();
+        // Axial and amplitude noise: two models of the same phase noise; the
+        // amplitude term takes over on dark or distant surfaces.
+        const double sigma = std::max(p.axial_noise.factor() * axial_sigma_mm(z0, theta_sum / n_hit),
+                                      p.amplitude_noise.factor() *
+                                          std::max(p.amplitude_noise_floor_mm, p.amplitude_noise_k / std::sqrt(std::max(ir_v, 1.0))));
+        if (sigma > 0) r_mm += sigma * rng.normal();
+        if (p.ir_shot_noise.enabled) ir_v += p.ir_shot_noise.scale * std::sqrt(p.ir_shot_gain * ir_v) * rng.normal();
+        ir_v = std::clamp(ir_v, 0.0, 65535.0);
+        double z = r_mm / d0.norm() + p.depth_offset.factor() * p.depth_offset_mm;
+        if (p.low_amplitude.enabled && ir_v / 16.0 < p.ab_threshold * p.low_amplitude.scale) z = 0;
+        if (p.range_limits.enabled && (z < p.min_range_mm || z > p.max_range_mm)) z = 0;
+        if (p.quantization.enabled && z > 0) {
+          const double q = p.quantization_mm * p.quantization.scale;
+          z = std::round(z / q) * q;
+        }
+        depth.at<float>(v, u) = static_cast<float>(z);
+        ir.at<float>(v, u) = static_cast<float>(ir_v);
+      }
+    }
+  });
+
+  if (p.flying_pixel_filter.enabled) {
+    // libfreenect2 CpuDepthPacketProcessor::filterPixelStage2 on a 3x3 window:
+    // drop a pixel whose depth is far from both its nearest and farthest
+    // neighbour where the IR varies (an edge).
+    cv::Mat filtered = depth.clone();
+    const double sc = p.flying_pixel_filter.scale;
+    for (int v = 1; v < H - 1; ++v)
+      for (int u = 1; u < W - 1; ++u) {
+        const float d = depth.at<float>(v, u);
+        if (d <= 0) continue;
+        double ab_sum = 0, ab_sq = 0;
+        float dmin = d, dmax = d;
+        for (int dv = -1; dv <= 1; ++dv)
+          for (int du = -1; du <= 1; ++du) {
+            const double ab = ir.at<float>(v + dv, u + du) / 16.0;
+            ab_sum += ab;
+            ab_sq += ab * ab;
+            const float o = depth.at<float>(v + dv, u + du);
+            if ((dv || du) && o > 0) {
+              dmin = std::min(dmin, o);
+              dmax = std::max(dmax, o);
+            }
+          }
+        const double stddev = std::sqrt(std::max(0.0, ab_sq * 9 - ab_sum * ab_sum)) / 9;
+        const double rel = stddev / std::max(ab_sum / 9, p.edge_ab_avg_min_value);
+        const double dmin_abs = std::abs(d - dmin), dmax_abs = std::abs(d - dmax);
+        if (rel >= p.edge_ab_std_dev_threshold * sc && dmin_abs > p.edge_close_delta_mm * sc &&
+            dmax_abs > p.edge_far_delta_mm * sc && std::max(dmin_abs, dmax_abs) > p.edge_max_delta_mm * sc &&
+            (dmin_abs + dmax_abs) / 2 > p.edge_avg_delta_mm * sc)
+          filtered.at<float>(v, u) = 0;
+      }
+    depth = filtered;
+  }
+  out.frame.depth_mm = depth;
+  out.frame.ir = ir;
+  return out;
+}
+
+}  // namespace binpick::sensor

@@ -1,0 +1,67 @@
+#pragma once
+// A Kinect v2-like time-of-flight sensor: ray-cast sub-pixel samples turned
+// into depth and IR with the effects of a real ToF camera. Every effect has
+// an on/off switch and a scale; with all of them off the depth is exact.
+// Defaults and their sources: assets/sensors/kinect_v2.yaml.
+#include <array>
+#include <cstdint>
+#include <opencv2/core.hpp>
+
+#include "pipeline/types/camera.hpp"
+#include "sim/render/ray_scene.hpp"
+
+namespace binpick::sensor {
+
+struct Effect {
+  bool enabled = true;
+  double scale = 1.0;
+  double factor() const { return enabled ? scale : 0.0; }
+};
+
+struct ToFParams {
+  CameraModel camera;
+  int samples_per_pixel = 4;                       // S sub-pixel rays per pixel
+  double ir_at_1m = 20000;                         // IR of albedo 1 at 1 m, normal incidence
+  std::array<double, 3> modulation_mhz{80, 16, 120};
+  Effect ir_shot_noise;       double ir_shot_gain = 16;  // IR units per photo-electron
+  Effect axial_noise;                                    // Fankhauser et al. 2015
+  Effect amplitude_noise;     double amplitude_noise_k = 53.7, amplitude_noise_floor_mm = 1.2;
+  Effect lateral_noise;       double lateral_sigma_px = 1.6;
+  Effect mixed_pixels;                                   // phasor sum of the sub-samples
+  Effect multipath;                                      // one-bounce estimate
+  Effect low_amplitude;       double ab_threshold = 10;  // raw amplitude (IR / 16)
+  Effect range_limits;        double min_range_mm = 500, max_range_mm = 4500;
+  Effect flying_pixel_filter;                            // libfreenect2's edge-aware filter
+  double edge_ab_avg_min_value = 50, edge_ab_std_dev_threshold = 0.05, edge_close_delta_mm = 50,
+         edge_far_delta_mm = 30, edge_max_delta_mm = 100, edge_avg_delta_mm = 0;
+  Effect quantization;        double quantization_mm = 1;
+  Effect depth_offset;        double depth_offset_mm = 0;
+
+  // Every effect off: depth is the exact Z of each pixel's centre ray.
+  static ToFParams exact();
+};
+
+struct SensorFrame {
+  Frame frame;    // depth (mm, 0 = invalid) and IR, as a Kinect gives them
+  cv::Mat ids;    // CV_32S: object id hit by each pixel's noise-free centre ray (render::kStaticHit / kNoHit)
+  cv::Mat depth_exact_mm;  // CV_32F: noise-free Z of the centre ray, 0 where nothing is hit
+};
+
+class ToFSensor {
+ public:
+  explicit ToFSensor(const ToFParams& params);
+  // One frame. `seed` drives every noise draw; the same seed gives the same
+  // frame whatever the thread count.
+  SensorFrame capture(const render::RayScene& scene, const Isometry3& T_world_cam, uint64_t seed) const;
+  const ToFParams& params() const { return params_; }
+
+  // Fankhauser et al. 2015 axial noise (mm) at depth z (mm) and incidence theta (rad).
+  static double axial_sigma_mm(double z_mm, double theta_rad);
+
+ private:
+  ToFParams params_;
+  std::vector<Eigen::Vector3f> dirs_cam_;  // (x/z, y/z, 1) per pixel and sample, row-major
+  std::vector<Eigen::Vector2f> offsets_px_;
+};
+
+}  // namespace binpick::sensor

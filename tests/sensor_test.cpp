@@ -1,0 +1,310 @@
+// Ray casting, the ToF sensor model and ground truth: exact answers with the
+// noise off, seeded statistics with it on.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "bench/config/sensor_profile.hpp"
+#include "pipeline/types/error.hpp"
+#include "sim/scene/world.hpp"
+
+using namespace binpick;
+using namespace binpick::render;
+using namespace binpick::sensor;
+
+namespace {
+
+// A closed box mesh [lo, hi] (mm).
+Mesh box(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi) {
+  Mesh m;
+  for (int i = 0; i < 8; ++i)
+    m.vertices.emplace_back(i & 1 ? hi.x() : lo.x(), i & 2 ? hi.y() : lo.y(), i & 4 ? hi.z() : lo.z());
+  const int q[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
+  for (const auto& f : q) {
+    m.faces.emplace_back(f[0], f[1], f[2]);
+    m.faces.emplace_back(f[0], f[2], f[3]);
+  }
+  return m;
+}
+
+// A huge slab whose top face z = 0 is the plane under test, as a static mesh.
+Mesh plane_slab(const Isometry3& T_world_plane) {
+  return transformed(box({-5000, -5000, -50}, {5000, 5000, 0}), T_world_plane);
+}
+
+Isometry3 tilt_about_x(double deg) {
+  Isometry3 T = Isometry3::Identity();
+  T.linear() = Eigen::AngleAxisd(deg * M_PI / 180, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  return T;
+}
+
+// Camera at height h above the origin looking straight down.
+Isometry3 camera_above(double h) { return scene::look_at({0, 0, h}, {0, 0, 0}); }
+
+// Exact Z of pixel (u, v) for the plane n . X = 0 in world, seen from T_world_cam.
+double plane_depth(const CameraModel& cam, const Isometry3& T_world_cam, const Eigen::Vector3d& n_world, int u, int v) {
+  const Eigen::Vector2d xy = cam.pixel_to_normalized({double(u), double(v)});
+  const Eigen::Vector3d d_world = T_world_cam.linear() * Eigen::Vector3d(xy.x(), xy.y(), 1);
+  const Eigen::Vector3d o = T_world_cam.translation();
+  return -n_world.dot(o) / n_world.dot(d_world);  // t along a unit-z ray is Z
+}
+
+struct PlaneRig {
+  RayScene scene{{}, {}};
+  Isometry3 T_world_cam;
+  Eigen::Vector3d n_world;
+  PlaneRig(double distance_mm, double tilt_deg, float albedo) {
+    const Isometry3 T_world_plane = tilt_about_x(tilt_deg);
+    scene.add_static_mesh(plane_slab(T_world_plane), albedo);
+    n_world = T_world_plane.linear().col(2);
+    T_world_cam = camera_above(distance_mm);
+  }
+};
+
+ToFParams only(std::initializer_list<Effect ToFParams::*> effects) {
+  ToFParams p = ToFParams::exact();
+  for (auto e : effects) (p.*e).enabled = true;
+  return p;
+}
+
+}  // namespace
+
+TEST(Camera, DistortRoundTripsAndBackProjects) {
+  const CameraModel cam;
+  for (double u : {0.0, 100.5, 254.878, 511.0})
+    for (double v : {0.0, 205.395, 423.0}) {
+      const Eigen::Vector2d n = cam.pixel_to_normalized({u, v});
+      EXPECT_NEAR((cam.distort_to_pixel(n) - Eigen::Vector2d(u, v)).norm(), 0.0, 1e-6);
+      const Eigen::Vector3d p = cam.back_project({u, v}, 1234.5);
+      EXPECT_NEAR(p.z(), 1234.5, 1e-9);
+      EXPECT_NEAR((cam.project(p) - Eigen::Vector2d(u, v)).norm(), 0.0, 1e-6);
+    }
+}
+
+TEST(Sensor, PlaneAt1000mmGivesDepth1000EverywhereWithNoiseOff) {
+  PlaneRig rig(1000, 0, 0.5f);
+  ToFSensor sensor(ToFParams::exact());
+  const SensorFrame f = sensor.capture(rig.scene, rig.T_world_cam, 1);
+  for (int v = 0; v < f.frame.depth_mm.rows; ++v)
+    for (int u = 0; u < f.frame.depth_mm.cols; ++u) ASSERT_NEAR(f.frame.depth_mm.at<float>(v, u), 1000.0, 0.01) << u << "," << v;
+  EXPECT_EQ(f.ids.at<int>(200, 250), kStaticHit);
+}
+
+TEST(Sensor, TiltedPlaneGivesTheAnalyticDepth) {
+  PlaneRig rig(1500, 35, 0.5f);
+  ToFSensor sensor(ToFParams::exact());
+  const SensorFrame f = sensor.capture(rig.scene, rig.T_world_cam, 1);
+  const CameraModel cam;
+  for (int v = 0; v < cam.height; v += 7)
+    for (int u = 0; u < cam.width; u += 7)
+      ASSERT_NEAR(f.frame.depth_mm.at<float>(v, u), plane_depth(cam, rig.T_world_cam, rig.n_world, u, v), 0.01);
+}
+
+TEST(Sensor, BoxEdgeGivesNoMixedPixelsWithOneSample) {
+  RayScene scene({}, {});
+  scene.add_static_mesh(plane_slab(Isometry3::Identity()), 0.5f);
+  scene.add_static_mesh(box({-100, -100, 0}, {100, 100, 150}), 0.5f);
+  ToFParams p = ToFParams::exact();
+  p.mixed_pixels.enabled = true;
+  p.samples_per_pixel = 1;
+  const SensorFrame f = ToFSensor(p).capture(scene, camera_above(1000), 1);
+  int top = 0, floor = 0;
+  for (int v = 0; v < p.camera.height; ++v)
+    for (int u = 0; u < p.camera.width; ++u) {
+      const float d = f.frame.depth_mm.at<float>(v, u);
+      const bool on_top = std::abs(d - 850) < 0.01, on_floor = std::abs(d - 1000) < 0.01;
+      if (!on_top && !on_floor) {
+        // The only other depths are the box's vertical sides, never in between.
+        EXPECT_GT(d, 850) << u << "," << v;
+        EXPECT_LT(d, 1000) << u << "," << v;
+      }
+      top += on_top;
+      floor += on_floor;
+    }
+  EXPECT_GT(top, 1000);
+  EXPECT_GT(floor, 1000);
+}
+
+TEST(Sensor, MixedPixelsAppearOnlyNearDepthEdges) {
+  RayScene scene({}, {});
+  scene.add_static_mesh(plane_slab(Isometry3::Identity()), 0.5f);
+  scene.add_static_mesh(box({-100, -100, 0}, {100, 100, 150}), 0.5f);
+  ToFParams p = ToFParams::exact();
+  p.mixed_pixels.enabled = true;
+  p.samples_per_pixel = 4;
+  const Isometry3 T = camera_above(1000);
+  const SensorFrame f = ToFSensor(p).capture(scene, T, 1);
+  const CameraModel& cam = p.camera;
+  int mixed = 0;
+  for (int v = 1; v < cam.height - 1; ++v)
+    for (int u = 1; u < cam.width - 1; ++u) {
+      const float d = f.frame.depth_mm.at<float>(v, u), e = f.depth_exact_mm.at<float>(v, u);
+      if (std::abs(d - e) < 1.0) continue;  // a clean pixel (a smooth surface mixes to itself)
+      ++mixed;
+      // A mixed pixel: its 3x3 neighbourhood spans a depth edge (> 50 mm).
+      float lo = 1e9f, hi = 0;
+      for (int dv = -1; dv <= 1; ++dv)
+        for (int du = -1; du <= 1; ++du) {
+          lo = std::min(lo, f.depth_exact_mm.at<float>(v + dv, u + du));
+          hi = std::max(hi, f.depth_exact_mm.at<float>(v + dv, u + du));
+        }
+      EXPECT_GT(hi - lo, 50.0f) << "mixed pixel away from an edge at " << u << "," << v;
+    }
+  EXPECT_GT(mixed, 50);  // the box outline does produce flying pixels
+}
+
+TEST(Sensor, AxialNoiseMatchesFankhauser) {
+  // 1 m at 0 deg and 2 m at 60 deg: the measured spread of depth errors,
+  // in units of the formula's sigma per pixel, is 1 within 15 %.
+  for (const auto& [dist, tilt] : {std::pair{1000.0, 0.0}, std::pair{2000.0, 60.0}}) {
+    PlaneRig rig(dist, tilt, 1.0f);
+    const ToFParams p = only({&ToFParams::axial_noise, &ToFParams::amplitude_noise});
+    ToFSensor sensor(p);
+    double sum2 = 0;
+    int n = 0;
+    for (uint64_t seed = 1; seed <= 8; ++seed) {
+      const SensorFrame f = sensor.capture(rig.scene, rig.T_world_cam, seed);
+      for (int v = 180; v < 230; ++v)
+        for (int u = 230; u < 280; ++u) {
+          const double e = f.depth_exact_mm.at<float>(v, u);
+          const Eigen::Vector2d xy = p.camera.pixel_to_normalized({double(u), double(v)});
+          const Eigen::Vector3d d = (rig.T_world_cam.linear() * Eigen::Vector3d(xy.x(), xy.y(), 1)).normalized();
+          const double theta = std::acos(std::abs(d.dot(rig.n_world)));
+          const double sigma = ToFSensor::axial_sigma_mm(e, theta);
+          const double z = (f.frame.depth_mm.at<float>(v, u) - e) / sigma;
+          sum2 += z * z;
+          ++n;
+        }
+    }
+    EXPECT_NEAR(std::sqrt(sum2 / n), 1.0, 0.15) << dist << " mm, " << tilt << " deg";
+  }
+  EXPECT_NEAR(ToFSensor::axial_sigma_mm(1000, 0), 1.3, 1e-12);
+}
+
+TEST(Sensor, IrFollowsCosineOverDistanceSquared) {
+  PlaneRig rig(1200, 40, 0.6f);
+  const ToFParams p = only({&ToFParams::ir_shot_noise});
+  const SensorFrame f = ToFSensor(p).capture(rig.scene, rig.T_world_cam, 3);
+  double ratio_sum = 0;
+  int n = 0;
+  for (int v = 20; v < p.camera.height - 20; v += 3)
+    for (int u = 20; u < p.camera.width - 20; u += 3) {
+      const Eigen::Vector2d xy = p.camera.pixel_to_normalized({double(u), double(v)});
+      const Eigen::Vector3d d = rig.T_world_cam.linear() * Eigen::Vector3d(xy.x(), xy.y(), 1);
+      const double r_m = f.depth_exact_mm.at<float>(v, u) * d.norm() / 1000;
+      const double expected = p.ir_at_1m * 0.6 * std::abs(d.normalized().dot(rig.n_world)) / (r_m * r_m);
+      ratio_sum += f.frame.ir.at<float>(v, u) / expected;
+      ++n;
+    }
+  EXPECT_NEAR(ratio_sum / n, 1.0, 0.02);
+}
+
+TEST(Sensor, InvalidFractionRisesAtGrazingAngles) {
+  double last = -1;
+  for (double tilt : {0.0, 40.0, 70.0, 84.0}) {
+    PlaneRig rig(1500, tilt, 0.1f);
+    const ToFParams p = only({&ToFParams::low_amplitude, &ToFParams::ir_shot_noise, &ToFParams::range_limits});
+    const SensorFrame f = ToFSensor(p).capture(rig.scene, rig.T_world_cam, 5);
+    int invalid = 0;
+    for (int v = 150; v < 260; ++v)
+      for (int u = 200; u < 310; ++u) invalid += f.frame.depth_mm.at<float>(v, u) == 0;
+    const double frac = invalid / (110.0 * 110.0);
+    EXPECT_GE(frac, last) << tilt << " deg";
+    last = frac;
+  }
+  EXPECT_GT(last, 0.5);
+}
+
+TEST(Sensor, SameSeedSameFrameDifferentSeedDifferentNoise) {
+  PlaneRig rig(900, 20, 0.5f);
+  ToFSensor sensor{ToFParams{}};
+  const SensorFrame a = sensor.capture(rig.scene, rig.T_world_cam, 7), b = sensor.capture(rig.scene, rig.T_world_cam, 7),
+                    c = sensor.capture(rig.scene, rig.T_world_cam, 8);
+  EXPECT_EQ(cv::norm(a.frame.depth_mm, b.frame.depth_mm, cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(a.frame.ir, b.frame.ir, cv::NORM_INF), 0.0);
+  EXPECT_GT(cv::norm(a.frame.depth_mm, c.frame.depth_mm, cv::NORM_INF), 0.0);
+}
+
+TEST(Sensor, UnknownKeyInProfileIsAnError) {
+  try {
+    parse_sensor_profile("axial_noise:\n  enabled: true\n  sclae: 2\n", "kinect.yaml");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("kinect.yaml:3:3: axial_noise.sclae: unknown key"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Sensor, CommittedProfileEqualsTheBuiltInDefaults) {
+  const ToFParams file = load_sensor_profile(std::string(BINPICK_SOURCE_DIR) + "/assets/sensors/kinect_v2.yaml");
+  EXPECT_EQ(sensor_profile_to_json(file), sensor_profile_to_json(ToFParams{}));
+}
+
+// Ground truth with real rings.
+class GroundTruthTest : public ::testing::Test {
+ protected:
+  std::vector<ObjectModel> models{make_ring_model("hex_ring", RingParams{45, 30, 5, 6, 0})};
+};
+
+TEST_F(GroundTruthTest, LoneRingIsFullyVisibleAndTopmost) {
+  physics::Pile pile(physics::BinSpec{}, physics::PhysicsParams{}, models);
+  Isometry3 T = Isometry3::Identity();
+  T.translation() = Eigen::Vector3d(20, -10, 2.5);
+  pile.place(0, T);
+  scene::SimWorld world(pile, ToFParams::exact(), scene::default_T_world_cam(CameraModel{}, 280, 220, 100), 0.3);
+  const scene::RenderedFrame f = world.render(1);
+  ASSERT_EQ(f.gt.objects.size(), 1u);
+  const auto& o = f.gt.objects[0];
+  EXPECT_GT(o.px_count_all, 100);
+  EXPECT_EQ(o.px_count_visib, o.px_count_all);
+  EXPECT_DOUBLE_EQ(o.visib_fract, 1.0);
+  EXPECT_TRUE(o.topmost);
+  EXPECT_EQ(o.px_count_valid, o.px_count_all);  // noise off: every pixel valid
+  // The visible mask is exactly the pixels whose noise-free ray hits the ring.
+  for (int v = 0; v < f.gt.instance_ids.rows; ++v)
+    for (int u = 0; u < f.gt.instance_ids.cols; ++u)
+      ASSERT_EQ(o.mask_visib.at<uchar>(v, u) != 0, f.gt.instance_ids.at<int>(v, u) == o.id);
+  // T_cam_obj maps the ring centre to where the camera sees it.
+  const Eigen::Vector3d c = (world.T_world_cam().inverse() * T).translation();
+  EXPECT_TRUE(o.T_cam_obj.translation().isApprox(c, 1e-9));
+  // The mask's bounding box contains the projected centre of the ring.
+  const Eigen::Vector2d px = CameraModel{}.project(c);
+  EXPECT_TRUE(o.bbox_obj.contains(cv::Point(int(px.x()), int(px.y()))));
+}
+
+TEST_F(GroundTruthTest, RingUnderAnotherIsPartlyVisibleAndNotTopmost) {
+  physics::Pile pile(physics::BinSpec{}, physics::PhysicsParams{}, models);
+  Isometry3 below = Isometry3::Identity(), above = Isometry3::Identity();
+  below.translation() = Eigen::Vector3d(0, 0, 2.5);
+  above.translation() = Eigen::Vector3d(18, 0, 7.5);  // overlaps half of the lower ring
+  const int id_below = pile.place(0, below), id_above = pile.place(0, above);
+  scene::SimWorld world(pile, ToFParams::exact(), scene::default_T_world_cam(CameraModel{}, 280, 220, 100), 0.3);
+  const scene::RenderedFrame f = world.render(1);
+  const auto& lo = f.gt.objects[id_below];
+  const auto& hi = f.gt.objects[id_above];
+  EXPECT_LT(lo.visib_fract, 0.95);
+  EXPECT_GT(lo.visib_fract, 0.2);
+  EXPECT_FALSE(lo.topmost);
+  EXPECT_DOUBLE_EQ(hi.visib_fract, 1.0);
+  EXPECT_TRUE(hi.topmost);
+}
+
+TEST_F(GroundTruthTest, CameraLookingAwayFromTheBinIsAnError) {
+  physics::Pile pile(physics::BinSpec{}, physics::PhysicsParams{}, models);
+  EXPECT_THROW(scene::SimWorld(pile, ToFParams{}, scene::look_at({0, 0, 800}, {0, 0, 2000}), 0.3), Error);
+  EXPECT_THROW(scene::SimWorld(pile, ToFParams{}, scene::look_at({0, 0, 800}, {3000, 0, 0}), 0.3), Error);
+}
+
+TEST_F(GroundTruthTest, InstancesUpdateOnlyWhatMoved) {
+  physics::Pile pile(physics::BinSpec{}, physics::PhysicsParams{}, models);
+  pile.drop({0, 0, 0, 0}, 2);
+  scene::SimWorld world(pile, ToFParams::exact(), scene::default_T_world_cam(CameraModel{}, 280, 220, 100), 0.3);
+  world.render(1);
+  const int commits = world.ray_scene().commits();
+  world.render(2);  // nothing moved: no rebuild
+  EXPECT_EQ(world.ray_scene().commits(), commits);
+  pile.remove(pile.objects().front().id);
+  const scene::RenderedFrame f = world.render(3);
+  EXPECT_EQ(world.ray_scene().commits(), commits + 1);
+  EXPECT_EQ(world.ray_scene().instance_count(), 3);
+  EXPECT_EQ(f.gt.objects.size(), 3u);
+}
