@@ -26,4 +26,7 @@ if(BINPICK_BUILD_BENCHMARKS)
   target_link_libraries(binpick_perf_physics PRIVATE binpick_bench benchmark::benchmark)
   target_compile_definitions(binpick_perf_physics PRIVATE
                              BINPICK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  add_executable(binpick_perf_render perf/render_bench.cpp)
+  target_link_libraries(binpick_perf_render PRIVATE binpick_bench benchmark::benchmark)
+  target_compile_definitions(binpick_perf_render PRIVATE BINPICK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()

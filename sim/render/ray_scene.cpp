@@ -65,6 +65,7 @@ struct RayScene::Impl {
     Eigen::Matrix3f R_world_obj;
   };
   std::map<int, Placed> placed;  // object id -> instance
+  std::vector<const Placed*> by_id;  // dense lookup for the hit path (ids are small)
   int commits = 0;
 
   Hit finish(const RTCRayHit& rh, const Eigen::Vector3f& d) const {
@@ -76,7 +77,7 @@ struct RayScene::Impl {
     const unsigned inst = rh.hit.instID[0];
     if (inst != RTC_INVALID_GEOMETRY_ID) {
       const int id = static_cast<int>(inst - kFirstObjectGeomId);
-      const Placed& p = placed.at(id);
+      const Placed& p = *by_id[id];
       n = p.R_world_obj * n;  // Ng is in the instanced mesh's frame
       h.object_id = id;
       h.albedo = model_albedo[p.model_index];
@@ -93,8 +94,10 @@ struct RayScene::Impl {
 
 RayScene::RayScene(const std::vector<const Mesh*>& models, const std::vector<float>& model_albedo)
     : impl_(std::make_unique<Impl>()) {
-  // One thread per device: binpick parallelises over image rows itself.
-  impl_->device = rtcNewDevice("threads=1");
+  // Default config: "threads=1" would install a TBB global limit that also
+  // serialises binpick's own per-row parallel loops. Ray results do not
+  // depend on Embree's build threads.
+  impl_->device = rtcNewDevice(nullptr);
   if (!impl_->device) throw make_error("render", "cannot create an Embree device", "Check the Embree install");
   impl_->top = rtcNewScene(impl_->device);
   rtcSetSceneBuildQuality(impl_->top, RTC_BUILD_QUALITY_LOW);  // rebuilt between picks
@@ -158,6 +161,8 @@ void RayScene::set_instances(const std::vector<Instance>& instances) {
     changed = true;
   }
   if (changed) {
+    s.by_id.assign(s.placed.empty() ? 0 : s.placed.rbegin()->first + 1, nullptr);
+    for (const auto& [id, p] : s.placed) s.by_id[id] = &p;
     rtcCommitScene(s.top);
     ++s.commits;
   }

@@ -22,9 +22,10 @@ cv::Rect mask_bbox(const cv::Mat& m) {
 
 }  // namespace
 
-FrameGroundTruth compute_ground_truth(const render::RayScene& scene, const CameraModel& cam,
+FrameGroundTruth compute_ground_truth(const render::RayScene& scene, const sensor::ToFSensor& sensor,
                                       const Isometry3& T_world_cam, const std::vector<GtObjectInput>& objects,
                                       const cv::Mat& ids, const cv::Mat& depth_mm) {
+  const CameraModel& cam = sensor.params().camera;
   FrameGroundTruth gt;
   gt.T_world_cam = T_world_cam;
   gt.instance_ids = ids.clone();
@@ -55,8 +56,7 @@ FrameGroundTruth compute_ground_truth(const render::RayScene& scene, const Camer
     }
     for (int v = v0; v <= v1; ++v)
       for (int u = u0; u <= u1; ++u) {
-        const Eigen::Vector2d n = cam.pixel_to_normalized(Eigen::Vector2d(u, v));
-        const Eigen::Vector3f d = R * Eigen::Vector3f(float(n.x()), float(n.y()), 1.f);
+        const Eigen::Vector3f d = R * sensor.centre_dir_cam(u, v);
         if (scene.cast_object(o.id, org, d).object_id != o.id) continue;
         g.mask.at<uchar>(v, u) = 255;
         ++g.px_count_all;

@@ -13,6 +13,7 @@
 
 #include "pipeline/types/camera.hpp"
 #include "sim/render/ray_scene.hpp"
+#include "sim/sensor/tof_sensor.hpp"
 
 namespace binpick::scene {
 
@@ -49,7 +50,7 @@ struct GtObjectInput {
 
 // `ids` is the noise-free centre-ray id image of the frame; `depth_mm` the
 // sensor's depth (for px_count_valid).
-FrameGroundTruth compute_ground_truth(const render::RayScene& scene, const CameraModel& camera,
+FrameGroundTruth compute_ground_truth(const render::RayScene& scene, const sensor::ToFSensor& sensor,
                                       const Isometry3& T_world_cam, const std::vector<GtObjectInput>& objects,
                                       const cv::Mat& ids, const cv::Mat& depth_mm);
 

@@ -54,7 +54,7 @@ RenderedFrame SimWorld::render(uint64_t seed) {
   scene_->set_instances(instances);
   RenderedFrame f;
   f.sensor = sensor_.capture(*scene_, T_world_cam_, seed);
-  f.gt = compute_ground_truth(*scene_, sensor_.params().camera, T_world_cam_, gt_in, f.sensor.ids,
+  f.gt = compute_ground_truth(*scene_, sensor_, T_world_cam_, gt_in, f.sensor.ids,
                               f.sensor.frame.depth_mm);
   return f;
 }

@@ -90,7 +90,7 @@ SensorFrame ToFSensor::capture(const render::RayScene& scene, const Isometry3& T
 
   tbb::parallel_for(tbb::blocked_range<int>(0, H), [&](const tbb::blocked_range<int>& rows) {
     std::vector<Eigen::Vector3f> dirs(static_cast<size_t>(W) * S_used), shifted;
-    std::vector<render::Hit> hits, shifted_hits;
+    std::vector<render::Hit> hits, shifted_hits, centre_hits(W);
     for (int v = rows.begin(); v < rows.end(); ++v) {
       std::vector<PixelRng> rngs;
       rngs.reserve(W);
@@ -99,6 +99,7 @@ SensorFrame ToFSensor::capture(const render::RayScene& scene, const Isometry3& T
         for (int s = 0; s < S_used; ++s)
           dirs[u * S_used + s] = R * dirs_cam_[(static_cast<size_t>(v) * W + u) * S + s];
       scene.cast_many(org, dirs, hits);
+      for (int u = 0; u < W; ++u) centre_hits[u] = hits[u * S_used];  // noise-free, for ground truth
       if (lateral > 0) {
         // Lateral noise moves a pixel's footprint by a random sub-pixel shift.
         // It changes which surface a sample sees (edges jitter) but not the
@@ -122,34 +123,42 @@ SensorFrame ToFSensor::capture(const render::RayScene& scene, const Isometry3& T
       for (int u = 0; u < W; ++u) {
         PixelRng& rng = rngs[u];
         const Eigen::Vector3f& d0 = dirs_cam_[(static_cast<size_t>(v) * W + u) * S];
-        const Eigen::Vector3f d0_world = R * d0;
         // Ground truth from the noise-free centre ray.
-        const render::Hit centre = lateral > 0 ? scene.cast(org, d0_world) : hits[u * S_used];
+        const render::Hit& centre = centre_hits[u];
         out.ids.at<int>(v, u) = centre.object_id;
         if (centre.object_id != render::kNoHit) out.depth_exact_mm.at<float>(v, u) = centre.t;
 
-        // ToF measurement: amplitude-weighted phasor sum per modulation
-        // frequency over the sub-samples (mixed pixels) and a one-bounce path.
-        std::array<std::complex<double>, 3> phasor{};
-        auto add_path = [&](double amplitude, double one_way_mm) {
-          for (int f = 0; f < 3; ++f) {
-            const double k = 4 * M_PI * p.modulation_mhz[f] / kSpeedOfLightMmPerUs;  // rad per mm
-            phasor[f] += std::polar(amplitude, k * one_way_mm);
-          }
-        };
-        double theta_sum = 0;
+        // ToF measurement: each return path adds a phasor (amplitude, phase
+        // 4 pi f d / c) per modulation frequency; the sensor sees their sum.
+        // Direct returns of one pixel that span < 20 mm sum, to within
+        // 0.03 mm, to a single phasor at their amplitude-weighted mean
+        // distance (equal phases to second order), so only pixels on a depth
+        // edge pay for the full per-sample sum (the mixed / flying pixels).
+        double a_direct = 0, r_direct = 0, r_lo = 1e30, r_hi = 0, theta_sum = 0;
         int n_hit = 0;
+        double sample_a[64], sample_r[64];
         for (int s = 0; s < S_used; ++s) {
           const render::Hit& h = hits[u * S_used + s];
-          if (h.object_id == render::kNoHit) continue;
+          if (h.object_id == render::kNoHit) {
+            sample_a[s] = 0;
+            continue;
+          }
           const Eigen::Vector3f dn = dirs[u * S_used + s].normalized();
           const double cos_t = std::max(0.0, double(-h.normal_world.dot(dn)));
           const double r_m = h.dist_mm / 1000.0;
-          add_path(p.ir_at_1m * h.albedo * cos_t / (r_m * r_m) / S_used, h.dist_mm);
+          sample_a[s] = p.ir_at_1m * h.albedo * cos_t / (r_m * r_m) / S_used;
+          sample_r[s] = h.dist_mm;
+          a_direct += sample_a[s];
+          r_direct += sample_a[s] * h.dist_mm;
+          r_lo = std::min(r_lo, double(h.dist_mm));
+          r_hi = std::max(r_hi, double(h.dist_mm));
           theta_sum += std::acos(std::min(1.0, cos_t));
           ++n_hit;
         }
         if (n_hit == 0) continue;  // nothing in range: no return, depth 0
+        r_direct = a_direct > 0 ? r_direct / a_direct : 0.5 * (r_lo + r_hi);
+        // One-bounce multipath from the centre sample's surface.
+        double a_mp = 0, r_mp = 0;
         const render::Hit& h0 = hits[u * S_used];
         if (p.multipath.enabled && h0.object_id != render::kNoHit) {
           const Eigen::Vector3f P = org + h0.t * dirs[u * S_used];
@@ -162,30 +171,51 @@ SensorFrame ToFSensor::capture(const render::RayScene& scene, const Isometry3& T
             const render::Hit back = scene.cast(org, -to_cam / r_q);
             if (back.object_id != render::kNoHit && std::abs(back.dist_mm - r_q) < 0.5f) {  // Q is lit
               const double cos_q = std::max(0.0f, q.normal_world.dot(to_cam / r_q));
-              const double a = p.multipath.scale * p.ir_at_1m * h0.albedo * q.albedo * cos_q / (r_q * r_q / 1e6);
-              add_path(a, (h0.dist_mm + q.dist_mm + r_q) / 2);
+              a_mp = p.multipath.scale * p.ir_at_1m * h0.albedo * q.albedo * cos_q / (r_q * r_q / 1e6);
+              r_mp = (h0.dist_mm + q.dist_mm + r_q) / 2;
             }
           }
         }
-        // Distance per frequency, unwrapped against the 16 MHz estimate
-        // (unambiguous over 9.4 m), then averaged weighted by amplitude x frequency.
+        const bool single_path = r_hi - r_lo < 20.0 && a_mp <= 0;
         std::array<double, 3> dist{}, amp{};
-        for (int f = 0; f < 3; ++f) {
-          const double k = 4 * M_PI * p.modulation_mhz[f] / kSpeedOfLightMmPerUs;
-          double phase = std::arg(phasor[f]);
-          if (phase < 0) phase += 2 * M_PI;
-          dist[f] = phase / k;
-          amp[f] = std::abs(phasor[f]);
+        double r_mm = r_direct;
+        if (single_path) {
+          amp = {a_direct, a_direct, a_direct};
+        } else {
+          std::array<std::complex<double>, 3> phasor{};
+          auto add_path = [&](double amplitude, double one_way_mm) {
+            for (int f = 0; f < 3; ++f) {
+              const double k = 4 * M_PI * p.modulation_mhz[f] / kSpeedOfLightMmPerUs;  // rad per mm
+              phasor[f] += std::polar(amplitude, k * one_way_mm);
+            }
+          };
+          if (r_hi - r_lo < 20.0) {
+            add_path(a_direct, r_direct);
+          } else {
+            for (int s = 0; s < S_used; ++s)
+              if (sample_a[s] > 0) add_path(sample_a[s], sample_r[s]);
+          }
+          if (a_mp > 0) add_path(a_mp, r_mp);
+          // Distance per frequency, unwrapped against the 16 MHz estimate
+          // (unambiguous over 9.4 m), then averaged weighted by amplitude x frequency.
+          for (int f = 0; f < 3; ++f) {
+            const double k = 4 * M_PI * p.modulation_mhz[f] / kSpeedOfLightMmPerUs;
+            double phase = std::arg(phasor[f]);
+            if (phase < 0) phase += 2 * M_PI;
+            dist[f] = phase / k;
+            amp[f] = std::abs(phasor[f]);
+          }
+          double wsum = 0;
+          r_mm = 0;
+          for (int f = 0; f < 3; ++f) {
+            const double unambiguous = 2 * M_PI / (4 * M_PI * p.modulation_mhz[f] / kSpeedOfLightMmPerUs);
+            dist[f] += unambiguous * std::round((dist[1] - dist[f]) / unambiguous);
+            const double w = amp[f] * p.modulation_mhz[f];
+            r_mm += w * dist[f];
+            wsum += w;
+          }
+          r_mm = wsum > 0 ? r_mm / wsum : r_direct;
         }
-        double r_mm = 0, wsum = 0;
-        for (int f = 0; f < 3; ++f) {
-          const double unambiguous = 2 * M_PI / (4 * M_PI * p.modulation_mhz[f] / kSpeedOfLightMmPerUs);
-          dist[f] += unambiguous * std::round((dist[1] - dist[f]) / unambiguous);
-          const double w = amp[f] * p.modulation_mhz[f];
-          r_mm += w * dist[f];
-          wsum += w;
-        }
-        r_mm /= wsum;
         double ir_v = (amp[0] + amp[1] + amp[2]) / 3;
         const double z0 = r_mm / d0.norm();
         // Axial and amplitude noise: two models of the same phase noise; the

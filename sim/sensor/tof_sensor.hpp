@@ -54,6 +54,10 @@ class ToFSensor {
   // frame whatever the thread count.
   SensorFrame capture(const render::RayScene& scene, const Isometry3& T_world_cam, uint64_t seed) const;
   const ToFParams& params() const { return params_; }
+  // Camera-frame direction (x/z, y/z, 1) of pixel (u, v)'s centre ray (undistorted).
+  const Eigen::Vector3f& centre_dir_cam(int u, int v) const {
+    return dirs_cam_[(static_cast<size_t>(v) * params_.camera.width + u) * params_.samples_per_pixel];
+  }
 
   // Fankhauser et al. 2015 axial noise (mm) at depth z (mm) and incidence theta (rad).
   static double axial_sigma_mm(double z_mm, double theta_rad);
