@@ -1,6 +1,6 @@
 # bench/config: experiment YAML -> ExperimentSpec (strict, errors name file + key path).
 add_library(binpick_bench_config config/experiment.cpp config/sensor_profile.cpp)
-target_link_libraries(binpick_bench_config PUBLIC binpick_types binpick_model binpick_physics binpick_sensor
+target_link_libraries(binpick_bench_config PUBLIC binpick_types binpick_model binpick_physics binpick_sensor binpick_encode
                       PRIVATE binpick_config_yaml nlohmann_json::nlohmann_json)
 
 # bench/report: images and summaries (OpenCV).
@@ -13,8 +13,13 @@ add_library(binpick_experiments experiments/scene_job.cpp experiments/render_job
 target_link_libraries(binpick_experiments PUBLIC binpick_bench_config binpick_sim binpick_report
                       PRIVATE nlohmann_json::nlohmann_json)
 
+# bench/dataset: BOP, COCO and Darknet/YOLO writers and readers.
+add_library(binpick_dataset dataset/coco_rle.cpp dataset/dataset_job.cpp dataset/bop_reader.cpp)
+target_link_libraries(binpick_dataset PUBLIC binpick_experiments binpick_encode
+                      PRIVATE nlohmann_json::nlohmann_json)
+
 add_library(binpick_bench INTERFACE)
-target_link_libraries(binpick_bench INTERFACE binpick_experiments)
+target_link_libraries(binpick_bench INTERFACE binpick_experiments binpick_dataset)
 
 # The CLI: CLI11 is seen only by this file (compile cost, TOOLCHAIN.md).
 add_executable(binpick cli/main.cpp)

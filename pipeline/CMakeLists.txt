@@ -12,3 +12,7 @@ target_link_libraries(binpick_config_yaml PUBLIC binpick_types PRIVATE yaml-cpp)
 # assimp appears only here.
 add_library(binpick_model model/mesh.cpp model/mesh_io.cpp model/ring.cpp model/object_model.cpp)
 target_link_libraries(binpick_model PUBLIC binpick_types PRIVATE binpick_config_yaml assimp::assimp yaml-cpp)
+
+# pipeline/encode: the paper's 3-channel encoding (2.1) and depth filter (2.2).
+add_library(binpick_encode encode/encode.cpp)
+target_link_libraries(binpick_encode PUBLIC binpick_types)

@@ -6,6 +6,7 @@
 #include <iostream>
 #include <optional>
 
+#include "bench/dataset/dataset_job.hpp"
 #include "bench/experiments/render_job.hpp"
 #include "bench/experiments/scene_job.hpp"
 #include "pipeline/model/object_model.hpp"
@@ -116,6 +117,18 @@ int main(int argc, char** argv) {
   rd->add_option("--seed", render_seed, "Seed (default: the config's seed)");
   rd->add_option("--out", render_out, "Output folder")->required();
 
+  auto* ds = app.add_subcommand("dataset", "Generate a synthetic dataset (BOP, COCO, Darknet/YOLO)");
+  DatasetOptions dopt;
+  std::string formats = "bop,coco,darknet", shard = "0/1";
+  ds->add_option("--config", dopt.config, "Experiment YAML")->required();
+  ds->add_option("--scenes", dopt.scenes, "Number of scenes (piles)")->required();
+  ds->add_option("--out", dopt.out, "Output folder")->required();
+  ds->add_option("--format", formats, "Comma list of bop, coco, darknet")->capture_default_str();
+  ds->add_option("--frames-per-scene", dopt.frames_per_scene, "Frames along a pick sequence")->capture_default_str();
+  ds->add_option("--shard", shard, "i/N: write only the scenes s with s % N == i")->capture_default_str();
+  ds->add_flag("--resume", dopt.resume, "Continue a killed run: done frames are kept, nothing is redone");
+  ds->add_flag("--no-progress", [&](int64_t) { dopt.progress = false; }, "No progress bar");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -125,6 +138,16 @@ int main(int argc, char** argv) {
     if (ring->parsed()) return model_ring(rp, mat, name, ring_out, command_line(argc, argv));
     if (sc->parsed()) return scene_cmd(config, seed, scene_out);
     if (rd->parsed()) return render_frame(render_config, render_seed, render_out);
+    if (ds->parsed()) {
+      parse_formats(formats, dopt);
+      parse_shard(shard, dopt);
+      const DatasetReport r = run_dataset(dopt);
+      std::printf("dataset %s: %d frames written, %d already done, %d scenes in shard %s, %.1f s (%.2f frames/s)%s\n",
+                  dopt.out.c_str(), r.frames_written, r.frames_skipped, r.scenes_in_shard, shard.c_str(), r.wall_s,
+                  r.frames_written / std::max(r.wall_s, 1e-9),
+                  r.finalized ? "; all scenes done, COCO / Darknet lists / models written" : "");
+      return 0;
+    }
   } catch (const Error& e) {
     std::fprintf(stderr, "binpick: error: %s\n", e.what());
     return 1;

@@ -68,6 +68,21 @@ ExperimentSpec from_yaml(YamlMap y, const std::filesystem::path& file) {
     if ((*s.camera_position_mm - *s.camera_look_at_mm).norm() < 1)
       throw make_error(cam.where("look_at_mm"), "camera position and look-at point coincide", "Separate them");
   }
+  YamlMap enc = y.map("encode");
+  s.encode_depth_range_auto = !(enc.has("depth_min_mm") || enc.has("depth_max_mm"));
+  s.encode.depth_min_mm = enc.number("depth_min_mm", s.encode.depth_min_mm, NumberRange::non_negative());
+  s.encode.depth_max_mm = enc.number("depth_max_mm", s.encode.depth_max_mm, NumberRange::positive());
+  if (!s.encode_depth_range_auto && !(s.encode.depth_max_mm > s.encode.depth_min_mm))
+    throw make_error(enc.where("depth_max_mm"), "must be greater than depth_min_mm", "Fix the working area");
+  s.encode.ir_max = enc.number("ir_max", s.encode.ir_max, NumberRange::positive());
+  s.encode.ir_threshold = enc.number("ir_threshold", s.encode.ir_threshold, NumberRange::non_negative());
+  YamlMap ds = y.map("dataset");
+  const std::string labels = ds.string("labels", "visible");
+  if (labels == "visible") s.dataset.labels = DatasetSpec::Labels::Visible;
+  else if (labels == "topmost") s.dataset.labels = DatasetSpec::Labels::Topmost;
+  else throw make_error(ds.where("labels"), "unknown value '" + labels + "'", "Use visible or topmost");
+  s.dataset.min_visib_fract = ds.number("min_visib_fract", s.dataset.min_visib_fract, NumberRange::closed(0, 1));
+  s.dataset.valid_fraction = ds.number("valid_fraction", s.dataset.valid_fraction, NumberRange::closed(0, 1));
   if (total == 0)
     throw make_error(y.where("objects"), "the experiment has zero objects",
                      "Give at least one entry with count >= 1");
@@ -115,6 +130,11 @@ std::string experiment_to_json(const ExperimentSpec& s) {
   if (s.camera_position_mm)
     j["camera"] = {{"position_mm", {s.camera_position_mm->x(), s.camera_position_mm->y(), s.camera_position_mm->z()}},
                    {"look_at_mm", {s.camera_look_at_mm->x(), s.camera_look_at_mm->y(), s.camera_look_at_mm->z()}}};
+  j["encode"] = {{"depth_min_mm", s.encode.depth_min_mm}, {"depth_max_mm", s.encode.depth_max_mm},
+                 {"depth_range", s.encode_depth_range_auto ? "auto" : "config"},
+                 {"ir_max", s.encode.ir_max}, {"ir_threshold", s.encode.ir_threshold}};
+  j["dataset"] = {{"labels", s.dataset.labels == DatasetSpec::Labels::Visible ? "visible" : "topmost"},
+                  {"min_visib_fract", s.dataset.min_visib_fract}, {"valid_fraction", s.dataset.valid_fraction}};
   j["objects"] = nlohmann::ordered_json::array();
   for (const auto& o : s.objects) j["objects"].push_back({{"model", o.model_ref}, {"count", o.count}});
   return j.dump();

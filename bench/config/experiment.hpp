@@ -9,6 +9,7 @@
 
 #include <optional>
 
+#include "pipeline/encode/encode.hpp"
 #include "pipeline/model/object_model.hpp"
 #include "sim/physics/pile.hpp"
 #include "sim/sensor/tof_sensor.hpp"
@@ -19,6 +20,13 @@ struct ObjectRequest {
   std::filesystem::path model_dir;  // resolved path of NAME/ (object.yaml + mesh)
   std::string model_ref;            // as written in the config
   int count = 0;
+};
+
+// What a training set labels and how it splits (bench/dataset).
+struct DatasetSpec {
+  enum class Labels { Visible, Topmost } labels = Labels::Visible;
+  double min_visib_fract = 0.3;  // Visible: label objects at least this visible
+  double valid_fraction = 0.1;   // scenes that go to the validation list
 };
 
 struct ExperimentSpec {
@@ -33,6 +41,11 @@ struct ExperimentSpec {
   sensor::ToFParams sensor;
   // Camera pose; absent: straight down at the bin centre (scene::default_T_world_cam).
   std::optional<Eigen::Vector3d> camera_position_mm, camera_look_at_mm;
+  // Encoder (paper 2.1). Depth_min / Depth_max absent: derived from the camera
+  // and the bin (wall tops to floor), see bench/dataset.
+  EncodeParams encode;
+  bool encode_depth_range_auto = true;
+  DatasetSpec dataset;
 };
 
 // Strict: unknown keys, wrong types and out-of-range values throw

@@ -1,0 +1,417 @@
+#include "bench/dataset/dataset_job.hpp"
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <sstream>
+
+#include "bench/dataset/coco_rle.hpp"
+#include "bench/experiments/render_job.hpp"
+#include "pipeline/types/atomic_file.hpp"
+#include "pipeline/types/error.hpp"
+#include "pipeline/types/rng.hpp"
+
+namespace binpick {
+namespace fs = std::filesystem;
+using json = nlohmann::ordered_json;
+
+namespace {
+
+constexpr double kDepthScale = 0.1;  // BOP depth_scale: PNG value * 0.1 = mm
+constexpr const char* kSplit = "train_pbr";
+
+std::string id6(int i) {
+  char b[16];
+  std::snprintf(b, sizeof(b), "%06d", i);
+  return b;
+}
+
+std::vector<unsigned char> png(const cv::Mat& m) {
+  std::vector<unsigned char> buf;
+  if (!cv::imencode(".png", m, buf)) throw make_error("dataset", "PNG encoding failed", "");
+  return buf;
+}
+
+json rect(const cv::Rect& b) { return json::array({b.x, b.y, b.width, b.height}); }
+
+json flat(const Eigen::Matrix3d& R) {
+  json j = json::array();
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < 3; ++b) j.push_back(R(a, b));
+  return j;
+}
+
+json vec(const Eigen::Vector3d& t) { return json::array({t.x(), t.y(), t.z()}); }
+
+std::string frame_key(int scene, int frame) { return id6(scene) + "_" + id6(frame); }
+
+struct Layout {
+  fs::path root;
+  fs::path scene_dir(int s) const { return root / kSplit / id6(s); }
+  fs::path record(int s, int f) const { return root / ".binpick" / "frames" / (frame_key(s, f) + ".json"); }
+  fs::path manifest() const { return root / ".binpick" / "dataset.json"; }
+};
+
+bool labelled(const ExperimentSpec& spec, const scene::ObjectGroundTruth& o) {
+  if (o.px_count_visib == 0) return false;
+  if (spec.dataset.labels == DatasetSpec::Labels::Topmost) return o.topmost;
+  return o.visib_fract >= spec.dataset.min_visib_fract;
+}
+
+bool is_valid_scene(const ExperimentSpec& spec, int scene) {
+  return static_cast<double>(mix_seed(spec.seed ^ 0x5641u, static_cast<uint64_t>(scene)) >> 11) * 0x1.0p-53 <
+         spec.dataset.valid_fraction;
+}
+
+json read_json(const fs::path& p) { return json::parse(read_file(p)); }
+
+// Reads frame records of a scene in order; stops at the first missing one.
+std::vector<json> scene_records(const Layout& L, int scene, int frames) {
+  std::vector<json> out;
+  for (int f = 0; f < frames; ++f) {
+    std::error_code ec;
+    if (!fs::exists(L.record(scene, f), ec)) break;
+    out.push_back(read_json(L.record(scene, f)));
+    if (out.back().value("last", false)) break;
+  }
+  return out;
+}
+
+bool scene_done(const std::vector<json>& recs, int frames) {
+  return !recs.empty() && (static_cast<int>(recs.size()) == frames || recs.back().value("last", false));
+}
+
+// The frame's files, then its record (last: it marks the frame done).
+json write_frame(const Layout& L, const DatasetOptions& o, const ExperimentSpec& spec, const EncodeParams& enc,
+                 int scene, int frame, const scene::RenderedFrame& f, const std::vector<physics::ObjectState>& objs,
+                 const Isometry3& T_world_cam) {
+  const auto& cam = spec.sensor.camera;
+  const auto& depth = f.sensor.frame.depth_mm;
+  const fs::path sd = L.scene_dir(scene);
+  json rec;
+  rec["scene"] = scene;
+  rec["frame"] = frame;
+  const Isometry3 T_cam_world = T_world_cam.inverse();
+  rec["scene_camera"] = {{"cam_K", {cam.fx, 0.0, cam.cx, 0.0, cam.fy, cam.cy, 0.0, 0.0, 1.0}},
+                         {"depth_scale", kDepthScale},
+                         {"cam_R_w2c", flat(T_cam_world.linear())},
+                         {"cam_t_w2c", vec(T_cam_world.translation())}};
+  rec["scene_gt"] = json::array();
+  rec["scene_gt_info"] = json::array();
+  rec["binpick"] = json::array();
+  std::vector<std::pair<fs::path, std::vector<unsigned char>>> files;
+  if (o.bop) {
+    cv::Mat d16(depth.size(), CV_16U), ir16;
+    for (int v = 0; v < depth.rows; ++v)
+      for (int u = 0; u < depth.cols; ++u)
+        d16.at<uint16_t>(v, u) = static_cast<uint16_t>(std::lround(std::min(depth.at<float>(v, u) / kDepthScale, 65535.0)));
+    f.sensor.frame.ir.convertTo(ir16, CV_16U);  // saturating round, IR is already in [0, 65535]
+    files.emplace_back(sd / "depth" / (id6(frame) + ".png"), png(d16));
+    files.emplace_back(sd / "ir" / (id6(frame) + ".png"), png(ir16));
+  }
+  std::ostringstream labels;
+  json coco_anns = json::array();
+  for (size_t g = 0; g < f.gt.objects.size(); ++g) {
+    const auto& ob = f.gt.objects[g];
+    rec["scene_gt"].push_back({{"cam_R_m2c", flat(ob.T_cam_obj.linear())},
+                               {"cam_t_m2c", vec(ob.T_cam_obj.translation())},
+                               {"obj_id", ob.model_index + 1}});
+    rec["scene_gt_info"].push_back({{"bbox_obj", rect(ob.bbox_obj)}, {"bbox_visib", rect(ob.bbox_visib)},
+                                    {"px_count_all", ob.px_count_all}, {"px_count_valid", ob.px_count_valid},
+                                    {"px_count_visib", ob.px_count_visib}, {"visib_fract", ob.visib_fract}});
+    const bool in_bin = objs[g].in_bin;
+    rec["binpick"].push_back({{"id", ob.id}, {"class", ob.class_name}, {"topmost", ob.topmost}, {"in_bin", in_bin},
+                              {"px_occluded_by_objects", ob.px_occluded_by_objects}});
+    if (o.bop) {
+      const std::string name = id6(frame) + "_" + id6(static_cast<int>(g)) + ".png";
+      files.emplace_back(sd / "mask" / name, png(ob.mask));
+      files.emplace_back(sd / "mask_visib" / name, png(ob.mask_visib));
+    }
+    if (!labelled(spec, ob)) continue;
+    const cv::Rect& b = ob.bbox_visib;
+    char line[160];
+    std::snprintf(line, sizeof(line), "%d %.6f %.6f %.6f %.6f\n", ob.model_index, (b.x + b.width / 2.0) / cam.width,
+                  (b.y + b.height / 2.0) / cam.height, double(b.width) / cam.width, double(b.height) / cam.height);
+    labels << line;
+    coco_anns.push_back({{"category_id", ob.model_index + 1},
+                         {"bbox", rect(b)},
+                         {"area", ob.px_count_visib},
+                         {"iscrowd", 0},
+                         {"segmentation", {{"counts", rle_to_string(rle_counts(ob.mask_visib))},
+                                           {"size", {cam.height, cam.width}}}},
+                         {"binpick_id", ob.id}});
+  }
+  const std::string image = "images/" + frame_key(scene, frame) + ".png";
+  if (o.coco || o.darknet) files.emplace_back(L.root / image, png(encode_frame(depth, f.sensor.frame.ir, enc)));
+  if (o.darknet) {
+    const std::string text = labels.str();
+    files.emplace_back(L.root / "labels" / (frame_key(scene, frame) + ".txt"),
+                       std::vector<unsigned char>(text.begin(), text.end()));
+  }
+  rec["image"] = image;
+  rec["valid_split"] = is_valid_scene(spec, scene);
+  rec["coco_annotations"] = coco_anns;
+  for (const auto& [path, bytes] : files) {
+    std::error_code ec;
+    fs::create_directories(path.parent_path(), ec);
+    write_file_atomic(path, bytes);
+  }
+  return rec;
+}
+
+void write_json(const fs::path& p, const json& j) {
+  std::error_code ec;
+  fs::create_directories(p.parent_path(), ec);
+  write_file_atomic(p, j.dump(1) + "\n");
+}
+
+// scene_camera.json, scene_gt.json, scene_gt_info.json, scene_gt_binpick.json from the records.
+void assemble_scene(const Layout& L, int scene, const std::vector<json>& recs) {
+  json cam = json::object(), gt = json::object(), info = json::object(), bp = json::object();
+  for (const auto& r : recs) {
+    const std::string k = std::to_string(r["frame"].get<int>());
+    cam[k] = r["scene_camera"];
+    gt[k] = r["scene_gt"];
+    info[k] = r["scene_gt_info"];
+    bp[k] = r["binpick"];
+  }
+  const fs::path sd = L.scene_dir(scene);
+  write_json(sd / "scene_camera.json", cam);
+  write_json(sd / "scene_gt.json", gt);
+  write_json(sd / "scene_gt_info.json", info);
+  write_json(sd / "scene_gt_binpick.json", bp);
+}
+
+void finalize(const Layout& L, const DatasetOptions& o, const ExperimentSpec& spec, const ExperimentModels& models) {
+  const auto& cam = spec.sensor.camera;
+  if (o.bop) {
+    write_json(L.root / "camera.json", {{"cx", cam.cx}, {"cy", cam.cy}, {"depth_scale", kDepthScale},
+                                       {"fx", cam.fx}, {"fy", cam.fy}, {"height", cam.height}, {"width", cam.width}});
+    json info = json::object();
+    for (size_t i = 0; i < models.models.size(); ++i) {
+      const ObjectModel& m = models.models[i];
+      const std::string name = "obj_" + id6(static_cast<int>(i) + 1) + ".ply";
+      std::error_code ec;
+      fs::create_directories(L.root / "models", ec);
+      write_file_atomic(L.root / "models" / name, mesh_to_ply(m.mesh, "binpick model " + m.class_name + ", mm"));
+      const auto box = mesh_bbox(m.mesh);
+      json e = {{"diameter", m.diameter_mm}, {"min_x", box.min().x()}, {"min_y", box.min().y()}, {"min_z", box.min().z()},
+                {"size_x", box.sizes().x()}, {"size_y", box.sizes().y()}, {"size_z", box.sizes().z()}};
+      if (!m.symmetries.discrete.empty()) {
+        e["symmetries_discrete"] = json::array();
+        for (const auto& T : m.symmetries.discrete) {
+          json t = json::array();
+          for (int k = 0; k < 16; ++k) t.push_back(T(k / 4, k % 4));
+          e["symmetries_discrete"].push_back(t);
+        }
+      }
+      if (!m.symmetries.continuous.empty()) {
+        e["symmetries_continuous"] = json::array();
+        for (const auto& c : m.symmetries.continuous)
+          e["symmetries_continuous"].push_back({{"axis", vec(c.axis)}, {"offset", vec(c.offset_mm)}});
+      }
+      info[std::to_string(i + 1)] = e;
+    }
+    write_json(L.root / "models" / "models_info.json", info);
+  }
+  json coco = {{"info", {{"description", "binpick synthetic bin-picking set"}, {"version", "1"}}},
+               {"images", json::array()}, {"annotations", json::array()}, {"categories", json::array()}};
+  for (size_t i = 0; i < models.models.size(); ++i)
+    coco["categories"].push_back({{"id", i + 1}, {"name", models.models[i].class_name}, {"supercategory", "part"}});
+  std::string train, valid;
+  int ann_id = 1;
+  for (int s = 0; s < o.scenes; ++s)
+    for (const auto& r : scene_records(L, s, o.frames_per_scene)) {
+      const int image_id = s * 10000 + r["frame"].get<int>();
+      coco["images"].push_back({{"id", image_id}, {"file_name", r["image"]}, {"width", cam.width}, {"height", cam.height},
+                                {"scene_id", s}, {"im_id", r["frame"]}});
+      for (auto a : r["coco_annotations"]) {
+        a["id"] = ann_id++;
+        a["image_id"] = image_id;
+        coco["annotations"].push_back(a);
+      }
+      (r["valid_split"].get<bool>() ? valid : train) += r["image"].get<std::string>() + "\n";
+    }
+  if (o.coco) write_json(L.root / "coco" / (std::string("instances_") + kSplit + ".json"), coco);
+  if (o.darknet) {
+    std::string names;
+    for (const auto& m : models.models) names += m.class_name + "\n";
+    write_file_atomic(L.root / "train.txt", train);
+    write_file_atomic(L.root / "valid.txt", valid);
+    write_file_atomic(L.root / "obj.names", names);
+    write_file_atomic(L.root / "obj.data", "classes = " + std::to_string(models.models.size()) +
+                                               "\ntrain = train.txt\nvalid = valid.txt\nnames = obj.names\nbackup = backup\n");
+  }
+}
+
+class Progress {
+ public:
+  Progress(int total, bool on) : total_(total), on_(on), tty_(::isatty(2)), t0_(std::chrono::steady_clock::now()) {}
+  void tick(int done) {
+    if (!on_ || total_ == 0 || done == last_) return;
+    last_ = done;
+    const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0_).count();
+    const double rate = el > 0 ? done / el : 0;
+    const double eta = rate > 0 ? (total_ - done) / rate : 0;
+    const int width = 30, filled = width * done / total_;
+    if (!tty_ && done != total_ && done % std::max(1, total_ / 10) != 0) return;
+    std::fprintf(stderr, "%s[%s%s] %d/%d frames  %.1f frames/s  ETA %.0f s%s", tty_ ? "\r" : "",
+                 std::string(filled, '#').c_str(), std::string(width - filled, ' ').c_str(), done, total_, rate, eta,
+                 tty_ && done != total_ ? "" : "\n");
+    std::fflush(stderr);
+  }
+
+ private:
+  int total_, last_ = -1;
+  bool on_, tty_;
+  std::chrono::steady_clock::time_point t0_;
+};
+
+}  // namespace
+
+void parse_formats(const std::string& list, DatasetOptions& o) {
+  o.bop = o.coco = o.darknet = false;
+  std::stringstream ss(list);
+  std::string f;
+  while (std::getline(ss, f, ',')) {
+    if (f == "bop") o.bop = true;
+    else if (f == "coco") o.coco = true;
+    else if (f == "darknet" || f == "yolo") o.darknet = true;
+    else throw make_error("--format " + list, "unknown format '" + f + "'", "Use a comma list of bop, coco, darknet");
+  }
+  if (!o.bop && !o.coco && !o.darknet) throw make_error("--format", "no format given", "Use e.g. --format bop,darknet");
+}
+
+void parse_shard(const std::string& text, DatasetOptions& o) {
+  int i = -1, n = -1;
+  char extra;
+  if (std::sscanf(text.c_str(), "%d/%d%c", &i, &n, &extra) != 2 || n < 1 || i < 0 || i >= n)
+    throw make_error("--shard " + text, "expected i/N with 0 <= i < N", "E.g. --shard 0/4 for the first of 4 shards");
+  o.shard_index = i;
+  o.shard_count = n;
+}
+
+EncodeParams encode_params_for(const ExperimentSpec& spec) {
+  EncodeParams e = spec.encode;
+  if (!spec.encode_depth_range_auto) return e;
+  const Isometry3 T_cam_world = experiment_T_world_cam(spec).inverse();
+  const double X = spec.bin.inner_x_mm / 2, Y = spec.bin.inner_y_mm / 2, t = spec.bin.wall_thickness_mm;
+  double lo = 1e12, hi = 0;
+  for (int k = 0; k < 4; ++k) {
+    const double sx = k & 1 ? 1 : -1, sy = k & 2 ? 1 : -1;
+    lo = std::min(lo, (T_cam_world * Eigen::Vector3d(sx * (X + t), sy * (Y + t), spec.bin.wall_height_mm)).z());
+    hi = std::max(hi, (T_cam_world * Eigen::Vector3d(sx * X, sy * Y, 0)).z());
+  }
+  e.depth_min_mm = std::max(0.0, lo - 10);
+  e.depth_max_mm = hi + 10;
+  return e;
+}
+
+DatasetReport run_dataset(const DatasetOptions& o) {
+  const auto t0 = std::chrono::steady_clock::now();
+  if (o.scenes < 1) throw make_error("--scenes", "must be >= 1", "");
+  if (o.frames_per_scene < 1) throw make_error("--frames-per-scene", "must be >= 1", "");
+  const ExperimentSpec spec = load_experiment(o.config);
+  const ExperimentModels models = load_models(spec);
+  const EncodeParams enc = encode_params_for(spec);
+  const Isometry3 T_world_cam = experiment_T_world_cam(spec);
+  {  // Fails fast on a camera that misses the bin, before any output exists.
+    physics::Pile probe(spec.bin, spec.physics, models.models);
+    scene::SimWorld check(probe, spec.sensor, T_world_cam, spec.bin_ir_albedo);
+  }
+  const Layout L{o.out};
+  json manifest = {{"format", "binpick.dataset/1"},
+                   {"scenes", o.scenes},
+                   {"frames_per_scene", o.frames_per_scene},
+                   {"formats", {{"bop", o.bop}, {"coco", o.coco}, {"darknet", o.darknet}}},
+                   {"config", json::parse(experiment_to_json(spec))},
+                   {"encode", {{"depth_min_mm", enc.depth_min_mm}, {"depth_max_mm", enc.depth_max_mm},
+                               {"ir_max", enc.ir_max}, {"ir_threshold", enc.ir_threshold}}}};
+  std::error_code ec;
+  const bool exists = fs::exists(o.out, ec);
+  if (exists && !fs::is_directory(o.out, ec))
+    throw make_error(o.out.string(), "output path exists and is not a folder", "Choose another --out");
+  const bool has_manifest = fs::exists(L.manifest(), ec);
+  if (has_manifest) {
+    if (read_json(L.manifest()) != manifest)
+      throw make_error(L.manifest().string(), "this folder holds a dataset made with other options or config",
+                       "Rerun with the same options, or choose a new --out");
+    if (!o.resume && o.shard_count == 1)
+      throw make_error(o.out.string(), "folder already holds this dataset", "Add --resume to continue it");
+  } else if (exists && !fs::is_empty(o.out, ec)) {
+    throw make_error(o.out.string(), "folder is not empty and holds no binpick dataset",
+                     "Choose an empty or new --out");
+  }
+  const auto created = create_directories_tracked(o.out);
+  try {
+    write_json(L.manifest(), manifest);
+  } catch (const Error&) {
+    remove_created_directories(created);
+    throw;
+  }
+
+  DatasetReport rep;
+  std::vector<int> mine;
+  for (int s = o.shard_index; s < o.scenes; s += o.shard_count) mine.push_back(s);
+  rep.scenes_in_shard = static_cast<int>(mine.size());
+  Progress bar(static_cast<int>(mine.size()) * o.frames_per_scene, o.progress);
+  int done_frames = 0;
+  for (size_t mi = 0; mi < mine.size(); ++mi) {
+    const int s = mine[mi];
+    std::vector<json> recs = scene_records(L, s, o.frames_per_scene);
+    if (scene_done(recs, o.frames_per_scene)) {
+      rep.frames_skipped += static_cast<int>(recs.size());
+      done_frames += o.frames_per_scene;
+      bar.tick(done_frames);
+      if (o.bop && !fs::exists(L.scene_dir(s) / "scene_gt.json", ec)) assemble_scene(L, s, recs);
+      continue;
+    }
+    const uint64_t scene_seed = mix_seed(spec.seed, static_cast<uint64_t>(s));
+    physics::Pile pile(spec.bin, spec.physics, models.models);
+    pile.drop(models.drop_order, scene_seed);
+    scene::SimWorld world(pile, spec.sensor, T_world_cam, spec.bin_ir_albedo);
+    for (int f = 0; f < o.frames_per_scene; ++f) {
+      json rec;
+      if (f < static_cast<int>(recs.size())) {
+        rec = recs[f];  // done before: replay the pick only
+        ++rep.frames_skipped;
+      } else {
+        const scene::RenderedFrame fr = world.render(mix_seed(scene_seed, static_cast<uint64_t>(f) + 1));
+        rec = write_frame(L, o, spec, enc, s, f, fr, pile.objects(), T_world_cam);
+        // The pick for the next frame: a random topmost object in the bin.
+        std::vector<int> pickable;
+        for (const auto& b : rec["binpick"])
+          if (b["topmost"].get<bool>() && b["in_bin"].get<bool>()) pickable.push_back(b["id"].get<int>());
+        if (pickable.empty())
+          for (const auto& b : rec["binpick"])
+            if (b["in_bin"].get<bool>()) pickable.push_back(b["id"].get<int>());
+        Rng pick_rng(mix_seed(scene_seed, 100000 + static_cast<uint64_t>(f)));
+        rec["next_pick"] = pickable.empty() ? -1 : pickable[static_cast<size_t>(pick_rng.uniform() * pickable.size())];
+        rec["last"] = f + 1 == o.frames_per_scene || rec["next_pick"].get<int>() < 0 || pile.objects().size() <= 1;
+        write_json(L.record(s, f), rec);
+        recs.push_back(rec);
+        ++rep.frames_written;
+        if (o.bop) assemble_scene(L, s, recs);
+      }
+      ++done_frames;
+      bar.tick(done_frames);
+      if (rec["last"].get<bool>()) break;
+      pile.remove(rec["next_pick"].get<int>());
+    }
+    done_frames = static_cast<int>(mi + 1) * o.frames_per_scene;  // a scene may end early (empty pile)
+    bar.tick(done_frames);
+  }
+  bool all_done = true;
+  for (int s = 0; s < o.scenes && all_done; ++s) all_done = scene_done(scene_records(L, s, o.frames_per_scene), o.frames_per_scene);
+  if (all_done) {
+    finalize(L, o, spec, models);
+    rep.finalized = true;
+  }
+  rep.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return rep;
+}
+
+}  // namespace binpick

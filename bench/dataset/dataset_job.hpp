@@ -1,0 +1,56 @@
+#pragma once
+// `binpick dataset`: synthetic training and evaluation sets from simulated
+// piles, in BOP, COCO and Darknet/YOLO form.
+//
+// Layout of DIR:
+//   camera.json, models/{obj_000001.ply, models_info.json}           BOP
+//   train_pbr/SSSSSS/{scene_camera,scene_gt,scene_gt_info}.json       BOP, per scene
+//   train_pbr/SSSSSS/{depth,ir,mask,mask_visib}/*.png                 BOP (+ ir)
+//   train_pbr/SSSSSS/scene_gt_binpick.json                            binpick ids + topmost
+//   images/SSSSSS_FFFFFF.png                                          encoded image (Eq. 1-2)
+//   labels/SSSSSS_FFFFFF.txt, train.txt, valid.txt, obj.data, obj.names   Darknet
+//   coco/instances_train_pbr.json                                     COCO (RLE masks)
+//   .binpick/frames/SSSSSS_FFFFFF.json                                per-frame record
+//
+// Every file is written atomically. A frame is done once its record exists
+// (written last), so --resume skips done frames and redoes nothing. Files
+// that span scenes (COCO, Darknet lists, models) are written by whichever run
+// finds every scene of the dataset done; --resume on a folder holding the
+// union of shards completes them without rendering anything.
+#include <filesystem>
+#include <string>
+
+#include "bench/config/experiment.hpp"
+
+namespace binpick {
+
+struct DatasetOptions {
+  std::filesystem::path config;
+  std::filesystem::path out;
+  int scenes = 1;
+  int frames_per_scene = 1;
+  bool bop = true, coco = true, darknet = true;
+  int shard_index = 0, shard_count = 1;
+  bool resume = false;
+  bool progress = true;  // progress bar on stderr
+};
+
+// Parses "bop,coco,darknet" and "i/N"; throws binpick::Error with the flag.
+void parse_formats(const std::string& list, DatasetOptions& o);
+void parse_shard(const std::string& text, DatasetOptions& o);
+
+struct DatasetReport {
+  int frames_written = 0;
+  int frames_skipped = 0;  // already done (--resume)
+  int scenes_in_shard = 0;
+  bool finalized = false;  // cross-scene files written
+  double wall_s = 0;
+};
+
+DatasetReport run_dataset(const DatasetOptions& options);
+
+// Working area of the encoder for this camera and bin: from the nearest wall
+// top to the farthest floor corner, 10 mm margin each side.
+EncodeParams encode_params_for(const ExperimentSpec& spec);
+
+}  // namespace binpick
