@@ -7,6 +7,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 
 #include "pipeline/types/atomic_file.hpp"
 
@@ -122,7 +123,18 @@ INSTANTIATE_TEST_SUITE_P(
                 "zero objects"},
         BadCase{"MissingMesh", "scene --config {CFG} --out {OUT}",
                 "objects:\n  - model: ../obj\n    count: 2\n", "object model not found"},
-        BadCase{"MissingConfig", "scene --config {BASE}/nope.yaml --out {OUT}", "", "config file not found"}),
+        BadCase{"MissingConfig", "scene --config {BASE}/nope.yaml --out {OUT}", "", "config file not found"},
+        BadCase{"RenderCameraAway", "render --config {CFG} --out {OUT}",
+                "objects:\n  - model: " + std::string(BINPICK_SOURCE_DIR) +
+                    "/assets/objects/hex_ring\n    count: 2\ncamera:\n  position_mm: [0, 0, 800]\n  look_at_mm: [0, 0, 2000]\n",
+                "the camera looks away from the bin"},
+        BadCase{"DatasetCameraAway", "dataset --config {CFG} --scenes 1 --out {OUT}",
+                "objects:\n  - model: " + std::string(BINPICK_SOURCE_DIR) +
+                    "/assets/objects/hex_ring\n    count: 2\ncamera:\n  position_mm: [900, 0, 300]\n  look_at_mm: [2000, 0, 300]\n",
+                "the camera looks away from the bin"},
+        BadCase{"DatasetBadFormat", "dataset --config {CFG} --scenes 1 --format bop,jpeg --out {OUT}",
+                "objects:\n  - model: " + std::string(BINPICK_SOURCE_DIR) + "/assets/objects/hex_ring\n    count: 2\n",
+                "unknown format 'jpeg'"}),
     [](const auto& info) { return std::string(info.param.name); });
 
 TEST(Cli, GarbageMeshNamesTheMesh) {
@@ -139,4 +151,48 @@ TEST(Cli, GarbageMeshNamesTheMesh) {
 TEST(Cli, UsageErrorsAreNonZero) {
   EXPECT_NE(run("scene --out /tmp/x").exit_code, 0);  // --config missing
   EXPECT_NE(run("frobnicate").exit_code, 0);
+}
+
+TEST(Cli, UnknownSensorKeyNamesTheSensorFile) {
+  const fs::path base = fresh("sensor_key");
+  write(base / "sensor.yaml", "axial_noise:\n  enabled: true\n  sigma: 3\n");
+  write(base / "exp.yaml", std::string("objects:\n  - model: ") + BINPICK_SOURCE_DIR +
+                               "/assets/objects/hex_ring\n    count: 2\nsensor: sensor.yaml\n");
+  const CmdResult r = run("render --config " + (base / "exp.yaml").string() + " --out " + (base / "out").string());
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("sensor.yaml:3:3: axial_noise.sigma: unknown key"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(base / "out"));
+}
+
+TEST(Cli, UnwritableOutputFolderIsAClearError) {
+  const fs::path base = fresh("unwritable");
+  write(base / "exp.yaml", std::string("objects:\n  - model: ") + BINPICK_SOURCE_DIR +
+                               "/assets/objects/hex_ring\n    count: 2\n");
+  write(base / "a_file", "x");  // a folder cannot be made inside a file, even as root
+  for (const std::string cmd : {"render", "dataset --scenes 1", "scene"}) {
+    const CmdResult r = run(cmd + " --config " + (base / "exp.yaml").string() + " --out " + (base / "a_file/out").string());
+    EXPECT_NE(r.exit_code, 0) << cmd;
+    EXPECT_NE(r.output.find("a_file"), std::string::npos) << r.output;
+    EXPECT_EQ(r.output.find("internal error"), std::string::npos) << r.output;
+  }
+}
+
+TEST(Cli, DatasetKilledMidRunResumesByteIdentical) {
+  const fs::path base = fresh("kill");
+  write(base / "exp.yaml", std::string("objects:\n  - model: ") + BINPICK_SOURCE_DIR +
+                               "/assets/objects/hex_ring\n    count: 6\n");
+  const std::string args = "dataset --no-progress --config " + (base / "exp.yaml").string() + " --scenes 3 --frames-per-scene 2";
+  ASSERT_EQ(run(args + " --out " + (base / "clean").string()).exit_code, 0);
+  // SIGKILL part-way through (where exactly does not matter), then resume.
+  std::system((std::string("cd ") + BINPICK_SOURCE_DIR + " && timeout -s KILL 2 " + BINPICK_EXE + " " + args +
+               " --out " + (base / "killed").string() + " > /dev/null 2>&1").c_str());
+  const CmdResult r = run(args + " --resume --out " + (base / "killed").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::map<std::string, std::string> a, b;
+  for (const auto& e : fs::recursive_directory_iterator(base / "clean"))
+    if (e.is_regular_file()) a[fs::relative(e.path(), base / "clean").string()] = binpick::read_file(e.path());
+  for (const auto& e : fs::recursive_directory_iterator(base / "killed"))
+    if (e.is_regular_file()) b[fs::relative(e.path(), base / "killed").string()] = binpick::read_file(e.path());
+  EXPECT_EQ(a.size(), b.size());
+  EXPECT_TRUE(a == b);
 }

@@ -345,6 +345,14 @@ DatasetReport run_dataset(const DatasetOptions& o) {
     throw make_error(o.out.string(), "folder is not empty and holds no binpick dataset",
                      "Choose an empty or new --out");
   }
+  if (has_manifest) {
+    // A killed run may leave temporary files of interrupted atomic writes.
+    for (auto it = fs::recursive_directory_iterator(o.out, ec); it != fs::recursive_directory_iterator(); ++it) {
+      const std::string n = it->path().filename().string();
+      if (it->is_regular_file(ec) && n.size() > 5 && n[0] == '.' && n.substr(n.size() - 4) == ".tmp")
+        fs::remove(it->path(), ec);
+    }
+  }
   const auto created = create_directories_tracked(o.out);
   try {
     write_json(L.manifest(), manifest);

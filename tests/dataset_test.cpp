@@ -1,0 +1,254 @@
+// Datasets: BOP read back matches the ground truth, field names and types
+// are bop_toolkit's, resume and shards are byte-identical to a single run.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "bench/dataset/bop_reader.hpp"
+#include "bench/dataset/coco_rle.hpp"
+#include "bench/dataset/dataset_job.hpp"
+#include "bench/experiments/render_job.hpp"
+#include "pipeline/encode/encode.hpp"
+#include "pipeline/types/atomic_file.hpp"
+#include "pipeline/types/error.hpp"
+#include "pipeline/types/rng.hpp"
+
+using namespace binpick;
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+
+namespace {
+
+fs::path temp(const std::string& name) {
+  const fs::path d = fs::temp_directory_path() / ("binpick_ds_" + std::to_string(::getpid()) + "_" + name);
+  fs::remove_all(d);
+  return d;
+}
+
+// A small experiment: 6 hex rings with the committed Kinect v2 profile.
+fs::path small_config() {
+  static fs::path cfg;
+  if (cfg.empty()) {
+    cfg = temp("cfg") / "small.yaml";
+    fs::create_directories(cfg.parent_path());
+    std::ofstream(cfg) << "seed: 4\nobjects:\n  - model: " << BINPICK_SOURCE_DIR
+                       << "/assets/objects/hex_ring\n    count: 6\nsensor: " << BINPICK_SOURCE_DIR
+                       << "/assets/sensors/kinect_v2.yaml\ndataset:\n  valid_fraction: 0.5\n";
+  }
+  return cfg;
+}
+
+DatasetOptions options(const fs::path& out, int scenes, int frames) {
+  DatasetOptions o;
+  o.config = small_config();
+  o.out = out;
+  o.scenes = scenes;
+  o.frames_per_scene = frames;
+  o.progress = false;
+  return o;
+}
+
+// Every file under a folder, path -> bytes.
+std::map<std::string, std::string> tree(const fs::path& root) {
+  std::map<std::string, std::string> out;
+  for (const auto& e : fs::recursive_directory_iterator(root))
+    if (e.is_regular_file()) out[fs::relative(e.path(), root).string()] = read_file(e.path());
+  return out;
+}
+
+}  // namespace
+
+TEST(Encode, Eq1AndFilterAreExact) {
+  cv::Mat depth(2, 3, CV_32F), ir(2, 3, CV_32F);
+  depth.at<float>(0, 0) = 600; depth.at<float>(0, 1) = 650; depth.at<float>(0, 2) = 700;
+  depth.at<float>(1, 0) = 0;   depth.at<float>(1, 1) = 800; depth.at<float>(1, 2) = 625;
+  ir.setTo(15000);
+  ir.at<float>(1, 2) = 100;  // dark: background in ch3
+  EncodeParams p{600, 700, 30000, 1500};
+  cv::Mat e = encode_frame(depth, ir, p);
+  EXPECT_EQ(e.at<cv::Vec3b>(0, 0)[0], 0);    // (600 - 600) / 100
+  EXPECT_EQ(e.at<cv::Vec3b>(0, 1)[0], 128);  // 0.5 * 255 = 127.5 -> 128
+  EXPECT_EQ(e.at<cv::Vec3b>(0, 2)[0], 255);
+  EXPECT_EQ(e.at<cv::Vec3b>(1, 0)[0], 0);    // invalid depth
+  EXPECT_EQ(e.at<cv::Vec3b>(0, 1)[1], 128);  // IR 15000 / 30000
+  EXPECT_EQ(e.at<cv::Vec3b>(0, 1)[2], 128);  // foreground: ch3 = ch2
+  EXPECT_EQ(e.at<cv::Vec3b>(1, 1)[2], 0);    // outside the working area
+  EXPECT_EQ(e.at<cv::Vec3b>(1, 2)[2], 0);    // darker than the threshold
+  // The filter at t keeps exactly the ch3 pixels with depth <= t.
+  cv::Mat f = e.clone();
+  depth_filter(f, depth, 650);
+  for (int v = 0; v < 2; ++v)
+    for (int u = 0; u < 3; ++u) {
+      const float d = depth.at<float>(v, u);
+      EXPECT_EQ(f.at<cv::Vec3b>(v, u)[2], d > 0 && d <= 650 ? e.at<cv::Vec3b>(v, u)[2] : 0) << u << "," << v;
+      EXPECT_EQ(f.at<cv::Vec3b>(v, u)[0], e.at<cv::Vec3b>(v, u)[0]);  // ch1, ch2 untouched
+    }
+}
+
+TEST(CocoRle, KnownAnswerAndRoundTrip) {
+  cv::Mat m(3, 3, CV_8U, cv::Scalar(0));
+  m.at<uchar>(1, 1) = 255;
+  EXPECT_EQ(rle_counts(m), (std::vector<uint32_t>{4, 1, 4}));
+  EXPECT_EQ(rle_to_string({4, 1, 4}), "414");
+  cv::Mat big(60, 80, CV_8U, cv::Scalar(0));
+  cv::circle(big, {40, 30}, 20, cv::Scalar(255), -1);
+  cv::circle(big, {40, 30}, 8, cv::Scalar(0), -1);
+  const auto counts = rle_counts(big);
+  EXPECT_EQ(rle_from_string(rle_to_string(counts)), counts);
+  EXPECT_EQ(cv::norm(rle_decode(counts, 60, 80), big, cv::NORM_INF), 0.0);
+}
+
+TEST(Dataset, BopReadBackMatchesGroundTruth) {
+  const fs::path out = temp("bop");
+  run_dataset(options(out, 1, 2));
+  // Rebuild frame 1 of scene 0 in memory exactly as the dataset did.
+  const ExperimentSpec spec = load_experiment(small_config());
+  const ExperimentModels models = load_models(spec);
+  const uint64_t scene_seed = mix_seed(spec.seed, 0);
+  physics::Pile pile(spec.bin, spec.physics, models.models);
+  pile.drop(models.drop_order, scene_seed);
+  scene::SimWorld world(pile, spec.sensor, experiment_T_world_cam(spec), spec.bin_ir_albedo);
+  const scene::RenderedFrame f0 = world.render(mix_seed(scene_seed, 1));
+  const json rec0 = json::parse(read_file(out / ".binpick/frames/000000_000000.json"));
+  pile.remove(rec0["next_pick"].get<int>());
+  const scene::RenderedFrame f1 = world.render(mix_seed(scene_seed, 2));
+
+  const BopFrame b = read_bop_frame(out / "train_pbr/000000", 1);
+  EXPECT_TRUE(b.K.isApprox(spec.sensor.camera.K()));
+  ASSERT_EQ(b.objects.size(), f1.gt.objects.size());
+  EXPECT_EQ(b.objects.size(), 5u);  // one ring was picked
+  for (size_t i = 0; i < b.objects.size(); ++i) {
+    const auto& g = f1.gt.objects[i];
+    EXPECT_EQ(b.objects[i].obj_id, 1);
+    EXPECT_TRUE(b.objects[i].R_cam_obj.isApprox(g.T_cam_obj.linear(), 1e-12));
+    EXPECT_TRUE(b.objects[i].t_cam_obj_mm.isApprox(g.T_cam_obj.translation(), 1e-12));
+    EXPECT_EQ(b.objects[i].px_count_visib, g.px_count_visib);
+    EXPECT_EQ(b.objects[i].px_count_all, g.px_count_all);
+    EXPECT_EQ(b.objects[i].bbox_visib, g.bbox_visib);
+    EXPECT_EQ(cv::norm(b.objects[i].mask_visib, g.mask_visib, cv::NORM_INF), 0.0);
+  }
+  // Depth in 0.1 mm steps: the sensor's 1 mm quantization survives exactly.
+  EXPECT_LE(cv::norm(b.depth_mm, f1.sensor.frame.depth_mm, cv::NORM_INF), 1e-3);
+  EXPECT_LE(cv::norm(b.ir, f1.sensor.frame.ir, cv::NORM_INF), 0.5);
+}
+
+TEST(Dataset, FieldNamesAndTypesAreBopToolkits) {
+  const fs::path out = temp("fields");
+  run_dataset(options(out, 1, 1));
+  const json cam = json::parse(read_file(out / "camera.json"));
+  for (const char* k : {"cx", "cy", "depth_scale", "fx", "fy"}) EXPECT_TRUE(cam[k].is_number_float()) << k;
+  EXPECT_TRUE(cam["width"].is_number_integer());
+  EXPECT_TRUE(cam["height"].is_number_integer());
+  const fs::path sd = out / "train_pbr/000000";
+  const json sc = json::parse(read_file(sd / "scene_camera.json"));
+  ASSERT_TRUE(sc.contains("0"));  // image ids as string keys
+  EXPECT_EQ(sc["0"]["cam_K"].size(), 9u);
+  EXPECT_DOUBLE_EQ(sc["0"]["depth_scale"].get<double>(), 0.1);
+  EXPECT_EQ(sc["0"]["cam_R_w2c"].size(), 9u);
+  const json gt = json::parse(read_file(sd / "scene_gt.json"));
+  for (const auto& e : gt["0"]) {
+    EXPECT_EQ(e["cam_R_m2c"].size(), 9u);
+    EXPECT_EQ(e["cam_t_m2c"].size(), 3u);
+    EXPECT_TRUE(e["obj_id"].is_number_integer());
+  }
+  const json info = json::parse(read_file(sd / "scene_gt_info.json"));
+  for (const auto& e : info["0"]) {
+    for (const char* k : {"px_count_all", "px_count_valid", "px_count_visib"}) EXPECT_TRUE(e[k].is_number_integer()) << k;
+    EXPECT_TRUE(e["visib_fract"].is_number());
+    EXPECT_EQ(e["bbox_obj"].size(), 4u);
+    EXPECT_TRUE(e["bbox_visib"][0].is_number_integer());
+  }
+  const json mi = json::parse(read_file(out / "models/models_info.json"));
+  for (const char* k : {"diameter", "min_x", "min_y", "min_z", "size_x", "size_y", "size_z"}) EXPECT_TRUE(mi["1"][k].is_number()) << k;
+  EXPECT_EQ(mi["1"]["symmetries_discrete"].size(), 11u);
+  EXPECT_EQ(mi["1"]["symmetries_discrete"][0].size(), 16u);
+  EXPECT_TRUE(fs::exists(out / "models/obj_000001.ply"));
+  const cv::Mat d = cv::imread((sd / "depth/000000.png").string(), cv::IMREAD_UNCHANGED);
+  EXPECT_EQ(d.type(), CV_16U);
+  EXPECT_EQ(cv::imread((sd / "ir/000000.png").string(), cv::IMREAD_UNCHANGED).type(), CV_16U);
+  EXPECT_EQ(cv::imread((sd / "mask_visib/000000_000000.png").string(), cv::IMREAD_UNCHANGED).type(), CV_8U);
+  const json coco = json::parse(read_file(out / "coco/instances_train_pbr.json"));
+  ASSERT_FALSE(coco["annotations"].empty());
+  const auto& a = coco["annotations"][0];
+  for (const char* k : {"id", "image_id", "category_id", "bbox", "area", "iscrowd", "segmentation"})
+    EXPECT_TRUE(a.contains(k)) << k;
+  EXPECT_TRUE(a["segmentation"]["counts"].is_string());
+  // Darknet labels: class cx cy w h, normalized.
+  std::ifstream labels(out / "labels/000000_000000.txt");
+  int cls;
+  double cx, cy, w, h;
+  int n = 0;
+  while (labels >> cls >> cx >> cy >> w >> h) {
+    ++n;
+    EXPECT_EQ(cls, 0);
+    for (double x : {cx, cy, w, h}) {
+      EXPECT_GE(x, 0.0);
+      EXPECT_LE(x, 1.0);
+    }
+  }
+  EXPECT_GT(n, 0);
+}
+
+TEST(Dataset, ResumeAfterAnInterruptionIsByteIdentical) {
+  const fs::path full = temp("full"), cut = temp("cut");
+  run_dataset(options(full, 2, 2));
+  run_dataset(options(cut, 2, 2));
+  // Undo what a kill during scene 1, frame 1 would not have finished: its
+  // record (written last) and the cross-scene files, plus a stray temp file.
+  fs::remove(cut / ".binpick/frames/000001_000001.json");
+  fs::remove(cut / "coco/instances_train_pbr.json");
+  fs::remove(cut / "train.txt");
+  std::ofstream(cut / "train_pbr/000001/.scene_gt.json.999.tmp") << "half";
+  DatasetOptions again = options(cut, 2, 2);
+  EXPECT_THROW(run_dataset(again), Error);  // refuses to overwrite without --resume
+  again.resume = true;
+  const DatasetReport r = run_dataset(again);
+  EXPECT_EQ(r.frames_written, 1);
+  EXPECT_EQ(r.frames_skipped, 3);
+  EXPECT_EQ(tree(cut), tree(full));
+}
+
+TEST(Dataset, UnionOfTwoShardsEqualsASingleRun) {
+  const fs::path single = temp("single"), shared = temp("shared"), a = temp("shard_a"), b = temp("shard_b");
+  run_dataset(options(single, 3, 1));
+  // Two shards into one folder: the second to finish writes the cross-scene files.
+  for (int i = 0; i < 2; ++i) {
+    DatasetOptions o = options(shared, 3, 1);
+    o.shard_index = i;
+    o.shard_count = 2;
+    run_dataset(o);
+  }
+  EXPECT_EQ(tree(shared), tree(single));
+  // Two shards on different machines, copied together, completed by --resume.
+  for (int i = 0; i < 2; ++i) {
+    DatasetOptions o = options(i == 0 ? a : b, 3, 1);
+    o.shard_index = i;
+    o.shard_count = 2;
+    const DatasetReport r = run_dataset(o);
+    EXPECT_FALSE(r.finalized);
+    EXPECT_EQ(r.scenes_in_shard, i == 0 ? 2 : 1);
+  }
+  fs::copy(b, a, fs::copy_options::recursive | fs::copy_options::skip_existing);
+  DatasetOptions o = options(a, 3, 1);
+  o.resume = true;
+  const DatasetReport r = run_dataset(o);
+  EXPECT_EQ(r.frames_written, 0);
+  EXPECT_TRUE(r.finalized);
+  EXPECT_EQ(tree(a), tree(single));
+}
+
+TEST(Dataset, BadOptionsAreClearErrors) {
+  DatasetOptions o;
+  EXPECT_THROW(parse_formats("bop,png", o), Error);
+  EXPECT_THROW(parse_shard("2/2", o), Error);
+  EXPECT_THROW(parse_shard("x", o), Error);
+  parse_shard("1/3", o);
+  EXPECT_EQ(o.shard_index, 1);
+  EXPECT_EQ(o.shard_count, 3);
+}
