@@ -16,7 +16,7 @@ target_link_libraries(binpick_experiments PUBLIC binpick_bench_config binpick_si
 # bench/dataset: BOP, COCO and Darknet/YOLO writers and readers.
 add_library(binpick_dataset dataset/coco_rle.cpp dataset/dataset_job.cpp dataset/bop_reader.cpp)
 target_link_libraries(binpick_dataset PUBLIC binpick_experiments binpick_encode
-                      PRIVATE nlohmann_json::nlohmann_json)
+                      PRIVATE nlohmann_json::nlohmann_json TBB::tbb)
 
 add_library(binpick_bench INTERFACE)
 target_link_libraries(binpick_bench INTERFACE binpick_experiments binpick_dataset)

@@ -113,7 +113,8 @@ TEST(Dataset, BopReadBackMatchesGroundTruth) {
   const uint64_t scene_seed = mix_seed(spec.seed, 0);
   physics::Pile pile(spec.bin, spec.physics, models.models);
   pile.drop(models.drop_order, scene_seed);
-  scene::SimWorld world(pile, spec.sensor, experiment_T_world_cam(spec), spec.bin_ir_albedo);
+  const sensor::ToFSensor tof(spec.sensor);
+  scene::SimWorld world(pile, tof, experiment_T_world_cam(spec), spec.bin_ir_albedo);
   const scene::RenderedFrame f0 = world.render(mix_seed(scene_seed, 1));
   const json rec0 = json::parse(read_file(out / ".binpick/frames/000000_000000.json"));
   pile.remove(rec0["next_pick"].get<int>());

@@ -240,6 +240,11 @@ TEST(Sensor, CommittedProfileEqualsTheBuiltInDefaults) {
 }
 
 // Ground truth with real rings.
+const ToFSensor& exact_sensor() {
+  static const ToFSensor s(ToFParams::exact());
+  return s;
+}
+
 class GroundTruthTest : public ::testing::Test {
  protected:
   std::vector<ObjectModel> models{make_ring_model("hex_ring", RingParams{45, 30, 5, 6, 0})};
@@ -250,7 +255,7 @@ TEST_F(GroundTruthTest, LoneRingIsFullyVisibleAndTopmost) {
   Isometry3 T = Isometry3::Identity();
   T.translation() = Eigen::Vector3d(20, -10, 2.5);
   pile.place(0, T);
-  scene::SimWorld world(pile, ToFParams::exact(), scene::default_T_world_cam(CameraModel{}, 280, 220, 100), 0.3);
+  scene::SimWorld world(pile, exact_sensor(), scene::default_T_world_cam(CameraModel{}, 280, 220, 100), 0.3);
   const scene::RenderedFrame f = world.render(1);
   ASSERT_EQ(f.gt.objects.size(), 1u);
   const auto& o = f.gt.objects[0];
@@ -277,7 +282,7 @@ TEST_F(GroundTruthTest, RingUnderAnotherIsPartlyVisibleAndNotTopmost) {
   below.translation() = Eigen::Vector3d(0, 0, 2.5);
   above.translation() = Eigen::Vector3d(18, 0, 7.5);  // overlaps half of the lower ring
   const int id_below = pile.place(0, below), id_above = pile.place(0, above);
-  scene::SimWorld world(pile, ToFParams::exact(), scene::default_T_world_cam(CameraModel{}, 280, 220, 100), 0.3);
+  scene::SimWorld world(pile, exact_sensor(), scene::default_T_world_cam(CameraModel{}, 280, 220, 100), 0.3);
   const scene::RenderedFrame f = world.render(1);
   const auto& lo = f.gt.objects[id_below];
   const auto& hi = f.gt.objects[id_above];
@@ -290,14 +295,14 @@ TEST_F(GroundTruthTest, RingUnderAnotherIsPartlyVisibleAndNotTopmost) {
 
 TEST_F(GroundTruthTest, CameraLookingAwayFromTheBinIsAnError) {
   physics::Pile pile(physics::BinSpec{}, physics::PhysicsParams{}, models);
-  EXPECT_THROW(scene::SimWorld(pile, ToFParams{}, scene::look_at({0, 0, 800}, {0, 0, 2000}), 0.3), Error);
-  EXPECT_THROW(scene::SimWorld(pile, ToFParams{}, scene::look_at({0, 0, 800}, {3000, 0, 0}), 0.3), Error);
+  EXPECT_THROW(scene::SimWorld(pile, exact_sensor(), scene::look_at({0, 0, 800}, {0, 0, 2000}), 0.3), Error);
+  EXPECT_THROW(scene::SimWorld(pile, exact_sensor(), scene::look_at({0, 0, 800}, {3000, 0, 0}), 0.3), Error);
 }
 
 TEST_F(GroundTruthTest, InstancesUpdateOnlyWhatMoved) {
   physics::Pile pile(physics::BinSpec{}, physics::PhysicsParams{}, models);
   pile.drop({0, 0, 0, 0}, 2);
-  scene::SimWorld world(pile, ToFParams::exact(), scene::default_T_world_cam(CameraModel{}, 280, 220, 100), 0.3);
+  scene::SimWorld world(pile, exact_sensor(), scene::default_T_world_cam(CameraModel{}, 280, 220, 100), 0.3);
   world.render(1);
   const int commits = world.ray_scene().commits();
   world.render(2);  // nothing moved: no rebuild

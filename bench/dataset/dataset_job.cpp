@@ -2,6 +2,8 @@
 
 #include <unistd.h>
 
+#include <tbb/parallel_for.h>
+
 #include <chrono>
 #include <cstdio>
 #include <nlohmann/json.hpp>
@@ -103,14 +105,15 @@ json write_frame(const Layout& L, const DatasetOptions& o, const ExperimentSpec&
   rec["scene_gt_info"] = json::array();
   rec["binpick"] = json::array();
   std::vector<std::pair<fs::path, std::vector<unsigned char>>> files;
+  std::vector<std::pair<fs::path, cv::Mat>> images;  // PNG-encoded in parallel below
   if (o.bop) {
     cv::Mat d16(depth.size(), CV_16U), ir16;
     for (int v = 0; v < depth.rows; ++v)
       for (int u = 0; u < depth.cols; ++u)
         d16.at<uint16_t>(v, u) = static_cast<uint16_t>(std::lround(std::min(depth.at<float>(v, u) / kDepthScale, 65535.0)));
     f.sensor.frame.ir.convertTo(ir16, CV_16U);  // saturating round, IR is already in [0, 65535]
-    files.emplace_back(sd / "depth" / (id6(frame) + ".png"), png(d16));
-    files.emplace_back(sd / "ir" / (id6(frame) + ".png"), png(ir16));
+    images.emplace_back(sd / "depth" / (id6(frame) + ".png"), d16);
+    images.emplace_back(sd / "ir" / (id6(frame) + ".png"), ir16);
   }
   std::ostringstream labels;
   json coco_anns = json::array();
@@ -127,8 +130,8 @@ json write_frame(const Layout& L, const DatasetOptions& o, const ExperimentSpec&
                               {"px_occluded_by_objects", ob.px_occluded_by_objects}});
     if (o.bop) {
       const std::string name = id6(frame) + "_" + id6(static_cast<int>(g)) + ".png";
-      files.emplace_back(sd / "mask" / name, png(ob.mask));
-      files.emplace_back(sd / "mask_visib" / name, png(ob.mask_visib));
+      images.emplace_back(sd / "mask" / name, ob.mask);
+      images.emplace_back(sd / "mask_visib" / name, ob.mask_visib);
     }
     if (!labelled(spec, ob)) continue;
     const cv::Rect& b = ob.bbox_visib;
@@ -145,7 +148,7 @@ json write_frame(const Layout& L, const DatasetOptions& o, const ExperimentSpec&
                          {"binpick_id", ob.id}});
   }
   const std::string image = "images/" + frame_key(scene, frame) + ".png";
-  if (o.coco || o.darknet) files.emplace_back(L.root / image, png(encode_frame(depth, f.sensor.frame.ir, enc)));
+  if (o.coco || o.darknet) images.emplace_back(L.root / image, encode_frame(depth, f.sensor.frame.ir, enc));
   if (o.darknet) {
     const std::string text = labels.str();
     files.emplace_back(L.root / "labels" / (frame_key(scene, frame) + ".txt"),
@@ -154,11 +157,19 @@ json write_frame(const Layout& L, const DatasetOptions& o, const ExperimentSpec&
   rec["image"] = image;
   rec["valid_split"] = is_valid_scene(spec, scene);
   rec["coco_annotations"] = coco_anns;
+  const size_t first_image = files.size();
+  files.resize(first_image + images.size());
+  tbb::parallel_for(size_t(0), images.size(), [&](size_t i) {
+    files[first_image + i] = {images[i].first, png(images[i].second)};
+  });
   for (const auto& [path, bytes] : files) {
     std::error_code ec;
     fs::create_directories(path.parent_path(), ec);
-    write_file_atomic(path, bytes);
+    write_file_atomic(path, bytes, /*durable=*/false);
   }
+  // One flush for the whole frame before its record (written durably by the
+  // caller) marks it done: a frame survives even a power loss.
+  sync_filesystem(L.root);
   return rec;
 }
 
@@ -318,10 +329,7 @@ DatasetReport run_dataset(const DatasetOptions& o) {
   const ExperimentModels models = load_models(spec);
   const EncodeParams enc = encode_params_for(spec);
   const Isometry3 T_world_cam = experiment_T_world_cam(spec);
-  {  // Fails fast on a camera that misses the bin, before any output exists.
-    physics::Pile probe(spec.bin, spec.physics, models.models);
-    scene::SimWorld check(probe, spec.sensor, T_world_cam, spec.bin_ir_albedo);
-  }
+  scene::check_camera_sees_bin(spec.sensor.camera, T_world_cam, spec.bin);  // before any output exists
   const Layout L{o.out};
   json manifest = {{"format", "binpick.dataset/1"},
                    {"scenes", o.scenes},
@@ -365,6 +373,7 @@ DatasetReport run_dataset(const DatasetOptions& o) {
   std::vector<int> mine;
   for (int s = o.shard_index; s < o.scenes; s += o.shard_count) mine.push_back(s);
   rep.scenes_in_shard = static_cast<int>(mine.size());
+  const sensor::ToFSensor sensor(spec.sensor);  // one per run: its ray table is costly
   Progress bar(static_cast<int>(mine.size()) * o.frames_per_scene, o.progress);
   int done_frames = 0;
   for (size_t mi = 0; mi < mine.size(); ++mi) {
@@ -378,9 +387,17 @@ DatasetReport run_dataset(const DatasetOptions& o) {
       continue;
     }
     const uint64_t scene_seed = mix_seed(spec.seed, static_cast<uint64_t>(s));
+    auto clock = std::chrono::steady_clock::now();
+    auto lap = [&clock] {
+      const auto now = std::chrono::steady_clock::now();
+      const double d = std::chrono::duration<double>(now - clock).count();
+      clock = now;
+      return d;
+    };
     physics::Pile pile(spec.bin, spec.physics, models.models);
     pile.drop(models.drop_order, scene_seed);
-    scene::SimWorld world(pile, spec.sensor, T_world_cam, spec.bin_ir_albedo);
+    rep.physics_s += lap();
+    scene::SimWorld world(pile, sensor, T_world_cam, spec.bin_ir_albedo);
     for (int f = 0; f < o.frames_per_scene; ++f) {
       json rec;
       if (f < static_cast<int>(recs.size())) {
@@ -388,6 +405,7 @@ DatasetReport run_dataset(const DatasetOptions& o) {
         ++rep.frames_skipped;
       } else {
         const scene::RenderedFrame fr = world.render(mix_seed(scene_seed, static_cast<uint64_t>(f) + 1));
+        rep.render_s += lap();
         rec = write_frame(L, o, spec, enc, s, f, fr, pile.objects(), T_world_cam);
         // The pick for the next frame: a random topmost object in the bin.
         std::vector<int> pickable;
@@ -403,11 +421,14 @@ DatasetReport run_dataset(const DatasetOptions& o) {
         recs.push_back(rec);
         ++rep.frames_written;
         if (o.bop) assemble_scene(L, s, recs);
+        rep.write_s += lap();
       }
       ++done_frames;
       bar.tick(done_frames);
       if (rec["last"].get<bool>()) break;
+      lap();
       pile.remove(rec["next_pick"].get<int>());
+      rep.physics_s += lap();
     }
     done_frames = static_cast<int>(mi + 1) * o.frames_per_scene;  // a scene may end early (empty pile)
     bar.tick(done_frames);

@@ -45,6 +45,7 @@ struct DatasetReport {
   int scenes_in_shard = 0;
   bool finalized = false;  // cross-scene files written
   double wall_s = 0;
+  double physics_s = 0, render_s = 0, write_s = 0;  // where the time went
 };
 
 DatasetReport run_dataset(const DatasetOptions& options);

@@ -21,11 +21,11 @@ Isometry3 experiment_T_world_cam(const ExperimentSpec& spec) {
 
 RenderResult run_render(const ExperimentSpec& spec, const ExperimentModels& models, uint64_t seed) {
   RenderResult r;
-  // Build the world before dropping: a camera that misses the bin fails fast.
-  auto pile_check = std::make_unique<physics::Pile>(spec.bin, spec.physics, models.models);
-  scene::SimWorld probe(*pile_check, spec.sensor, experiment_T_world_cam(spec), spec.bin_ir_albedo);
+  // A camera that misses the bin fails before the (slower) drop.
+  scene::check_camera_sees_bin(spec.sensor.camera, experiment_T_world_cam(spec), spec.bin);
   r.scene = run_scene(spec, models, seed);
-  r.world = std::make_unique<scene::SimWorld>(*r.scene.pile, spec.sensor, experiment_T_world_cam(spec),
+  r.sensor = std::make_unique<sensor::ToFSensor>(spec.sensor);
+  r.world = std::make_unique<scene::SimWorld>(*r.scene.pile, *r.sensor, experiment_T_world_cam(spec),
                                               spec.bin_ir_albedo);
   const auto t0 = std::chrono::steady_clock::now();
   r.frame = r.world->render(mix_seed(seed, 0));  // frame 0 of this scene

@@ -14,6 +14,7 @@ Isometry3 experiment_T_world_cam(const ExperimentSpec& spec);
 
 struct RenderResult {
   SceneResult scene;
+  std::unique_ptr<sensor::ToFSensor> sensor;  // before `world`, which refers to it
   std::unique_ptr<scene::SimWorld> world;
   scene::RenderedFrame frame;
   double render_wall_s = 0;

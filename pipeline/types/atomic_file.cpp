@@ -1,5 +1,6 @@
 #include "pipeline/types/atomic_file.hpp"
 
+#include <fcntl.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -13,7 +14,7 @@
 namespace binpick {
 namespace fs = std::filesystem;
 
-void write_file_atomic(const fs::path& path, std::string_view bytes) {
+void write_file_atomic(const fs::path& path, std::string_view bytes, bool durable) {
   // Hidden temp name beside the target (built with append: GCC 12 warns
   // falsely on "." + std::string).
   std::string name = ".";
@@ -25,7 +26,7 @@ void write_file_atomic(const fs::path& path, std::string_view bytes) {
       throw make_error(path.string(), std::string("cannot create file: ") + std::strerror(errno),
                        "Check that the folder exists and is writable");
     const size_t n = std::fwrite(bytes.data(), 1, bytes.size(), f);
-    const bool ok = n == bytes.size() && std::fflush(f) == 0 && ::fsync(::fileno(f)) == 0;
+    const bool ok = n == bytes.size() && std::fflush(f) == 0 && (!durable || ::fsync(::fileno(f)) == 0);
     std::fclose(f);
     if (!ok) {
       std::remove(tmp.c_str());
@@ -40,8 +41,15 @@ void write_file_atomic(const fs::path& path, std::string_view bytes) {
   }
 }
 
-void write_file_atomic(const fs::path& path, const std::vector<unsigned char>& bytes) {
-  write_file_atomic(path, std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()));
+void write_file_atomic(const fs::path& path, const std::vector<unsigned char>& bytes, bool durable) {
+  write_file_atomic(path, std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()), durable);
+}
+
+void sync_filesystem(const fs::path& path) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_DIRECTORY);
+  if (fd < 0) return;
+  ::syncfs(fd);
+  ::close(fd);
 }
 
 std::vector<fs::path> create_directories_tracked(const fs::path& dir) {

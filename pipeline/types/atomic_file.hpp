@@ -8,8 +8,14 @@
 
 namespace binpick {
 
-void write_file_atomic(const std::filesystem::path& path, std::string_view bytes);
-void write_file_atomic(const std::filesystem::path& path, const std::vector<unsigned char>& bytes);
+// `durable`: fsync the file before the rename, so it also survives a power
+// loss. Bulk writers pass false and call sync_filesystem() once per batch.
+void write_file_atomic(const std::filesystem::path& path, std::string_view bytes, bool durable = true);
+void write_file_atomic(const std::filesystem::path& path, const std::vector<unsigned char>& bytes,
+                       bool durable = true);
+
+// Flushes everything written to the filesystem that holds `path` (syncfs).
+void sync_filesystem(const std::filesystem::path& path);
 
 // Creates `dir` (and parents) and returns the folders it had to create, so that
 // a failing command can remove exactly what it made.

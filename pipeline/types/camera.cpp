@@ -16,7 +16,7 @@ Eigen::Vector2d CameraModel::pixel_to_normalized(const Eigen::Vector2d& uv) cons
   // Fixed-point iteration as cv::undistortPoints does, then Gauss-Newton
   // polish so that distort(undistort(uv)) == uv to ~1e-9 px.
   Eigen::Vector2d p = d;
-  for (int i = 0; i < 20; ++i) {
+  for (int i = 0; i < 8; ++i) {
     const double x = p.x(), y = p.y(), r2 = x * x + y * y;
     const double radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3));
     const Eigen::Vector2d delta(2 * p1 * x * y + p2 * (r2 + 2 * x * x), p1 * (r2 + 2 * y * y) + 2 * p2 * x * y);
@@ -24,6 +24,7 @@ Eigen::Vector2d CameraModel::pixel_to_normalized(const Eigen::Vector2d& uv) cons
   }
   for (int i = 0; i < 5; ++i) {
     const Eigen::Vector2d err = distort_to_pixel(p) - uv;
+    if (err.squaredNorm() < 1e-20) break;
     const double h = 1e-7;
     Eigen::Matrix2d J;
     J.col(0) = (distort_to_pixel(p + Eigen::Vector2d(h, 0)) - distort_to_pixel(p)) / h;

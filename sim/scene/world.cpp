@@ -6,11 +6,7 @@
 
 namespace binpick::scene {
 
-SimWorld::SimWorld(const physics::Pile& pile, const sensor::ToFParams& sp, const Isometry3& T_world_cam,
-                   double bin_ir_albedo)
-    : pile_(pile), sensor_(sp), T_world_cam_(T_world_cam) {
-  const auto& b = pile.bin();
-  // The camera must see the bin: every floor corner in front of it and inside the image.
+void check_camera_sees_bin(const CameraModel& camera, const Isometry3& T_world_cam, const physics::BinSpec& b) {
   const Isometry3 T_cam_world = T_world_cam.inverse();
   for (int k = 0; k < 5; ++k) {
     const Eigen::Vector3d w = k == 4 ? Eigen::Vector3d::Zero()
@@ -22,12 +18,20 @@ SimWorld::SimWorld(const physics::Pile& pile, const sensor::ToFParams& sp, const
     if (c.z() <= 0)
       throw make_error("camera", "the camera looks away from the bin: the " + where.str() + " is behind it",
                        "Point camera.look_at_mm at the bin or remove the camera section for the default view");
-    const Eigen::Vector2d px = sp.camera.project(c);
-    if (px.x() < 0 || px.y() < 0 || px.x() > sp.camera.width - 1 || px.y() > sp.camera.height - 1)
-      throw make_error("camera", "the " + where.str() + " is outside the image (pixel " + std::to_string(px.x()) +
-                                     ", " + std::to_string(px.y()) + ")",
+    const Eigen::Vector2d px = camera.project(c);
+    if (px.x() < 0 || px.y() < 0 || px.x() > camera.width - 1 || px.y() > camera.height - 1)
+      throw make_error("camera", "the camera looks away from the bin: the " + where.str() +
+                                     " is outside the image (pixel " + std::to_string(px.x()) + ", " +
+                                     std::to_string(px.y()) + ")",
                        "Move the camera back or aim it at the bin centre");
   }
+}
+
+SimWorld::SimWorld(const physics::Pile& pile, const sensor::ToFSensor& sensor, const Isometry3& T_world_cam,
+                   double bin_ir_albedo)
+    : pile_(pile), sensor_(sensor), T_world_cam_(T_world_cam) {
+  const auto& b = pile.bin();
+  check_camera_sees_bin(sensor.params().camera, T_world_cam, b);
   std::vector<const Mesh*> meshes;
   std::vector<float> albedo;
   for (const auto& m : pile.models()) {

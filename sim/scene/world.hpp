@@ -15,10 +15,15 @@ struct RenderedFrame {
   FrameGroundTruth gt;
 };
 
+// Throws binpick::Error if the camera does not see the bin floor (every
+// corner and the centre in front of the camera and inside the image).
+void check_camera_sees_bin(const CameraModel& camera, const Isometry3& T_world_cam, const physics::BinSpec& bin);
+
 class SimWorld {
  public:
-  // Throws binpick::Error if the camera does not see the bin.
-  SimWorld(const physics::Pile& pile, const sensor::ToFParams& sensor, const Isometry3& T_world_cam,
+  // `sensor` is shared across scenes (its per-pixel ray table is costly to
+  // build) and must outlive the world. Throws if the camera misses the bin.
+  SimWorld(const physics::Pile& pile, const sensor::ToFSensor& sensor, const Isometry3& T_world_cam,
            double bin_ir_albedo);
   // Syncs the ray-casting scene with the pile, then renders one frame.
   RenderedFrame render(uint64_t seed);
@@ -29,7 +34,7 @@ class SimWorld {
 
  private:
   const physics::Pile& pile_;
-  sensor::ToFSensor sensor_;
+  const sensor::ToFSensor& sensor_;
   Isometry3 T_world_cam_;
   std::unique_ptr<render::RayScene> scene_;
   std::vector<double> bound_radius_mm_;
