@@ -10,7 +10,7 @@ target_link_libraries(binpick_render PUBLIC binpick_types binpick_model PRIVATE 
 
 # sim/sensor: Kinect v2 camera + ToF noise + IR model.
 add_library(binpick_sensor sensor/tof_sensor.cpp)
-target_link_libraries(binpick_sensor PUBLIC binpick_types binpick_render PRIVATE TBB::tbb)
+target_link_libraries(binpick_sensor PUBLIC binpick_types binpick_render PRIVATE TBB::tbb opencv_imgproc)
 
 # sim/scene: the built world (pile + ray scene + sensor) and ground truth per frame.
 add_library(binpick_scene scene/ground_truth.cpp scene/world.cpp)

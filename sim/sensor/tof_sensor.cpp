@@ -3,6 +3,8 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include <opencv2/imgproc.hpp>
+
 #include <cmath>
 #include <complex>
 
@@ -88,45 +90,92 @@ SensorFrame ToFSensor::capture(const render::RayScene& scene, const Isometry3& T
   const int S_used = p.mixed_pixels.enabled ? S : 1;  // sample 0 is the pixel centre
   const double lateral = p.lateral_noise.factor() * p.lateral_sigma_px;
 
+  // Pass 1: the noise-free sub-sample rays of every pixel.
+  const size_t row_len = static_cast<size_t>(W) * S_used;
+  std::vector<render::Hit> all_hits(row_len * H);
+  auto row_dirs = [&](int v, std::vector<Eigen::Vector3f>& dirs) {
+    dirs.resize(row_len);
+    for (int u = 0; u < W; ++u)
+      for (int s = 0; s < S_used; ++s) dirs[u * S_used + s] = R * dirs_cam_[(static_cast<size_t>(v) * W + u) * S + s];
+  };
   tbb::parallel_for(tbb::blocked_range<int>(0, H), [&](const tbb::blocked_range<int>& rows) {
-    std::vector<Eigen::Vector3f> dirs(static_cast<size_t>(W) * S_used), shifted;
-    std::vector<render::Hit> hits, shifted_hits, centre_hits(W);
+    std::vector<Eigen::Vector3f> dirs;
+    std::vector<render::Hit> hits;
+    for (int v = rows.begin(); v < rows.end(); ++v) {
+      row_dirs(v, dirs);
+      scene.cast_many(org, dirs, hits);
+      std::copy(hits.begin(), hits.end(), all_hits.begin() + static_cast<std::ptrdiff_t>(row_len * v));
+      for (int u = 0; u < W; ++u) {  // noise-free centre ray: ground truth
+        const render::Hit& c = hits[u * S_used];
+        out.ids.at<int>(v, u) = c.object_id;
+        if (c.object_id != render::kNoHit) out.depth_exact_mm.at<float>(v, u) = c.t;
+      }
+    }
+  });
+  // Lateral noise moves a pixel's footprint by a random sub-pixel shift. It
+  // changes which surface a sample sees (edges jitter) but not the depth of a
+  // smooth surface, so a shifted sample is used only where it lands on another
+  // object, and only pixels within 3.5 sigma of an id edge can change: only
+  // those cast shifted rays.
+  cv::Mat band;
+  if (lateral > 0) {
+    cv::Mat edge(H, W, CV_8U, cv::Scalar(0));
+    for (int v = 0; v < H; ++v)
+      for (int u = 0; u < W; ++u) {
+        const int id = out.ids.at<int>(v, u);
+        if ((u + 1 < W && out.ids.at<int>(v, u + 1) != id) || (v + 1 < H && out.ids.at<int>(v + 1, u) != id)) {
+          edge.at<uchar>(v, u) = 255;
+          if (u + 1 < W) edge.at<uchar>(v, u + 1) = 255;
+          if (v + 1 < H) edge.at<uchar>(v + 1, u) = 255;
+        }
+      }
+    const int r = static_cast<int>(std::ceil(3.5 * lateral)) + 1;
+    cv::dilate(edge, band, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(2 * r + 1, 2 * r + 1)));
+  }
+
+  // Pass 2: per pixel, the measurement.
+  tbb::parallel_for(tbb::blocked_range<int>(0, H), [&](const tbb::blocked_range<int>& rows) {
+    std::vector<Eigen::Vector3f> dirs, shifted;
+    std::vector<render::Hit> hits, shifted_hits;
     for (int v = rows.begin(); v < rows.end(); ++v) {
       std::vector<PixelRng> rngs;
       rngs.reserve(W);
       for (int u = 0; u < W; ++u) rngs.emplace_back(mix_seed(seed, static_cast<uint64_t>(v) * W + u));
-      for (int u = 0; u < W; ++u)
-        for (int s = 0; s < S_used; ++s)
-          dirs[u * S_used + s] = R * dirs_cam_[(static_cast<size_t>(v) * W + u) * S + s];
-      scene.cast_many(org, dirs, hits);
-      for (int u = 0; u < W; ++u) centre_hits[u] = hits[u * S_used];  // noise-free, for ground truth
+      row_dirs(v, dirs);
+      hits.assign(all_hits.begin() + static_cast<std::ptrdiff_t>(row_len * v),
+                  all_hits.begin() + static_cast<std::ptrdiff_t>(row_len * (v + 1)));
       if (lateral > 0) {
-        // Lateral noise moves a pixel's footprint by a random sub-pixel shift.
-        // It changes which surface a sample sees (edges jitter) but not the
-        // depth of a smooth surface, so a shifted sample is used only where
-        // it lands on another object.
-        shifted.resize(dirs.size());
+        shifted.clear();
+        std::vector<int> shifted_px;
         for (int u = 0; u < W; ++u) {
+          // Every pixel draws its shift, band or not, so noise streams stay aligned.
           const float dx = float(lateral * rngs[u].normal() / p.camera.fx);
           const float dy = float(lateral * rngs[u].normal() / p.camera.fy);
+          if (!band.at<uchar>(v, u)) continue;
+          shifted_px.push_back(u);
           for (int s = 0; s < S_used; ++s) {
             Eigen::Vector3f d = dirs_cam_[(static_cast<size_t>(v) * W + u) * S + s];
             d.x() += dx;
             d.y() += dy;
-            shifted[u * S_used + s] = R * d;
+            shifted.push_back(R * d);
           }
         }
-        scene.cast_many(org, shifted, shifted_hits);
-        for (size_t i = 0; i < hits.size(); ++i)
-          if (shifted_hits[i].object_id != hits[i].object_id) hits[i] = shifted_hits[i];
+        if (!shifted.empty()) {
+          scene.cast_many(org, shifted, shifted_hits);
+          for (size_t k = 0; k < shifted_px.size(); ++k)
+            for (int s = 0; s < S_used; ++s) {
+              const render::Hit& sh = shifted_hits[k * S_used + s];
+              render::Hit& h = hits[static_cast<size_t>(shifted_px[k]) * S_used + s];
+              if (sh.object_id != h.object_id) {
+                h = sh;
+                dirs[static_cast<size_t>(shifted_px[k]) * S_used + s] = shifted[k * S_used + s];
+              }
+            }
+        }
       }
       for (int u = 0; u < W; ++u) {
         PixelRng& rng = rngs[u];
         const Eigen::Vector3f& d0 = dirs_cam_[(static_cast<size_t>(v) * W + u) * S];
-        // Ground truth from the noise-free centre ray.
-        const render::Hit& centre = centre_hits[u];
-        out.ids.at<int>(v, u) = centre.object_id;
-        if (centre.object_id != render::kNoHit) out.depth_exact_mm.at<float>(v, u) = centre.t;
 
         // ToF measurement: each return path adds a phasor (amplitude, phase
         // 4 pi f d / c) per modulation frequency; the sensor sees their sum.
@@ -245,7 +294,7 @@ SensorFrame ToFSensor::capture(const render::RayScene& scene, const Isometry3& T
     // neighbour where the IR varies (an edge).
     cv::Mat filtered = depth.clone();
     const double sc = p.flying_pixel_filter.scale;
-    for (int v = 1; v < H - 1; ++v)
+    tbb::parallel_for(1, H - 1, [&](int v) {
       for (int u = 1; u < W - 1; ++u) {
         const float d = depth.at<float>(v, u);
         if (d <= 0) continue;
@@ -270,6 +319,7 @@ SensorFrame ToFSensor::capture(const render::RayScene& scene, const Isometry3& T
             (dmin_abs + dmax_abs) / 2 > p.edge_avg_delta_mm * sc)
           filtered.at<float>(v, u) = 0;
       }
+    });
     depth = filtered;
   }
   out.frame.depth_mm = depth;
