@@ -215,6 +215,38 @@ TEST(Sensor, InvalidFractionRisesAtGrazingAngles) {
   EXPECT_GT(last, 0.5);
 }
 
+TEST(Sensor, MultipathBiasesDepthInConcaveCorners) {
+  // Floor pixels up to 100 mm from a wall, with and without the wall.
+  const Isometry3 T = camera_above(1000);
+  const ToFParams p = only({&ToFParams::multipath});
+  for (bool wall : {false, true}) {
+    RayScene scene({}, {});
+    scene.add_static_mesh(plane_slab(Isometry3::Identity()), 0.6f);
+    if (wall) scene.add_static_mesh(box({100, -300, 0}, {160, 300, 300}), 0.6f);
+    const SensorFrame f = ToFSensor(p).capture(scene, T, 9);
+    double bias = 0, lowest = 0;
+    int n = 0;
+    for (int v = 120; v < 300; ++v)
+      for (int u = 0; u < p.camera.width; ++u) {
+        const double e = f.depth_exact_mm.at<float>(v, u);
+        if (std::abs(e - 1000) > 0.01) continue;  // floor pixels only
+        const Eigen::Vector3d X = T * p.camera.back_project({double(u), double(v)}, e);
+        if (X.x() < 0 || X.x() > 100) continue;
+        const double b = f.frame.depth_mm.at<float>(v, u) - e;
+        bias += b;
+        lowest = std::min(lowest, b);
+        ++n;
+      }
+    ASSERT_GT(n, 500);
+    if (wall) {
+      EXPECT_GT(bias / n, 0.2) << "the corner should look deeper";
+      EXPECT_GT(lowest, -1e-3) << "an extra bounce only lengthens the path";
+    } else {
+      EXPECT_NEAR(bias / n, 0.0, 1e-6) << "open floor: the bounce escapes";
+    }
+  }
+}
+
 TEST(Sensor, SameSeedSameFrameDifferentSeedDifferentNoise) {
   PlaneRig rig(900, 20, 0.5f);
   ToFSensor sensor{ToFParams{}};
