@@ -231,3 +231,13 @@ TEST(ObjectModel, YamlErrorsNameFileAndKey) {
     EXPECT_NE(std::string(e.what()).find("nope.ply"), std::string::npos);
   }
 }
+
+TEST(Mesh, BoxIsWatertightWithItsVolume) {
+  const Mesh b = make_box_mesh({-1, -2, 0}, {3, 2, 5});
+  EXPECT_TRUE(is_watertight(b));
+  EXPECT_NEAR(mass_properties(b).volume_mm3, 4 * 4 * 5, 1e-9);  // positive: faces point outwards
+  Mesh two = b;
+  append(two, make_box_mesh({10, 10, 10}, {11, 11, 11}));
+  EXPECT_TRUE(is_watertight(two));
+  EXPECT_NEAR(mass_properties(two).volume_mm3, 81, 1e-9);
+}

@@ -14,18 +14,7 @@ using namespace binpick::sensor;
 
 namespace {
 
-// A closed box mesh [lo, hi] (mm).
-Mesh box(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi) {
-  Mesh m;
-  for (int i = 0; i < 8; ++i)
-    m.vertices.emplace_back(i & 1 ? hi.x() : lo.x(), i & 2 ? hi.y() : lo.y(), i & 4 ? hi.z() : lo.z());
-  const int q[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
-  for (const auto& f : q) {
-    m.faces.emplace_back(f[0], f[1], f[2]);
-    m.faces.emplace_back(f[0], f[2], f[3]);
-  }
-  return m;
-}
+Mesh box(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi) { return make_box_mesh(lo, hi); }
 
 // A huge slab whose top face z = 0 is the plane under test, as a static mesh.
 Mesh plane_slab(const Isometry3& T_world_plane) {

@@ -100,6 +100,25 @@ Mesh transformed(const Mesh& mesh, const Isometry3& T_b_a) {
   return out;
 }
 
+Mesh make_box_mesh(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi) {
+  Mesh m;
+  for (int i = 0; i < 8; ++i)
+    m.vertices.emplace_back(i & 1 ? hi.x() : lo.x(), i & 2 ? hi.y() : lo.y(), i & 4 ? hi.z() : lo.z());
+  // Quads counter-clockwise seen from outside: -z, +z, -y, +y, -x, +x.
+  const int q[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
+  for (const auto& f : q) {
+    m.faces.emplace_back(f[0], f[1], f[2]);
+    m.faces.emplace_back(f[0], f[2], f[3]);
+  }
+  return m;
+}
+
+void append(Mesh& a, const Mesh& b) {
+  const int base = static_cast<int>(a.vertices.size());
+  a.vertices.insert(a.vertices.end(), b.vertices.begin(), b.vertices.end());
+  for (const auto& f : b.faces) a.faces.emplace_back(f + Eigen::Vector3i::Constant(base));
+}
+
 void validate_mesh(const Mesh& mesh, const std::string& source) {
   if (mesh.vertices.empty() || mesh.faces.empty())
     throw make_error(source, "mesh is empty (no vertices or no faces)",

@@ -38,6 +38,11 @@ bool is_watertight(const Mesh& mesh);
 
 Mesh transformed(const Mesh& mesh, const Isometry3& T_b_a);
 
+// Closed axis-aligned box [lo, hi] (12 triangles, outward).
+Mesh make_box_mesh(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi);
+// Appends b's vertices and faces to a.
+void append(Mesh& a, const Mesh& b);
+
 // Throws binpick::Error naming `source` if the mesh is empty, has
 // non-finite vertices or bad indices, is degenerate, or is absurdly large (> 10 m).
 void validate_mesh(const Mesh& mesh, const std::string& source);

@@ -219,23 +219,13 @@ int RayScene::commits() const { return impl_->commits; }
 
 Mesh bin_mesh(double X, double Y, double H, double t, double F) {
   Mesh m;
-  auto box = [&m](Eigen::Vector3d lo, Eigen::Vector3d hi) {
-    const int b = static_cast<int>(m.vertices.size());
-    for (int i = 0; i < 8; ++i)
-      m.vertices.emplace_back(i & 1 ? hi.x() : lo.x(), i & 2 ? hi.y() : lo.y(), i & 4 ? hi.z() : lo.z());
-    const int q[6][4] = {{0, 2, 3, 1}, {4, 5, 7, 6}, {0, 1, 5, 4}, {2, 6, 7, 3}, {0, 4, 6, 2}, {1, 3, 7, 5}};
-    for (const auto& f : q) {
-      m.faces.emplace_back(b + f[0], b + f[1], b + f[2]);
-      m.faces.emplace_back(b + f[0], b + f[2], b + f[3]);
-    }
-  };
   const double x = X / 2, y = Y / 2;
-  box({-x - t, -y - t, -F}, {x + t, y + t, 0});        // floor
-  box({-x - t, y, 0}, {x + t, y + t, H});              // +y wall
-  box({-x - t, -y - t, 0}, {x + t, -y, H});            // -y wall
-  box({x, -y, 0}, {x + t, y, H});                      // +x wall
-  box({-x - t, -y, 0}, {-x, y, H});                    // -x wall
-  box({-2000, -2000, -F - 20}, {2000, 2000, -F});      // table
+  append(m, make_box_mesh({-x - t, -y - t, -F}, {x + t, y + t, 0}));    // floor
+  append(m, make_box_mesh({-x - t, y, 0}, {x + t, y + t, H}));          // +y wall
+  append(m, make_box_mesh({-x - t, -y - t, 0}, {x + t, -y, H}));        // -y wall
+  append(m, make_box_mesh({x, -y, 0}, {x + t, y, H}));                  // +x wall
+  append(m, make_box_mesh({-x - t, -y, 0}, {-x, y, H}));                // -x wall
+  append(m, make_box_mesh({-2000, -2000, -F - 20}, {2000, 2000, -F}));  // table
   return m;
 }
 
