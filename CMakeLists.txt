@@ -34,6 +34,9 @@ find_package(CLI11 2 REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(yaml-cpp 0.7 REQUIRED)
 find_package(spdlog 1.10 REQUIRED)
+# PCL without VTK (TOOLCHAIN.md); only pipeline/geometry and pipeline/register see it.
+set(CMAKE_DISABLE_FIND_PACKAGE_VTK ON)
+find_package(PCL 1.13 REQUIRED COMPONENTS common kdtree search sample_consensus segmentation registration)
 
 # --- modules: one library target per folder (DESIGN.md) ---------------------
 # Dependency direction: pipeline/types <- pipeline <- sim <- bench <- CLI.

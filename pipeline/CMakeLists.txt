@@ -16,3 +16,18 @@ target_link_libraries(binpick_model PUBLIC binpick_types PRIVATE binpick_config_
 # pipeline/encode: the paper's 3-channel encoding (2.1) and depth filter (2.2).
 add_library(binpick_encode encode/encode.cpp)
 target_link_libraries(binpick_encode PUBLIC binpick_types)
+
+# pipeline/geometry: back-projection, plane fit + shift (3.1). PCL inside the .cpp only.
+add_library(binpick_geometry geometry/geometry.cpp)
+target_link_libraries(binpick_geometry PUBLIC binpick_types PRIVATE ${PCL_LIBRARIES})
+target_include_directories(binpick_geometry SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
+target_compile_definitions(binpick_geometry PRIVATE ${PCL_DEFINITIONS})
+
+# pipeline/register: PCL ICP (the reference) and the fast point-to-plane path (3.2).
+find_package(nanoflann 1.4 REQUIRED)
+add_library(binpick_register register/register.cpp)
+target_link_libraries(binpick_register PUBLIC binpick_geometry binpick_model
+                      PRIVATE ${PCL_LIBRARIES} nanoflann::nanoflann)
+target_include_directories(binpick_register SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
+# GCC 12 false -Warray-bounds from Eigen inside PCL ICP (TOOLCHAIN.md): this file only.
+set_source_files_properties(register/register.cpp PROPERTIES COMPILE_OPTIONS "-Wno-array-bounds")

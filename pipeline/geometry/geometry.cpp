@@ -1,0 +1,103 @@
+// PCL appears only in this file and in pipeline/register/icp_pcl.cpp.
+#include "pipeline/geometry/geometry.hpp"
+
+#include <pcl/ModelCoefficients.h>
+#include <pcl/point_types.h>
+#include <pcl/segmentation/sac_segmentation.h>
+
+#include <algorithm>
+#include <numeric>
+#include <random>
+
+#include "pipeline/types/rng.hpp"
+
+namespace binpick {
+
+PointCloud back_project(const cv::Mat& depth, const CameraModel& cam, const cv::Rect& region, const cv::Mat& mask) {
+  PointCloud out;
+  const cv::Rect r = region & cv::Rect(0, 0, depth.cols, depth.rows);
+  for (int v = r.y; v < r.y + r.height; ++v)
+    for (int u = r.x; u < r.x + r.width; ++u) {
+      const float z = depth.at<float>(v, u);
+      if (!(z > 0) || (!mask.empty() && !mask.at<uchar>(v, u))) continue;
+      out.push_back(cam.back_project(Eigen::Vector2d(u, v), z).cast<float>());
+    }
+  return out;
+}
+
+PlaneFitResult fit_plane_and_select(const PointCloud& points, const PlaneFitParams& p) {
+  PlaneFitResult res;
+  if (points.size() < 3) return res;
+  // The top plane is the nearest well-supported plane, not the largest: in a
+  // detection box the floor or a lower ring can outnumber the top face. Fit,
+  // and while enough points lie in front of the plane, refit on those.
+  std::vector<int> candidates(points.size());
+  std::iota(candidates.begin(), candidates.end(), 0);
+  Eigen::Vector3f n = Eigen::Vector3f::UnitZ();
+  float d = 0;
+  int n_inliers = 0;
+  bool have = false;
+  for (int round = 0; round < 4; ++round) {
+    pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
+    cloud->reserve(candidates.size());
+    for (int i : candidates) cloud->push_back(pcl::PointXYZ(points[i].x(), points[i].y(), points[i].z()));
+    pcl::SACSegmentation<pcl::PointXYZ> seg;  // random = false: a fixed RANSAC seed, deterministic
+    seg.setModelType(pcl::SACMODEL_PLANE);
+    seg.setMethodType(pcl::SAC_RANSAC);
+    seg.setDistanceThreshold(p.ransac_threshold_mm);
+    seg.setMaxIterations(p.ransac_iterations);
+    seg.setOptimizeCoefficients(true);
+    seg.setInputCloud(cloud);
+    pcl::PointIndices inliers;
+    pcl::ModelCoefficients coef;
+    seg.segment(inliers, coef);
+    if (inliers.indices.size() < 3 || coef.values.size() != 4) break;
+    Eigen::Vector3f nn(coef.values[0], coef.values[1], coef.values[2]);
+    float dd = coef.values[3] / nn.norm();
+    nn.normalize();
+    if (nn.z() < 0) {  // Eq. 3: c >= 0, the normal points away from the camera
+      nn = -nn;
+      dd = -dd;
+    }
+    n = nn;
+    d = dd;
+    n_inliers = static_cast<int>(inliers.indices.size());
+    have = true;
+    std::vector<int> front;
+    for (int i : candidates)
+      if (n.dot(points[i]) + d < -std::max(p.above_mm, 2 * p.ransac_threshold_mm)) front.push_back(i);
+    if (static_cast<int>(front.size()) < std::max(20, static_cast<int>(0.1 * points.size()))) break;
+    candidates = std::move(front);
+  }
+  if (!have) return res;
+  res.ok = true;
+  res.normal = n;
+  res.d = d;
+  res.inliers = n_inliers;
+  int on_plane = 0;
+  for (const auto& q : points)
+    if (std::abs(n.dot(q) + d) <= p.ransac_threshold_mm) {
+      res.centroid += q;
+      ++on_plane;
+    }
+  res.centroid /= static_cast<float>(std::max(on_plane, 1));
+  std::vector<int> keep;
+  for (size_t i = 0; i < points.size(); ++i) {
+    const float s = n.dot(points[i]) + d;  // > 0: beyond the plane (deeper)
+    if (s >= -p.above_mm && s <= p.delta_mm) keep.push_back(static_cast<int>(i));
+  }
+  if (static_cast<int>(keep.size()) > p.max_points) {
+    // Uniform subsample without replacement (partial Fisher-Yates, seeded).
+    Rng rng(mix_seed(p.seed, 1));
+    for (int k = 0; k < p.max_points; ++k) {
+      const size_t j = k + static_cast<size_t>(rng.uniform() * (keep.size() - k));
+      std::swap(keep[k], keep[j]);
+    }
+    keep.resize(p.max_points);
+    std::sort(keep.begin(), keep.end());
+  }
+  for (int i : keep) res.selected.push_back(points[i]);
+  return res;
+}
+
+}  // namespace binpick

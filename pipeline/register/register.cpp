@@ -1,0 +1,263 @@
+// PCL (and nanoflann) appear only in this file and pipeline/geometry.
+#include "pipeline/register/register.hpp"
+
+#include <pcl/point_types.h>
+#include <pcl/registration/icp.h>
+#include <pcl/search/kdtree.h>
+
+#include <Eigen/Cholesky>
+#include <cmath>
+#include <limits>
+#include <nanoflann.hpp>
+
+#include "pipeline/types/error.hpp"
+#include "pipeline/types/rng.hpp"
+
+namespace binpick {
+namespace {
+
+struct CloudAdaptor {
+  const PointCloud* pts;
+  size_t kdtree_get_point_count() const { return pts->size(); }
+  float kdtree_get_pt(size_t i, size_t dim) const { return (*pts)[i][static_cast<int>(dim)]; }
+  template <class BBox>
+  bool kdtree_get_bbox(BBox&) const { return false; }
+};
+using KdTree = nanoflann::KDTreeSingleIndexAdaptor<nanoflann::L2_Simple_Adaptor<float, CloudAdaptor>, CloudAdaptor, 3>;
+
+// Exposes the iteration count PCL keeps protected.
+template <class Base>
+struct CountingIcp : Base {
+  int iterations() const { return this->nr_iterations_; }
+};
+
+Isometry3 exp_se3(const Eigen::Matrix<double, 6, 1>& x) {
+  Isometry3 T = Isometry3::Identity();
+  const Eigen::Vector3d w = x.head<3>();
+  const double a = w.norm();
+  if (a > 1e-12) T.linear() = Eigen::AngleAxisd(a, w / a).toRotationMatrix();
+  T.translation() = x.tail<3>();
+  return T;
+}
+
+}  // namespace
+
+ModelCloud make_model_cloud(const ObjectModel& model, int n, uint64_t seed) {
+  const Mesh& m = model.mesh;
+  if (m.faces.empty()) throw make_error(model.mesh_path.string(), "model mesh is empty", "");
+  std::vector<double> cum;
+  double total = 0;
+  for (const auto& f : m.faces) {
+    total += 0.5 * (m.vertices[f[1]] - m.vertices[f[0]]).cross(m.vertices[f[2]] - m.vertices[f[0]]).norm();
+    cum.push_back(total);
+  }
+  ModelCloud c;
+  Rng rng(seed);
+  for (int i = 0; i < n; ++i) {
+    const size_t t = std::lower_bound(cum.begin(), cum.end(), rng.uniform() * total) - cum.begin();
+    const auto& f = m.faces[std::min(t, m.faces.size() - 1)];
+    const Eigen::Vector3d a = m.vertices[f[0]], b = m.vertices[f[1]], cc = m.vertices[f[2]];
+    const double r1 = std::sqrt(rng.uniform()), r2 = rng.uniform();
+    c.points.push_back(((1 - r1) * a + r1 * (1 - r2) * b + r1 * r2 * cc).cast<float>());
+    c.normals.push_back((b - a).cross(cc - a).normalized().cast<float>());
+  }
+  c.top_z_mm = static_cast<float>(mesh_bbox(m).max().z());
+  // In-plane symmetry period: the smallest rotation about z among the symmetries.
+  c.symmetry_period_rad = 2 * M_PI;
+  for (const auto& s : model.symmetries.continuous)
+    if (std::abs(std::abs(s.axis.normalized().z()) - 1) < 1e-6) c.symmetry_period_rad = 0;
+  for (const auto& T : model.symmetries.discrete)
+    if (c.symmetry_period_rad > 0 && std::abs(T(2, 2) - 1) < 1e-6) {
+      const double ang = std::abs(std::atan2(T(1, 0), T(0, 0)));
+      if (ang > 1e-6) c.symmetry_period_rad = std::min(c.symmetry_period_rad, ang);
+    }
+  return c;
+}
+
+struct Registrar::Impl {
+  ModelCloud model;
+  CloudAdaptor adaptor;
+  std::unique_ptr<KdTree> tree;
+  pcl::PointCloud<pcl::PointXYZ>::Ptr pcl_model{new pcl::PointCloud<pcl::PointXYZ>};
+  pcl::search::KdTree<pcl::PointXYZ>::Ptr pcl_tree{new pcl::search::KdTree<pcl::PointXYZ>};
+  pcl::PointCloud<pcl::PointNormal>::Ptr pcl_model_n{new pcl::PointCloud<pcl::PointNormal>};
+  pcl::search::KdTree<pcl::PointNormal>::Ptr pcl_tree_n{new pcl::search::KdTree<pcl::PointNormal>};
+
+  size_t nearest(const Eigen::Vector3f& q, float& d2) const {
+    size_t idx = 0;
+    nanoflann::KNNResultSet<float> rs(1);
+    rs.init(&idx, &d2);
+    tree->findNeighbors(rs, q.data(), nanoflann::SearchParams(10));
+    return idx;
+  }
+
+  // Truncated mean squared distance (lower is better), fitness and inlier RMSE
+  // of scene points mapped into the object frame.
+  double score(const PointCloud& scene, const Isometry3& T_obj_cam, double max_d, double& fitness, double& rmse) const {
+    double trunc = 0, sq = 0;
+    int in = 0;
+    const Eigen::Matrix3f R = T_obj_cam.linear().cast<float>();
+    const Eigen::Vector3f t = T_obj_cam.translation().cast<float>();
+    for (const auto& p : scene) {
+      float d2;
+      nearest(R * p + t, d2);
+      trunc += std::min<double>(d2, max_d * max_d);
+      if (d2 <= max_d * max_d) {
+        sq += d2;
+        ++in;
+      }
+    }
+    fitness = scene.empty() ? 0 : double(in) / scene.size();
+    rmse = in ? std::sqrt(sq / in) : 0;
+    return scene.empty() ? 0 : trunc / scene.size();
+  }
+
+  // binpick's fast path: point-to-plane Gauss-Newton, scene -> model.
+  Isometry3 fast(const PointCloud& scene, Isometry3 T, const RegisterParams& p, int& its, bool& conv) const {
+    const double max2 = p.max_correspondence_mm * p.max_correspondence_mm;
+    conv = false;
+    for (its = 1; its <= p.max_iterations; ++its) {
+      Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
+      Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
+      const Eigen::Matrix3f R = T.linear().cast<float>();
+      const Eigen::Vector3f t = T.translation().cast<float>();
+      int used = 0;
+      for (const auto& s : scene) {
+        const Eigen::Vector3f q = R * s + t;
+        float d2;
+        const size_t i = nearest(q, d2);
+        if (d2 > max2) continue;
+        const Eigen::Vector3d n = model.normals[i].cast<double>(), qd = q.cast<double>();
+        const double r = n.dot(qd - model.points[i].cast<double>());
+        Eigen::Matrix<double, 6, 1> J;
+        J << qd.cross(n), n;
+        H += J * J.transpose();
+        g += J * r;
+        ++used;
+      }
+      if (used < 6) break;
+      H.diagonal().array() += 1e-6 * (H.trace() + 1e-9);
+      const Eigen::Matrix<double, 6, 1> dx = H.ldlt().solve(-g);
+      T = exp_se3(dx) * T;
+      if (dx.tail<3>().norm() + dx.head<3>().norm() * 50.0 < p.convergence_mm) {
+        conv = true;
+        break;
+      }
+    }
+    its = std::min(its, p.max_iterations);
+    return T;
+  }
+
+  Isometry3 pcl_icp(const PointCloud& scene, const Isometry3& T0, const RegisterParams& p, bool normals, int& its,
+                    bool& conv) const {
+    Eigen::Matrix4f guess = T0.matrix().cast<float>();
+    Eigen::Matrix4f out;
+    if (!normals) {
+      pcl::PointCloud<pcl::PointXYZ>::Ptr src(new pcl::PointCloud<pcl::PointXYZ>);
+      for (const auto& s : scene) src->push_back(pcl::PointXYZ(s.x(), s.y(), s.z()));
+      CountingIcp<pcl::IterativeClosestPoint<pcl::PointXYZ, pcl::PointXYZ>> icp;
+      icp.setInputSource(src);
+      icp.setInputTarget(pcl_model);
+      icp.setSearchMethodTarget(pcl_tree, true);  // built once per model
+      icp.setMaxCorrespondenceDistance(p.max_correspondence_mm);
+      icp.setMaximumIterations(p.max_iterations);
+      icp.setTransformationEpsilon(p.convergence_mm * p.convergence_mm);  // PCL compares the squared step
+      pcl::PointCloud<pcl::PointXYZ> aligned;
+      icp.align(aligned, guess);
+      out = icp.getFinalTransformation();
+      conv = icp.hasConverged();
+      its = icp.iterations();
+    } else {
+      pcl::PointCloud<pcl::PointNormal>::Ptr src(new pcl::PointCloud<pcl::PointNormal>);
+      for (const auto& s : scene) {
+        pcl::PointNormal q;
+        q.x = s.x(); q.y = s.y(); q.z = s.z();
+        q.normal_x = q.normal_y = q.normal_z = 0;
+        src->push_back(q);
+      }
+      CountingIcp<pcl::IterativeClosestPointWithNormals<pcl::PointNormal, pcl::PointNormal>> icp;
+      icp.setInputSource(src);
+      icp.setInputTarget(pcl_model_n);
+      icp.setSearchMethodTarget(pcl_tree_n, true);
+      icp.setMaxCorrespondenceDistance(p.max_correspondence_mm);
+      icp.setMaximumIterations(p.max_iterations);
+      icp.setTransformationEpsilon(p.convergence_mm * p.convergence_mm);
+      pcl::PointCloud<pcl::PointNormal> aligned;
+      icp.align(aligned, guess);
+      out = icp.getFinalTransformation();
+      conv = icp.hasConverged();
+      its = icp.iterations();
+    }
+    Isometry3 T = Isometry3::Identity();
+    T.matrix() = out.cast<double>();
+    // Re-orthonormalise: PCL works in float.
+    const Eigen::JacobiSVD<Eigen::Matrix3d> svd(T.linear(), Eigen::ComputeFullU | Eigen::ComputeFullV);
+    T.linear() = svd.matrixU() * svd.matrixV().transpose();
+    return T;
+  }
+};
+
+Registrar::Registrar(ModelCloud model) : impl_(std::make_unique<Impl>()) {
+  Impl& s = *impl_;
+  s.model = std::move(model);
+  s.adaptor.pts = &s.model.points;
+  s.tree = std::make_unique<KdTree>(3, s.adaptor, nanoflann::KDTreeSingleIndexAdaptorParams(10));
+  s.tree->buildIndex();
+  for (size_t i = 0; i < s.model.points.size(); ++i) {
+    const auto& q = s.model.points[i];
+    const auto& n = s.model.normals[i];
+    s.pcl_model->push_back(pcl::PointXYZ(q.x(), q.y(), q.z()));
+    pcl::PointNormal pn;
+    pn.x = q.x(); pn.y = q.y(); pn.z = q.z();
+    pn.normal_x = n.x(); pn.normal_y = n.y(); pn.normal_z = n.z();
+    s.pcl_model_n->push_back(pn);
+  }
+  s.pcl_tree->setInputCloud(s.pcl_model);
+  s.pcl_tree_n->setInputCloud(s.pcl_model_n);
+}
+
+Registrar::~Registrar() = default;
+const ModelCloud& Registrar::model() const { return impl_->model; }
+
+RegisterResult Registrar::register_points(const PointCloud& scene, const PlaneFitResult& plane,
+                                          const RegisterParams& p) const {
+  RegisterResult best;
+  if (scene.size() < 6 || !plane.ok) return best;  // not converged: nothing to align
+  const Impl& s = *impl_;
+  // Object axes from the plane: z towards the camera (against the normal).
+  const Eigen::Vector3d z = -plane.normal.cast<double>().normalized();
+  const Eigen::Vector3d x0 = (std::abs(z.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY()).cross(z).normalized();
+  const Eigen::Vector3d centre = plane.centroid.cast<double>() + plane.normal.cast<double>() * s.model.top_z_mm;
+  const int starts = s.model.symmetry_period_rad > 0 ? std::max(1, p.in_plane_starts) : 1;
+  double best_score = std::numeric_limits<double>::infinity();
+  for (int k = 0; k < starts; ++k) {
+    const double yaw = s.model.symmetry_period_rad * k / starts;
+    Isometry3 T_cam_obj = Isometry3::Identity();
+    const Eigen::Vector3d x = Eigen::AngleAxisd(yaw, z) * x0;
+    T_cam_obj.linear().col(0) = x;
+    T_cam_obj.linear().col(1) = z.cross(x);
+    T_cam_obj.linear().col(2) = z;
+    T_cam_obj.translation() = centre;
+    int its = 0;
+    bool conv = false;
+    Isometry3 T_obj_cam = T_cam_obj.inverse();
+    if (p.method == RegisterMethod::Fast)
+      T_obj_cam = s.fast(scene, T_obj_cam, p, its, conv);
+    else
+      T_obj_cam = s.pcl_icp(scene, T_obj_cam, p, p.method == RegisterMethod::PclIcpNormals, its, conv);
+    double fitness, rmse;
+    const double sc = s.score(scene, T_obj_cam, p.max_correspondence_mm, fitness, rmse);
+    if (sc < best_score) {
+      best_score = sc;
+      best.T_cam_obj = T_obj_cam.inverse();
+      best.fitness = fitness;
+      best.inlier_rmse_mm = rmse;
+      best.iterations = its;
+      best.converged = conv;
+      best.start = k;
+    }
+  }
+  return best;
+}
+
+}  // namespace binpick

@@ -1,0 +1,65 @@
+#pragma once
+// Section 3.2 of the paper: the 6-DoF pose of a detected object from its
+// selected points (pipeline/geometry) and the CAD model's point cloud.
+// Three paths, all from the same initial poses:
+//   PclIcp           PCL point-to-point ICP (the paper's method; the reference)
+//   PclIcpNormals    PCL point-to-plane ICP (IterativeClosestPointWithNormals)
+//   Fast             binpick's point-to-plane Gauss-Newton on a precomputed
+//                    nanoflann kd-tree of the model (checked against PclIcp)
+// The scene points are aligned to the model (each scene point finds its
+// nearest model point), which suits partial views of the top of a ring.
+#include <memory>
+#include <vector>
+
+#include "pipeline/geometry/geometry.hpp"
+#include "pipeline/model/object_model.hpp"
+#include "pipeline/types/pose.hpp"
+
+namespace binpick {
+
+// Area-weighted surface samples of a mesh with face normals (object frame, mm).
+struct ModelCloud {
+  PointCloud points;
+  std::vector<Eigen::Vector3f> normals;
+  float top_z_mm = 0;              // highest model z: the top face the camera sees first
+  double symmetry_period_rad = 0;  // in-plane rotation period about z (0 = continuous)
+};
+ModelCloud make_model_cloud(const ObjectModel& model, int n_points = 3000, uint64_t seed = 1);
+
+enum class RegisterMethod { PclIcp, PclIcpNormals, Fast };
+
+struct RegisterParams {
+  RegisterMethod method = RegisterMethod::Fast;
+  int max_iterations = 40;
+  double max_correspondence_mm = 8.0;
+  double convergence_mm = 1e-4;  // stop when a step moves points less than this
+  // In-plane starts over one symmetry period. The hex ring's 60 degree
+  // ambiguity is resolved by keeping the best-fitting start.
+  int in_plane_starts = 6;
+};
+
+struct RegisterResult {
+  Isometry3 T_cam_obj = Isometry3::Identity();
+  double fitness = 0;          // fraction of scene points with a model point within max_correspondence
+  double inlier_rmse_mm = 0;   // over those points
+  int iterations = 0;          // of the chosen start
+  bool converged = false;
+  int start = -1;              // which in-plane start won
+};
+
+class Registrar {
+ public:
+  explicit Registrar(ModelCloud model);
+  ~Registrar();
+  // Initial poses from the plane: axis = -normal (towards the camera), centre
+  // = inlier centroid moved top_z deeper along the normal.
+  RegisterResult register_points(const PointCloud& scene_points, const PlaneFitResult& plane,
+                                 const RegisterParams& params) const;
+  const ModelCloud& model() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace binpick
