@@ -15,11 +15,11 @@ target_link_libraries(binpick_experiments PUBLIC binpick_bench_config binpick_si
 
 # bench/dataset: BOP, COCO and Darknet/YOLO writers and readers.
 add_library(binpick_dataset dataset/coco_rle.cpp dataset/dataset_job.cpp dataset/bop_reader.cpp)
-target_link_libraries(binpick_dataset PUBLIC binpick_experiments binpick_encode
+target_link_libraries(binpick_dataset PUBLIC binpick_experiments binpick_encode binpick_sources
                       PRIVATE nlohmann_json::nlohmann_json TBB::tbb)
 
 add_library(binpick_bench INTERFACE)
-target_link_libraries(binpick_bench INTERFACE binpick_experiments binpick_dataset)
+target_link_libraries(binpick_bench INTERFACE binpick_experiments binpick_dataset binpick_sources)
 
 # The CLI: CLI11 is seen only by this file (compile cost, TOOLCHAIN.md).
 add_executable(binpick cli/main.cpp)

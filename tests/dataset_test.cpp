@@ -15,6 +15,7 @@
 #include "bench/dataset/dataset_job.hpp"
 #include "bench/experiments/render_job.hpp"
 #include "pipeline/encode/encode.hpp"
+#include "pipeline/sources/file_source.hpp"
 #include "pipeline/types/atomic_file.hpp"
 #include "pipeline/types/error.hpp"
 #include "pipeline/types/rng.hpp"
@@ -252,4 +253,43 @@ TEST(Dataset, BadOptionsAreClearErrors) {
   parse_shard("1/3", o);
   EXPECT_EQ(o.shard_index, 1);
   EXPECT_EQ(o.shard_count, 3);
+}
+
+TEST(FileSource, ReplaysABinpickDatasetFrameForFrame) {
+  const fs::path out = temp("replay");
+  run_dataset(options(out, 1, 2));
+  FileSource src(out / "train_pbr/000000");
+  ASSERT_EQ(src.image_ids(), (std::vector<int>{0, 1}));
+  const ExperimentSpec spec = load_experiment(small_config());
+  Frame f;
+  int n = 0;
+  while (src.next(f)) {
+    const BopFrame b = read_bop_frame(out / "train_pbr/000000", n);
+    EXPECT_EQ(cv::norm(f.depth_mm, b.depth_mm, cv::NORM_INF), 0.0);
+    EXPECT_EQ(cv::norm(f.ir, b.ir, cv::NORM_INF), 0.0);
+    // The camera, distortion included, is the one that rendered the frame.
+    EXPECT_DOUBLE_EQ(f.camera.fx, spec.sensor.camera.fx);
+    EXPECT_DOUBLE_EQ(f.camera.cy, spec.sensor.camera.cy);
+    EXPECT_DOUBLE_EQ(f.camera.k2, spec.sensor.camera.k2);
+    EXPECT_EQ(f.camera.width, spec.sensor.camera.width);
+    ++n;
+  }
+  EXPECT_EQ(n, 2);
+}
+
+TEST(FileSource, MissingOrBrokenInputIsAClearError) {
+  EXPECT_THROW(FileSource(temp("nothing_here")), Error);
+  const fs::path d = temp("broken");
+  fs::create_directories(d);
+  std::ofstream(d / "scene_camera.json") << "{\"0\": {\"cam_K\": [1, 2]}}";
+  EXPECT_THROW(FileSource{d}, Error);
+  std::ofstream(d / "scene_camera.json") << "{\"0\": {\"cam_K\": [365, 0, 254, 0, 365, 205, 0, 0, 1], \"depth_scale\": 0.1}}";
+  FileSource src(d);
+  Frame f;
+  try {
+    src.next(f);
+    FAIL() << "a missing depth image was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("depth/000000.png"), std::string::npos) << e.what();
+  }
 }

@@ -4,6 +4,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "pipeline/sources/file_source.hpp"
 #include "pipeline/types/atomic_file.hpp"
 #include "pipeline/types/error.hpp"
 
@@ -40,16 +41,12 @@ BopFrame read_bop_frame(const fs::path& dir, int im_id) {
   if (!cam.contains(key) || !gt.contains(key))
     throw make_error((dir / "scene_gt.json").string(), "no image " + key, "Check the image id");
   BopFrame f;
-  const auto& K = cam[key]["cam_K"];
-  for (int i = 0; i < 9; ++i) f.K(i / 3, i % 3) = K[i].get<double>();
+  // The images and camera come through the pipeline's own FileSource.
+  const Frame frame = FileSource(dir).read(im_id);
+  f.K = frame.camera.K();
   f.depth_scale = cam[key].value("depth_scale", 1.0);
-  const fs::path dpath = dir / "depth" / (id6(im_id) + ".png");
-  const cv::Mat d16 = cv::imread(dpath.string(), cv::IMREAD_UNCHANGED);
-  if (d16.empty() || d16.type() != CV_16U) throw make_error(dpath.string(), "missing or not a 16-bit PNG", "");
-  d16.convertTo(f.depth_mm, CV_32F, f.depth_scale);
-  const fs::path ipath = dir / "ir" / (id6(im_id) + ".png");
-  const cv::Mat ir16 = cv::imread(ipath.string(), cv::IMREAD_UNCHANGED);
-  if (!ir16.empty()) ir16.convertTo(f.ir, CV_32F);
+  f.depth_mm = frame.depth_mm;
+  f.ir = frame.ir;
   for (size_t g = 0; g < gt[key].size(); ++g) {
     const auto& e = gt[key][g];
     BopObjectGt o;

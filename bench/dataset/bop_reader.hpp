@@ -22,7 +22,7 @@ struct BopFrame {
   Eigen::Matrix3d K = Eigen::Matrix3d::Identity();
   double depth_scale = 1;
   cv::Mat depth_mm;  // CV_32F, 0 = invalid
-  cv::Mat ir;        // CV_32F, empty when the set has no ir/
+  cv::Mat ir;        // CV_32F, zeros when the set has no ir/
   std::vector<BopObjectGt> objects;
 };
 

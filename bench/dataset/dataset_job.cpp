@@ -99,6 +99,9 @@ json write_frame(const Layout& L, const DatasetOptions& o, const ExperimentSpec&
   const Isometry3 T_cam_world = T_world_cam.inverse();
   rec["scene_camera"] = {{"cam_K", {cam.fx, 0.0, cam.cx, 0.0, cam.fy, cam.cy, 0.0, 0.0, 1.0}},
                          {"depth_scale", kDepthScale},
+                         // BOP has no distortion field; binpick's images are raw (distorted),
+                         // so it adds OpenCV's (k1, k2, p1, p2, k3). bop_toolkit ignores it.
+                         {"cam_dist", {cam.k1, cam.k2, cam.p1, cam.p2, cam.k3}},
                          {"cam_R_w2c", flat(T_cam_world.linear())},
                          {"cam_t_w2c", vec(T_cam_world.translation())}};
   rec["scene_gt"] = json::array();

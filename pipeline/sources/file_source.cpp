@@ -1,0 +1,94 @@
+#include "pipeline/sources/file_source.hpp"
+
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "pipeline/types/atomic_file.hpp"
+#include "pipeline/types/error.hpp"
+
+namespace binpick {
+namespace fs = std::filesystem;
+
+FileSource::FileSource(const fs::path& dir) : dir_(dir) {
+  const fs::path cam_file = dir / "scene_camera.json";
+  std::error_code ec;
+  if (!fs::is_regular_file(cam_file, ec))
+    throw make_error(cam_file.string(), "not found", "Pass a BOP scene folder (it holds scene_camera.json and depth/)");
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(read_file(cam_file));
+  } catch (const nlohmann::json::exception& e) {
+    throw make_error(cam_file.string(), std::string("malformed JSON: ") + e.what(), "Regenerate or fix the file");
+  }
+  std::vector<std::pair<int, Cam>> entries;
+  for (auto it = j.begin(); it != j.end(); ++it) {
+    Cam c;
+    try {
+      const int id = std::stoi(it.key());
+      const auto& K = it.value().at("cam_K");
+      c.camera.fx = K.at(0).get<double>();
+      c.camera.cx = K.at(2).get<double>();
+      c.camera.fy = K.at(4).get<double>();
+      c.camera.cy = K.at(5).get<double>();
+      c.depth_scale = it.value().value("depth_scale", 1.0);
+      c.camera.k1 = c.camera.k2 = c.camera.k3 = c.camera.p1 = c.camera.p2 = 0;
+      if (it.value().contains("cam_dist")) {
+        const auto& d = it.value()["cam_dist"];
+        c.camera.k1 = d.at(0).get<double>();
+        c.camera.k2 = d.at(1).get<double>();
+        c.camera.p1 = d.at(2).get<double>();
+        c.camera.p2 = d.at(3).get<double>();
+        c.camera.k3 = d.at(4).get<double>();
+      }
+      entries.emplace_back(id, c);
+    } catch (const std::exception& e) {
+      throw make_error(cam_file.string() + ": image " + it.key(), std::string("bad entry: ") + e.what(),
+                       "Each entry needs cam_K (9 numbers) and depth_scale");
+    }
+  }
+  std::sort(entries.begin(), entries.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+  for (auto& [id, c] : entries) {
+    ids_.push_back(id);
+    cams_.push_back(c);
+  }
+}
+
+Frame FileSource::read(int im_id) const {
+  const auto it = std::find(ids_.begin(), ids_.end(), im_id);
+  if (it == ids_.end())
+    throw make_error((dir_ / "scene_camera.json").string(), "no image " + std::to_string(im_id), "Check the image id");
+  const Cam& c = cams_[static_cast<size_t>(it - ids_.begin())];
+  char name[32];
+  std::snprintf(name, sizeof(name), "%06d.png", im_id);
+  Frame f;
+  f.camera = c.camera;
+  const fs::path dpath = dir_ / "depth" / name;
+  const cv::Mat d16 = cv::imread(dpath.string(), cv::IMREAD_UNCHANGED);
+  if (d16.empty() || d16.type() != CV_16U)
+    throw make_error(dpath.string(), "missing or not a 16-bit depth PNG", "BOP depth images are uint16 PNGs");
+  d16.convertTo(f.depth_mm, CV_32F, c.depth_scale);
+  f.camera.width = d16.cols;
+  f.camera.height = d16.rows;
+  const fs::path ipath = dir_ / "ir" / name;
+  std::error_code ec;
+  if (fs::exists(ipath, ec)) {
+    const cv::Mat ir = cv::imread(ipath.string(), cv::IMREAD_UNCHANGED);
+    if (ir.empty() || ir.size() != d16.size())
+      throw make_error(ipath.string(), "unreadable or not the depth image's size", "");
+    ir.convertTo(f.ir, CV_32F);
+  } else {
+    f.ir = cv::Mat(d16.size(), CV_32F, cv::Scalar(0));
+  }
+  f.timestamp_s = im_id / 30.0;  // Kinect v2 frame rate; BOP stores no time stamps
+  f.source_id = dir_.string() + "#" + std::to_string(im_id);
+  return f;
+}
+
+bool FileSource::next(Frame& frame) {
+  if (next_ >= ids_.size()) return false;
+  frame = read(ids_[next_++]);
+  return true;
+}
+
+}  // namespace binpick

@@ -1,0 +1,34 @@
+#pragma once
+// Recorded frames in the BOP scene layout: scene_camera.json (cam_K,
+// depth_scale, optional cam_dist = OpenCV k1 k2 p1 p2 k3), depth/IIIIII.png
+// (uint16 x depth_scale = mm) and ir/IIIIII.png when present. binpick's own
+// datasets and any recording saved in that layout replay through it.
+#include <filesystem>
+#include <vector>
+
+#include "pipeline/types/camera.hpp"
+
+namespace binpick {
+
+class FileSource {
+ public:
+  // Throws binpick::Error if the folder or its scene_camera.json is missing or malformed.
+  explicit FileSource(const std::filesystem::path& scene_dir);
+  // The next frame in image-id order; false when all frames were read.
+  // Throws binpick::Error naming the file for a missing or malformed image.
+  bool next(Frame& frame);
+  const std::vector<int>& image_ids() const { return ids_; }
+  Frame read(int im_id) const;
+
+ private:
+  struct Cam {
+    CameraModel camera;
+    double depth_scale = 1;
+  };
+  std::filesystem::path dir_;
+  std::vector<int> ids_;
+  std::vector<Cam> cams_;  // parallel to ids_
+  size_t next_ = 0;
+};
+
+}  // namespace binpick
