@@ -12,9 +12,9 @@
 // The depth-based filter (2.2) then zeroes ch3 further where depth > t.
 //
 // Each channel is clamped to [0, 1] and stored as 8 bits. The cv::Mat's
-// channel k holds ch(k+1); written with cv::imwrite (BGR), a PNG viewer
-// shows ch3 as red, ch2 as green, ch1 as blue. Darknet reads the same
-// channels back in the same order, so training and inference agree.
+// channel k holds ch(k+1). cv::imwrite treats it as BGR, so the PNG's RGB
+// is (ch3, ch2, ch1): darknet (which loads RGB) sees that order, and an
+// OpenCV DNN detector must pass swapRB = true to see the same.
 #include <opencv2/core.hpp>
 
 namespace binpick {
