@@ -137,15 +137,19 @@ struct PathCase {
 void PrintTo(const PathCase& c, std::ostream* os) { *os << c.name; }
 class Registration : public ::testing::TestWithParam<PathCase> {};
 
-// Issue 4's accuracy targets. DISABLED until registration reaches them; as of
-// this commit (exact points): PclIcp 0.25-0.32 mm / up to 3.2 deg, PclIcpNormals
-// and Fast 0.24 deg on the tilted circular ring (edge points matched to the
-// wrong face; scene-normal compatibility is the next step). Noisy points (hex):
-// 1.8-7.6 deg in-plane. Run with --gtest_also_run_disabled_tests.
-TEST_P(Registration, DISABLED_ExactPointsGiveTheKnownPose) {
+// Issue 4's accuracy targets, on dense model samples (150k: sparser samples
+// bias point-to-plane at the edges). Point-to-plane (PCL and Fast) meets the
+// exact-points target: 0.02 mm / 0.03 deg. Not yet met, so instantiated as
+// DISABLED_ with what this commit measures (run with
+// --gtest_also_run_disabled_tests):
+//   exact points, PclIcp point-to-point: 0.09-0.18 mm, up to 3.0 deg (hex);
+//   noisy points, all paths: 1.8-7.6 deg in-plane on the hex ring.
+class RegistrationAccuracy : public ::testing::TestWithParam<PathCase> {};
+
+TEST_P(RegistrationAccuracy, ExactPointsGiveTheKnownPose) {
   for (const RingParams& rp : {kHex, kCircular}) {
     RingRig rig(rp, sensor::ToFParams::exact());
-    const Registrar reg(make_model_cloud(rig.model(), 20000, 5));
+    const Registrar reg(make_model_cloud(rig.model(), 150000, 5));
     RegisterParams params;
     params.method = GetParam().method;
     for (const Isometry3& T : {ring_pose(10, -20, 12, 17), ring_pose(-30, 15, 25, 41)}) {
@@ -160,7 +164,7 @@ TEST_P(Registration, DISABLED_ExactPointsGiveTheKnownPose) {
   }
 }
 
-TEST_P(Registration, DISABLED_NoisyPointsWithinOneMillimetreAndOneDegree) {
+TEST_P(RegistrationAccuracy, DISABLED_NoisyPointsWithinOneMillimetreAndOneDegree) {
   for (const RingParams& rp : {kHex, kCircular}) {
     RingRig rig(rp, noisy());
     const Registrar reg(make_model_cloud(rig.model(), 20000, 5));
@@ -196,6 +200,13 @@ TEST_P(Registration, HexSectorIsRightIn98PercentOf200Trials) {
   EXPECT_GE(right, 196) << GetParam().name << ": " << right << " / 200";
 }
 
+INSTANTIATE_TEST_SUITE_P(PointToPlane, RegistrationAccuracy,
+                         ::testing::Values(PathCase{"PclIcpNormals", RegisterMethod::PclIcpNormals},
+                                           PathCase{"Fast", RegisterMethod::Fast}),
+                         [](const auto& info) { return std::string(info.param.name); });
+INSTANTIATE_TEST_SUITE_P(DISABLED_PointToPoint, RegistrationAccuracy,
+                         ::testing::Values(PathCase{"PclIcp", RegisterMethod::PclIcp}),
+                         [](const auto& info) { return std::string(info.param.name); });
 INSTANTIATE_TEST_SUITE_P(Paths, Registration,
                          ::testing::Values(PathCase{"PclIcp", RegisterMethod::PclIcp},
                                            PathCase{"PclIcpNormals", RegisterMethod::PclIcpNormals},

@@ -136,6 +136,14 @@ struct Registrar::Impl {
         ++used;
       }
       if (used < 6) break;
+      if (model.symmetry_period_rad == 0) {
+        // Continuous symmetry about the object's z: that rotation is not
+        // observable, so hold it fixed (the update is in the object frame).
+        H.row(2).setZero();
+        H.col(2).setZero();
+        H(2, 2) = 1;
+        g(2) = 0;
+      }
       H.diagonal().array() += 1e-6 * (H.trace() + 1e-9);
       const Eigen::Matrix<double, 6, 1> dx = H.ldlt().solve(-g);
       T = exp_se3(dx) * T;

@@ -24,7 +24,9 @@ struct ModelCloud {
   float top_z_mm = 0;              // highest model z: the top face the camera sees first
   double symmetry_period_rad = 0;  // in-plane rotation period about z (0 = continuous)
 };
-ModelCloud make_model_cloud(const ObjectModel& model, int n_points = 3000, uint64_t seed = 1);
+// Dense by default: with sparse samples, point-to-plane is biased near edges
+// (150k samples: 0.02 mm / 0.03 deg from exact points; 20k: 0.24 deg).
+ModelCloud make_model_cloud(const ObjectModel& model, int n_points = 150000, uint64_t seed = 1);
 
 enum class RegisterMethod { PclIcp, PclIcpNormals, Fast };
 
