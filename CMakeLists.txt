@@ -16,7 +16,7 @@ set(CMAKE_CXX_EXTENSIONS OFF)
 set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
-# Warnings on everywhere. Never add -march=native / -mavx here: Debian's PCL is
+# Warnings on everywhere. Never add native-CPU or AVX flags here: Debian's PCL is
 # built for baseline x86-64 and mixed Eigen alignment crashes inside RANSAC
 # (see TOOLCHAIN.md).
 add_compile_options(-Wall -Wextra -Wpedantic)
