@@ -89,40 +89,40 @@ TEST(Sensor, TiltedPlaneGivesTheAnalyticDepth) {
       ASSERT_NEAR(f.frame.depth_mm.at<float>(v, u), plane_depth(cam, rig.T_world_cam, rig.n_world, u, v), 0.01);
 }
 
+// A 150 mm box standing on a plane 1000 mm below the camera.
+std::unique_ptr<RayScene> box_on_floor() {
+  auto scene = std::make_unique<RayScene>(std::vector<const Mesh*>{}, std::vector<float>{});
+  scene->add_static_mesh(plane_slab(Isometry3::Identity()), 0.5f);
+  scene->add_static_mesh(box({-100, -100, 0}, {100, 100, 150}), 0.5f);
+  return scene;
+}
+
 TEST(Sensor, BoxEdgeGivesNoMixedPixelsWithOneSample) {
-  RayScene scene({}, {});
-  scene.add_static_mesh(plane_slab(Isometry3::Identity()), 0.5f);
-  scene.add_static_mesh(box({-100, -100, 0}, {100, 100, 150}), 0.5f);
+  const auto scene = box_on_floor();
   ToFParams p = ToFParams::exact();
   p.mixed_pixels.enabled = true;
   p.samples_per_pixel = 1;
-  const SensorFrame f = ToFSensor(p).capture(scene, camera_above(1000), 1);
+  const SensorFrame f = ToFSensor(p).capture(*scene, camera_above(1000), 1);
   int top = 0, floor = 0;
   for (int v = 0; v < p.camera.height; ++v)
     for (int u = 0; u < p.camera.width; ++u) {
+      // With one ray per pixel nothing is mixed: every depth is its ray's exact hit.
       const float d = f.frame.depth_mm.at<float>(v, u);
-      const bool on_top = std::abs(d - 850) < 0.01, on_floor = std::abs(d - 1000) < 0.01;
-      if (!on_top && !on_floor) {
-        // The only other depths are the box's vertical sides, never in between.
-        EXPECT_GT(d, 850) << u << "," << v;
-        EXPECT_LT(d, 1000) << u << "," << v;
-      }
-      top += on_top;
-      floor += on_floor;
+      ASSERT_NEAR(d, f.depth_exact_mm.at<float>(v, u), 0.01) << u << "," << v;
+      top += std::abs(d - 850) < 0.01;
+      floor += std::abs(d - 1000) < 0.01;
     }
   EXPECT_GT(top, 1000);
   EXPECT_GT(floor, 1000);
 }
 
 TEST(Sensor, MixedPixelsAppearOnlyNearDepthEdges) {
-  RayScene scene({}, {});
-  scene.add_static_mesh(plane_slab(Isometry3::Identity()), 0.5f);
-  scene.add_static_mesh(box({-100, -100, 0}, {100, 100, 150}), 0.5f);
+  const auto scene = box_on_floor();
   ToFParams p = ToFParams::exact();
   p.mixed_pixels.enabled = true;
   p.samples_per_pixel = 4;
   const Isometry3 T = camera_above(1000);
-  const SensorFrame f = ToFSensor(p).capture(scene, T, 1);
+  const SensorFrame f = ToFSensor(p).capture(*scene, T, 1);
   const CameraModel& cam = p.camera;
   int mixed = 0;
   for (int v = 1; v < cam.height - 1; ++v)

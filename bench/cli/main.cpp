@@ -103,19 +103,20 @@ int main(int argc, char** argv) {
   ring->add_option("--restitution", mat.restitution, "Restitution")->capture_default_str();
   ring->add_option("--out", ring_out, "Output folder (assets/objects/NAME)")->required();
 
+  // `scene` and `render` take the same three options.
+  struct PileArgs {
+    fs::path config, out;
+    std::optional<uint64_t> seed;
+  } scene_args, render_args;
+  auto add_pile_args = [](CLI::App* sub, PileArgs& a) {
+    sub->add_option("--config", a.config, "Experiment YAML (assets/experiments/*.yaml)")->required();
+    sub->add_option("--seed", a.seed, "Seed (default: the config's seed)");
+    sub->add_option("--out", a.out, "Output folder")->required();
+  };
   auto* sc = app.add_subcommand("scene", "Drop an experiment's pile and write scene.json + topview.png");
-  fs::path config, scene_out;
-  std::optional<uint64_t> seed;
-  sc->add_option("--config", config, "Experiment YAML (assets/experiments/*.yaml)")->required();
-  sc->add_option("--seed", seed, "Seed (default: the config's seed)");
-  sc->add_option("--out", scene_out, "Output folder")->required();
-
+  add_pile_args(sc, scene_args);
   auto* rd = app.add_subcommand("render", "Drop a pile and render one Kinect v2 frame with ground truth");
-  fs::path render_config, render_out;
-  std::optional<uint64_t> render_seed;
-  rd->add_option("--config", render_config, "Experiment YAML")->required();
-  rd->add_option("--seed", render_seed, "Seed (default: the config's seed)");
-  rd->add_option("--out", render_out, "Output folder")->required();
+  add_pile_args(rd, render_args);
 
   auto* ds = app.add_subcommand("dataset", "Generate a synthetic dataset (BOP, COCO, Darknet/YOLO)");
   DatasetOptions dopt;
@@ -136,8 +137,8 @@ int main(int argc, char** argv) {
   }
   try {
     if (ring->parsed()) return model_ring(rp, mat, name, ring_out, command_line(argc, argv));
-    if (sc->parsed()) return scene_cmd(config, seed, scene_out);
-    if (rd->parsed()) return render_frame(render_config, render_seed, render_out);
+    if (sc->parsed()) return scene_cmd(scene_args.config, scene_args.seed, scene_args.out);
+    if (rd->parsed()) return render_frame(render_args.config, render_args.seed, render_args.out);
     if (ds->parsed()) {
       parse_formats(formats, dopt);
       parse_shard(shard, dopt);
