@@ -9,8 +9,9 @@ target_link_libraries(binpick_report PUBLIC binpick_types binpick_model ${OpenCV
 target_include_directories(binpick_report PUBLIC ${OpenCV_INCLUDE_DIRS})
 
 # bench/experiments: jobs behind the CLI commands (scene, ...).
-add_library(binpick_experiments experiments/scene_job.cpp experiments/render_job.cpp)
-target_link_libraries(binpick_experiments PUBLIC binpick_bench_config binpick_sim binpick_report
+add_library(binpick_experiments experiments/scene_job.cpp experiments/render_job.cpp experiments/sim_source.cpp
+            experiments/oracle_detector.cpp)
+target_link_libraries(binpick_experiments PUBLIC binpick_bench_config binpick_sim binpick_report binpick_pipeline
                       PRIVATE nlohmann_json::nlohmann_json)
 
 # bench/dataset: BOP, COCO and Darknet/YOLO writers and readers.

@@ -35,3 +35,17 @@ set_source_files_properties(register/register.cpp PROPERTIES COMPILE_OPTIONS "-W
 # pipeline/sources: frame sources (recorded BOP folders; live Kinect later).
 add_library(binpick_sources sources/file_source.cpp)
 target_link_libraries(binpick_sources PUBLIC binpick_types PRIVATE nlohmann_json::nlohmann_json opencv_imgcodecs)
+
+# pipeline/detect: the Detector interface, YOLO through OpenCV DNN (2.3) and
+# the geometric baseline. OpenCV DNN appears only in yolo_detector.cpp.
+add_library(binpick_detect detect/geometric_detector.cpp detect/yolo_detector.cpp)
+target_link_libraries(binpick_detect PUBLIC binpick_types binpick_model binpick_encode PRIVATE opencv_imgproc opencv_dnn)
+
+# pipeline/filter: the recursive depth-based filter around a detector (2.2).
+add_library(binpick_filter filter/depth_filter_search.cpp)
+target_link_libraries(binpick_filter PUBLIC binpick_encode binpick_detect)
+
+# The pipeline, section by section (Pipeline::process).
+add_library(binpick_pipeline pipeline.cpp)
+target_link_libraries(binpick_pipeline PUBLIC binpick_filter binpick_detect binpick_geometry binpick_register
+                      binpick_sources)

@@ -18,3 +18,8 @@ objects:
 physics:
   substep_hz: 480
   wave_size: 10
+encode:
+  # Eq. 2: the bin is the background. Its floor returns about 12600 (albedo
+  # 0.3 at 690 mm), a ring's top face about 23400 (albedo 0.55), so this
+  # threshold removes the bin and keeps ring faces tilted up to ~50 degrees.
+  ir_threshold: 14000

@@ -25,7 +25,43 @@ PointCloud back_project(const cv::Mat& depth, const CameraModel& cam, const cv::
   return out;
 }
 
+namespace {
+
+// Uniform subsample of `keep` to at most k indices, without replacement
+// (partial Fisher-Yates, seeded), in ascending order.
+void subsample(std::vector<int>& keep, int k, uint64_t seed) {
+  if (static_cast<int>(keep.size()) <= k) return;
+  Rng rng(mix_seed(seed, 1));
+  for (int i = 0; i < k; ++i) {
+    const size_t j = i + static_cast<size_t>(rng.uniform() * (keep.size() - i));
+    std::swap(keep[i], keep[j]);
+  }
+  keep.resize(k);
+  std::sort(keep.begin(), keep.end());
+}
+
+// Ablation "plane fit + shift off": every region point is kept, and the
+// plane is the one through their centroid facing the camera.
+PlaneFitResult select_without_plane(const PointCloud& points, const PlaneFitParams& p) {
+  PlaneFitResult res;
+  if (points.empty()) return res;
+  for (const auto& q : points) res.centroid += q;
+  res.centroid /= static_cast<float>(points.size());
+  res.ok = true;
+  res.normal = Eigen::Vector3f::UnitZ();
+  res.d = -res.centroid.z();
+  res.inliers = static_cast<int>(points.size());
+  std::vector<int> keep(points.size());
+  std::iota(keep.begin(), keep.end(), 0);
+  subsample(keep, p.max_points, p.seed);
+  for (int i : keep) res.selected.push_back(points[i]);
+  return res;
+}
+
+}  // namespace
+
 PlaneFitResult fit_plane_and_select(const PointCloud& points, const PlaneFitParams& p) {
+  if (!p.enabled) return select_without_plane(points, p);
   PlaneFitResult res;
   if (points.size() < 3) return res;
   // The top plane is the nearest well-supported plane, not the largest: in a
@@ -86,16 +122,7 @@ PlaneFitResult fit_plane_and_select(const PointCloud& points, const PlaneFitPara
     const float s = n.dot(points[i]) + d;  // > 0: beyond the plane (deeper)
     if (s >= -p.above_mm && s <= p.delta_mm) keep.push_back(static_cast<int>(i));
   }
-  if (static_cast<int>(keep.size()) > p.max_points) {
-    // Uniform subsample without replacement (partial Fisher-Yates, seeded).
-    Rng rng(mix_seed(p.seed, 1));
-    for (int k = 0; k < p.max_points; ++k) {
-      const size_t j = k + static_cast<size_t>(rng.uniform() * (keep.size() - k));
-      std::swap(keep[k], keep[j]);
-    }
-    keep.resize(p.max_points);
-    std::sort(keep.begin(), keep.end());
-  }
+  subsample(keep, p.max_points, p.seed);
   for (int i : keep) res.selected.push_back(points[i]);
   return res;
 }

@@ -18,6 +18,8 @@ PointCloud back_project(const cv::Mat& depth_mm, const CameraModel& camera, cons
                         const cv::Mat& mask = cv::Mat());
 
 struct PlaneFitParams {
+  // Off (ablation): every region point is kept (subsampled to K) and the
+  // initial plane faces the camera through their centroid.
   bool enabled = true;
   double ransac_threshold_mm = 1.5;  // inlier distance for the RANSAC plane
   int ransac_iterations = 200;

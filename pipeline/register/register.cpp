@@ -113,28 +113,46 @@ struct Registrar::Impl {
   }
 
   // binpick's fast path: point-to-plane Gauss-Newton, scene -> model.
+  // Point-to-plane Gauss-Newton with Levenberg-Marquardt step control: a
+  // step is kept only if it lowers the truncated cost, so that switching
+  // nearest neighbours on noisy points cannot cycle.
   Isometry3 fast(const PointCloud& scene, Isometry3 T, const RegisterParams& p, int& its, bool& conv) const {
     const double max2 = p.max_correspondence_mm * p.max_correspondence_mm;
-    conv = false;
-    for (its = 1; its <= p.max_iterations; ++its) {
-      Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
-      Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
-      const Eigen::Matrix3f R = T.linear().cast<float>();
-      const Eigen::Vector3f t = T.translation().cast<float>();
-      int used = 0;
+    using Mat6 = Eigen::Matrix<double, 6, 6>;
+    using Vec6 = Eigen::Matrix<double, 6, 1>;
+    // Cost at T (squared point-to-plane residuals, each capped at max2), and
+    // optionally its normal equations.
+    const auto linearize = [&](const Isometry3& T_, Mat6* H, Vec6* g, int* used) {
+      const Eigen::Matrix3f R = T_.linear().cast<float>();
+      const Eigen::Vector3f t = T_.translation().cast<float>();
+      double cost = 0;
       for (const auto& s : scene) {
         const Eigen::Vector3f q = R * s + t;
         float d2;
         const size_t i = nearest(q, d2);
-        if (d2 > max2) continue;
+        if (d2 > max2) {
+          cost += max2;
+          continue;
+        }
         const Eigen::Vector3d n = model.normals[i].cast<double>(), qd = q.cast<double>();
         const double r = n.dot(qd - model.points[i].cast<double>());
-        Eigen::Matrix<double, 6, 1> J;
+        cost += std::min(r * r, max2);
+        if (!H) continue;
+        Vec6 J;
         J << qd.cross(n), n;
-        H += J * J.transpose();
-        g += J * r;
-        ++used;
+        *H += J * J.transpose();
+        *g += J * r;
+        ++*used;
       }
+      return cost;
+    };
+    conv = false;
+    double lambda = 1e-4;
+    for (its = 1; its <= p.max_iterations; ++its) {
+      Mat6 H = Mat6::Zero();
+      Vec6 g = Vec6::Zero();
+      int used = 0;
+      const double c0 = linearize(T, &H, &g, &used);
       if (used < 6) break;
       if (model.symmetry_period_rad == 0) {
         // Continuous symmetry about the object's z: that rotation is not
@@ -144,13 +162,24 @@ struct Registrar::Impl {
         H(2, 2) = 1;
         g(2) = 0;
       }
-      H.diagonal().array() += 1e-6 * (H.trace() + 1e-9);
-      const Eigen::Matrix<double, 6, 1> dx = H.ldlt().solve(-g);
-      T = exp_se3(dx) * T;
-      if (dx.tail<3>().norm() + dx.head<3>().norm() * 50.0 < p.convergence_mm) {
-        conv = true;
-        break;
+      bool stepped = false;
+      while (lambda < 1e6) {
+        Mat6 A = H;
+        A.diagonal() += lambda * (H.diagonal().array() + 1e-9 * H.trace()).matrix();
+        const Vec6 dx = A.ldlt().solve(-g);
+        const Isometry3 T1 = exp_se3(dx) * T;
+        const double c1 = linearize(T1, nullptr, nullptr, nullptr);
+        if (c1 < c0) {
+          T = T1;
+          lambda = std::max(lambda / 4, 1e-8);
+          stepped = true;
+          if (dx.tail<3>().norm() + dx.head<3>().norm() * 50.0 < p.convergence_mm || c0 - c1 < 1e-9 * c0) conv = true;
+          break;
+        }
+        lambda *= 8;
       }
+      if (!stepped) conv = true;  // no step lowers the cost: at a minimum
+      if (conv) break;
     }
     its = std::min(its, p.max_iterations);
     return T;

@@ -1,0 +1,30 @@
+#pragma once
+// Section 2.3 of the paper: a detector finds objects in the (depth-filtered)
+// encoded image. Implementations: YoloDetector (the paper's, Darknet cfg +
+// weights through OpenCV DNN), GeometricDetector (no training), and the
+// bench's oracle (ground truth; not part of the pipeline).
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+#include "pipeline/types/camera.hpp"
+
+namespace binpick {
+
+struct Detection {
+  cv::Rect box;        // pixels, inside the image
+  int class_id = 0;    // index into the pipeline's model list
+  float score = 0;     // [0, 1]
+};
+
+class Detector {
+ public:
+  virtual ~Detector() = default;
+  // `encoded` is the CV_8UC3 image of pipeline/encode after the depth filter;
+  // `frame` gives the raw depth and the camera for detectors that need them.
+  // Must be deterministic: the depth filter search relies on it.
+  virtual std::vector<Detection> detect(const cv::Mat& encoded, const Frame& frame) = 0;
+  virtual std::string name() const = 0;
+};
+
+}  // namespace binpick

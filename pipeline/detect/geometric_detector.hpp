@@ -1,0 +1,99 @@
+#pragma once
+// A detector that needs no training: the baseline beside YOLO.
+//
+// In the depth-filtered encoded image the top layer of the pile is what is
+// left in ch3. The detector
+//   1. takes the ch3 foreground and cuts it along depth jumps larger than
+//      edge_mm between neighbouring pixels, so that touching rings at
+//      different heights separate;
+//   2. labels connected regions (8-connected) and, for each one, looks up its
+//      median depth z to know how large a ring would appear there:
+//      D_px = fx * D_mm / z;
+//   3. accepts a region as a ring of a class when
+//        - its outer contour's longest side (min-area rectangle) is within
+//          tolerance of the class's footprint (across flats .. across corners),
+//        - its short / long side ratio is at least min_axis_ratio (a ring
+//          tilted by up to acos(min_axis_ratio)),
+//        - its area matches the ring's projected annulus within the fill
+//          bounds, and
+//        - it shows the ring's opening: its holes (inner contours) cover at
+//          least min_hole_fraction of the projected hole, or, when the outline
+//          is open (part of the ring hidden or below t), its convex hull has
+//          the ring's projected outer area and it fills no more of the hull
+//          than a ring does;
+//      and no more than a few boundary pixels lie next to something nearer
+//      the camera (an object on top of it);
+//   4. scores it 1 - the mean relative deviation of size, area and hull area.
+// A region too large for any ring is eroded by a pixel and its parts tested
+// again (rings that touch in the image). Regions that fail (a ring only
+// partly above t, or not yet whole) are not reported, so the depth filter
+// keeps raising t until a whole ring is clear.
+// It knows rings only (ObjectModel::ring); other CAD needs YOLO.
+#include <string>
+#include <vector>
+
+#include "pipeline/detect/detector.hpp"
+#include "pipeline/encode/encode.hpp"
+#include "pipeline/model/object_model.hpp"
+
+namespace binpick {
+
+struct RingClass {
+  int class_id = 0;
+  std::string name;
+  double outer_min_mm = 0;  // footprint across flats (= diameter when round)
+  double outer_max_mm = 0;  // across corners
+  double inner_mm = 0;      // hole diameter
+  double height_mm = 0;
+  double outer_area_mm2 = 0;  // of the outer boundary (hole not subtracted)
+};
+// Throws binpick::Error if the model is not a generated ring.
+RingClass ring_class(const ObjectModel& model, int class_id);
+
+struct GeometricParams {
+  double edge_mm = 4.5;             // depth jump that separates regions (a 60 deg tilt gives ~3.2 mm/px)
+  double size_tolerance = 0.15;     // on the footprint, relative
+  double min_axis_ratio = 0.4;      // tilt up to ~66 degrees
+  double min_fill = 0.6, max_fill = 1.8;  // region area / projected annulus area
+  double min_hole_fraction = 0.3;   // hole area / projected hole area
+  // Or, for a ring whose outline is open: convex hull area / projected outer
+  // area within these bounds, and area / hull area at most the flat ring's
+  // (1 - hole / outer area) plus this margin.
+  double min_hull_fill = 0.7, max_hull_fill = 1.4;
+  double solidity_margin = 0.2;
+  int min_area_px = 30;
+  int split_depth = 2;
+  // A region is whole when at most this fraction of its boundary is a reveal
+  // front (next to hidden pixels of the same surface, within continue_mm).
+  double max_open_boundary = 0.15;
+  double continue_mm = 3.0;
+  // and at most this fraction lies next to something nearer (under another object).
+  double max_occluded_boundary = 0.05;              // erode-and-split tries for regions too large for one ring
+};
+
+class GeometricDetector : public Detector {
+ public:
+  // `encode` tells which pixels could be foreground (its IR threshold).
+  GeometricDetector(std::vector<RingClass> classes, const EncodeParams& encode, GeometricParams params = {});
+  std::vector<Detection> detect(const cv::Mat& encoded, const Frame& frame) override;
+  std::string name() const override { return "geometric"; }
+
+ private:
+  struct Views {
+    const cv::Mat& depth_raw;  // CV_32F
+    const cv::Mat& depth;      // median-filtered
+    const cv::Mat& fg;         // filtered ch3 foreground, closed
+    const cv::Mat& ir;         // ch2
+  };
+  void test_region(const cv::Mat& mask, cv::Point tl, const Views& im, double fx, int splits,
+                   std::vector<Detection>& out) const;
+  struct Boundary {
+    double open, occluded;
+  };
+  Boundary boundary(const cv::Mat& mask, cv::Point tl, const Views& im) const;
+  std::vector<RingClass> classes_;
+  GeometricParams p_;
+  int ir_min_u8_;
+};
+
+}  // namespace binpick

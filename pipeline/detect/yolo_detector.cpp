@@ -1,0 +1,152 @@
+// OpenCV DNN appears only in this file.
+#include "pipeline/detect/yolo_detector.hpp"
+
+#include <algorithm>
+#include <fstream>
+#include <opencv2/dnn.hpp>
+#include <regex>
+#include <sstream>
+#include <tuple>
+
+#include "pipeline/types/error.hpp"
+
+namespace binpick {
+namespace fs = std::filesystem;
+
+struct YoloDetector::Impl {
+  cv::dnn::Net net;
+  std::vector<std::string> outputs;
+};
+
+namespace {
+
+std::string read_text(const fs::path& p, const std::string& what) {
+  std::ifstream in(p);
+  if (!in) throw make_error(p.string(), "cannot read the " + what, "Check the path and its permissions");
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+// [net] width / height of a Darknet cfg.
+cv::Size cfg_input_size(const fs::path& cfg) {
+  const std::string text = read_text(cfg, "Darknet cfg");
+  std::smatch w, h;
+  static const std::regex rw(R"((^|\n)\s*width\s*=\s*(\d+))"), rh(R"((^|\n)\s*height\s*=\s*(\d+))");
+  if (text.find("[net]") == std::string::npos || !std::regex_search(text, w, rw) || !std::regex_search(text, h, rh))
+    throw make_error(cfg.string(), "not a Darknet cfg: no [net] section with width and height",
+                     "Pass the cfg the weights were trained with");
+  return {std::stoi(w[2]), std::stoi(h[2])};
+}
+
+fs::path one_file(const fs::path& dir, const std::string& ext) {
+  std::vector<fs::path> found;
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(dir, ec))
+    if (e.path().extension() == ext) found.push_back(e.path());
+  if (found.size() != 1)
+    throw make_error(dir.string(), "a detector folder needs exactly one *" + ext + " file, found " +
+                                       std::to_string(found.size()),
+                     "See pipeline/detect/yolo_detector.hpp for the layout");
+  return found[0];
+}
+
+// OpenCV's importer reads as many floats as the cfg needs and ignores the
+// rest, or reads past a short file. The weights must hold exactly what the
+// cfg needs: darknet's header (major, minor, revision, then `seen` as 8 bytes
+// from version 0.2 on) and one float per network parameter.
+void check_weights_fit(const cv::dnn::Net& net, const fs::path& cfg, const fs::path& weights) {
+  std::ifstream in(weights, std::ios::binary);
+  int32_t v[3] = {0, 0, 0};
+  in.read(reinterpret_cast<char*>(v), sizeof(v));
+  const uintmax_t header = 12 + ((v[0] * 10 + v[1]) >= 2 ? 8 : 4);
+  size_t params = 0;
+  for (const std::string& name : net.getLayerNames()) {
+    const cv::Ptr<cv::dnn::Layer> layer = net.getLayer(name);
+    if (layer->type == "Region") continue;  // its blob holds the cfg's anchors, not weights
+    for (const cv::Mat& b : layer->blobs) params += b.total();
+  }
+  const uintmax_t size = fs::file_size(weights);
+  if (size != header + 4 * params)
+    throw make_error(weights.string(), "holds " + std::to_string(size < header ? 0 : (size - header) / 4) +
+                                           " parameters but " + cfg.string() + " needs " + std::to_string(params),
+                     "Use the weights trained with this cfg");
+}
+
+}  // namespace
+
+YoloDetector::YoloDetector(const fs::path& cfg, const fs::path& weights, std::vector<std::string> names,
+                           YoloParams params)
+    : impl_(std::make_unique<Impl>()), names_(std::move(names)), p_(params) {
+  for (const auto& f : {cfg, weights})
+    if (!fs::is_regular_file(f)) throw make_error(f.string(), "file not found", "Check the detector path");
+  if (names_.empty()) throw make_error(cfg.string(), "no class names", "Give the *.names file one name per line");
+  input_ = cfg_input_size(cfg);
+  try {
+    impl_->net = cv::dnn::readNetFromDarknet(cfg.string(), weights.string());
+    impl_->net.setPreferableBackend(cv::dnn::DNN_BACKEND_OPENCV);
+    impl_->net.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
+    impl_->outputs = impl_->net.getUnconnectedOutLayersNames();
+    check_weights_fit(impl_->net, cfg, weights);
+    // One forward pass now, so that a cfg / weights mismatch fails here, not mid-run.
+    cv::Mat probe(input_, CV_8UC3, cv::Scalar(0, 0, 0));
+    impl_->net.setInput(cv::dnn::blobFromImage(probe, 1 / 255.0, input_, cv::Scalar(), true, false));
+    std::vector<cv::Mat> outs;
+    impl_->net.forward(outs, impl_->outputs);
+    for (const cv::Mat& o : outs)
+      if (o.dims != 2 || o.cols != 5 + static_cast<int>(names_.size()))
+        throw make_error(cfg.string(), "the network's output has " + std::to_string(o.cols - 5) +
+                                           " classes but the names file lists " + std::to_string(names_.size()),
+                         "Use the *.names the model was trained with");
+  } catch (const cv::Exception& e) {
+    throw make_error(cfg.string() + " + " + weights.string(),
+                     "OpenCV DNN cannot load this network (" + std::string(e.err) + ")",
+                     "Check that the weights were trained with this cfg");
+  }
+}
+
+YoloDetector::~YoloDetector() = default;
+
+std::unique_ptr<YoloDetector> YoloDetector::from_dir(const fs::path& dir, YoloParams params) {
+  if (!fs::is_directory(dir)) throw make_error(dir.string(), "detector folder not found", "Check the path");
+  const fs::path names_file = one_file(dir, ".names");
+  std::vector<std::string> names;
+  std::istringstream in(read_text(names_file, "class names"));
+  for (std::string line; std::getline(in, line);)
+    if (!line.empty()) names.push_back(line);
+  return std::make_unique<YoloDetector>(one_file(dir, ".cfg"), one_file(dir, ".weights"), names, params);
+}
+
+std::vector<Detection> YoloDetector::detect(const cv::Mat& encoded, const Frame&) {
+  const cv::Rect full(0, 0, encoded.cols, encoded.rows);
+  const cv::Rect roi = p_.roi.empty() ? full : (p_.roi & full);
+  impl_->net.setInput(cv::dnn::blobFromImage(encoded(roi), 1 / 255.0, input_, cv::Scalar(), true, false));
+  std::vector<cv::Mat> outs;
+  impl_->net.forward(outs, impl_->outputs);
+  const int nc = static_cast<int>(names_.size());
+  std::vector<std::vector<cv::Rect>> boxes(nc);
+  std::vector<std::vector<float>> scores(nc);
+  for (const cv::Mat& o : outs)
+    for (int r = 0; r < o.rows; ++r) {
+      const float* row = o.ptr<float>(r);
+      const int c = static_cast<int>(std::max_element(row + 5, row + 5 + nc) - (row + 5));
+      const float s = row[5 + c];
+      if (!(s >= p_.score_threshold)) continue;
+      const float cx = row[0] * roi.width, cy = row[1] * roi.height, w = row[2] * roi.width, h = row[3] * roi.height;
+      const cv::Rect b = cv::Rect(cvRound(roi.x + cx - w / 2), cvRound(roi.y + cy - h / 2), cvRound(w), cvRound(h)) & full;
+      if (b.area() == 0) continue;
+      boxes[c].push_back(b);
+      scores[c].push_back(s);
+    }
+  std::vector<Detection> out;
+  for (int c = 0; c < nc; ++c) {
+    std::vector<int> keep;
+    cv::dnn::NMSBoxes(boxes[c], scores[c], p_.score_threshold, p_.nms_iou, keep);
+    for (int k : keep) out.push_back({boxes[c][k], c, scores[c][k]});
+  }
+  std::sort(out.begin(), out.end(), [](const Detection& a, const Detection& b) {
+    return a.score != b.score ? a.score > b.score
+                              : std::tie(a.box.y, a.box.x, a.class_id) < std::tie(b.box.y, b.box.x, b.class_id);
+  });
+  return out;
+}
+
+}  // namespace binpick

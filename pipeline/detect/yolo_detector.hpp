@@ -1,0 +1,49 @@
+#pragma once
+// The paper's detector (2.3): a Darknet network (cfg + weights) run through
+// OpenCV DNN (cv::dnn::readNetFromDarknet), with a score threshold and
+// per-class non-maximum suppression. It sees the encoded image as darknet saw
+// it in training: RGB = (ch3, ch2, ch1), see pipeline/encode.
+//
+// A model folder (assets/detectors/NAME) holds exactly one *.cfg, one
+// *.weights and one *.names (a class name per line, in class-id order).
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "pipeline/detect/detector.hpp"
+
+namespace binpick {
+
+struct YoloParams {
+  float score_threshold = 0.25f;
+  float nms_iou = 0.45f;
+  // Part of the image fed to the net (the bin's working area), resized to the
+  // cfg's width x height. Empty: the whole image.
+  cv::Rect roi;
+};
+
+class YoloDetector : public Detector {
+ public:
+  // Throws binpick::Error naming the files for a missing file, an unreadable
+  // cfg, or weights that do not fit the cfg.
+  YoloDetector(const std::filesystem::path& cfg, const std::filesystem::path& weights,
+               std::vector<std::string> class_names, YoloParams params = {});
+  ~YoloDetector() override;
+  // From a model folder (see above).
+  static std::unique_ptr<YoloDetector> from_dir(const std::filesystem::path& dir, YoloParams params = {});
+
+  std::vector<Detection> detect(const cv::Mat& encoded, const Frame& frame) override;
+  std::string name() const override { return "yolo"; }
+  const std::vector<std::string>& class_names() const { return names_; }
+  cv::Size input_size() const { return input_; }
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  std::vector<std::string> names_;
+  YoloParams p_;
+  cv::Size input_;
+};
+
+}  // namespace binpick

@@ -1,0 +1,98 @@
+#include "pipeline/pipeline.hpp"
+
+#include <chrono>
+
+#include "pipeline/types/error.hpp"
+
+namespace binpick {
+namespace {
+
+double ms_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+// The encoding ablation: what the detector is shown. ch3 keeps its
+// foreground (the depth filter works on it) but, without IR, only as a flat
+// mask.
+cv::Mat detector_view(const cv::Mat& encoded, PipelineParams::Channels c) {
+  if (c == PipelineParams::Channels::All) return encoded;
+  cv::Mat ch[3], out;
+  cv::split(encoded, ch);
+  if (c == PipelineParams::Channels::DepthOnly) {
+    ch[1].setTo(0);
+    ch[2].setTo(255, ch[2] > 0);
+  } else {
+    ch[0].setTo(0);
+  }
+  cv::merge(ch, 3, out);
+  return out;
+}
+
+}  // namespace
+
+Pipeline::Pipeline(std::vector<ObjectModel> models, std::shared_ptr<Detector> detector, PipelineParams params)
+    : models_(std::move(models)), detector_(std::move(detector)), p_(params) {
+  if (models_.empty()) throw make_error("pipeline", "no object models", "Pass the models the detector was trained on");
+  if (!detector_) throw make_error("pipeline", "no detector", "Pass a Detector");
+  if (!(p_.encode.depth_max_mm > p_.encode.depth_min_mm))
+    throw make_error("pipeline", "encode depth_max_mm must be greater than depth_min_mm", "Fix the encode parameters");
+  for (const ObjectModel& m : models_)
+    registrars_.push_back(std::make_unique<Registrar>(make_model_cloud(m, p_.model_points)));
+}
+
+Pipeline::~Pipeline() = default;
+
+PipelineResult Pipeline::detect(const Frame& frame) const {
+  const auto t0 = std::chrono::steady_clock::now();
+  PipelineResult r;
+  // 2.1 Encode.
+  r.encoded = encode_frame(frame.depth_mm, frame.ir, p_.encode);
+  const cv::Mat seen = detector_view(r.encoded, p_.channels);
+  r.times.encode = ms_since(t0);
+  // 2.2 + 2.3 Depth-based filter around the detector.
+  const auto t1 = std::chrono::steady_clock::now();
+  r.filter = filtered_detect(seen, frame, p_.encode, *detector_, p_.filter);
+  for (const Detection& d : r.filter.detections)
+    if (d.class_id < 0 || d.class_id >= static_cast<int>(models_.size()))
+      throw make_error("pipeline", "detector class " + std::to_string(d.class_id) + " has no object model (" +
+                                       std::to_string(models_.size()) + " given)",
+                       "Pass one model per detector class, in class order");
+  r.times.filter_detect = ms_since(t1);
+  r.times.total = ms_since(t0);
+  return r;
+}
+
+ObjectEstimate Pipeline::estimate(const Frame& frame, const Detection& det, StageTimes* add_to) const {
+  ObjectEstimate e;
+  e.detection = det;
+  // 3.1 Back-project the box (undistorted by the camera model).
+  auto t = std::chrono::steady_clock::now();
+  const PointCloud region = back_project(frame.depth_mm, frame.camera, det.box);
+  e.region_points = static_cast<int>(region.size());
+  e.times.back_project = ms_since(t);
+  // 3.1 Plane fit + shift: the top face and what lies within delta of it.
+  t = std::chrono::steady_clock::now();
+  e.plane = fit_plane_and_select(region, p_.plane);
+  e.times.plane = ms_since(t);
+  // 3.2 Register against the model of the detected class.
+  t = std::chrono::steady_clock::now();
+  e.reg = registrars_[det.class_id]->register_points(e.plane.selected, e.plane, p_.reg);
+  e.times.reg = ms_since(t);
+  e.ok = e.plane.ok && e.reg.converged;
+  e.times.total = e.times.back_project + e.times.plane + e.times.reg;
+  if (add_to) {
+    add_to->back_project += e.times.back_project;
+    add_to->plane += e.times.plane;
+    add_to->reg += e.times.reg;
+    add_to->total += e.times.total;
+  }
+  return e;
+}
+
+PipelineResult Pipeline::process(const Frame& frame) const {
+  PipelineResult r = detect(frame);
+  for (const Detection& d : r.filter.detections) r.objects.push_back(estimate(frame, d, &r.times));
+  return r;
+}
+
+}  // namespace binpick

@@ -1,0 +1,77 @@
+#pragma once
+// The paper's perception pipeline, section by section:
+//   2.1 encode      depth + IR -> 3-channel image             (pipeline/encode)
+//   2.2 filter      recursive depth threshold over detections  (pipeline/filter)
+//   2.3 detect      YOLO / geometric / any Detector            (pipeline/detect)
+//   3.1 back-project the box, fit the top plane, shift, select (pipeline/geometry)
+//   3.2 register    ICP against the CAD model's point cloud     (pipeline/register)
+// It runs on any Frame: simulated, recorded (FileSource) or live.
+#include <memory>
+#include <vector>
+
+#include "pipeline/detect/detector.hpp"
+#include "pipeline/encode/encode.hpp"
+#include "pipeline/filter/depth_filter_search.hpp"
+#include "pipeline/geometry/geometry.hpp"
+#include "pipeline/model/object_model.hpp"
+#include "pipeline/register/register.hpp"
+
+namespace binpick {
+
+struct PipelineParams {
+  EncodeParams encode;
+  // Ablation of the encoding: channels not listed are zeroed before the
+  // detector sees the image (ch3 still drives the depth filter).
+  enum class Channels { All, DepthOnly, IrOnly } channels = Channels::All;
+  FilterParams filter;
+  PlaneFitParams plane;
+  RegisterParams reg;
+  int model_points = 150000;  // samples of each model's point cloud
+};
+
+struct StageTimes {  // milliseconds
+  double encode = 0, filter_detect = 0, back_project = 0, plane = 0, reg = 0, total = 0;
+};
+
+struct ObjectEstimate {
+  Detection detection;
+  int region_points = 0;   // valid depth pixels back-projected from the box
+  PlaneFitResult plane;
+  RegisterResult reg;
+  bool ok = false;         // a pose was found (plane fit and registration converged)
+  StageTimes times;        // back_project, plane, reg of this object
+};
+
+struct PipelineResult {
+  cv::Mat encoded;  // before the depth filter
+  FilterResult filter;
+  std::vector<ObjectEstimate> objects;  // one per detection, same order
+  StageTimes times;
+};
+
+class Pipeline {
+ public:
+  // models[i] is the object of detector class i. Throws binpick::Error for
+  // an empty model list or bad parameters.
+  Pipeline(std::vector<ObjectModel> models, std::shared_ptr<Detector> detector, PipelineParams params = {});
+  ~Pipeline();
+
+  // 2.1-2.3 only: encoded image, filter levels, detections.
+  PipelineResult detect(const Frame& frame) const;
+  // 3.1-3.2 for one detection of `r` (adds to r.times).
+  ObjectEstimate estimate(const Frame& frame, const Detection& detection, StageTimes* add_to = nullptr) const;
+  // Everything: detect, then the pose of every detection.
+  PipelineResult process(const Frame& frame) const;
+
+  const PipelineParams& params() const { return p_; }
+  const std::vector<ObjectModel>& models() const { return models_; }
+  Detector& detector() const { return *detector_; }
+
+ private:
+  std::vector<ObjectModel> models_;
+  std::shared_ptr<Detector> detector_;
+  PipelineParams p_;
+  std::vector<std::unique_ptr<Registrar>> registrars_;
+};
+
+}  // namespace binpick

@@ -1,0 +1,327 @@
+// The pipeline on seeded synthetic piles: the depth filter search (fast ==
+// naive), the geometric detector against ground truth, Pipeline::process
+// with the oracle detector, YOLO through OpenCV DNN, and bad input.
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <unistd.h>
+
+#include <fstream>
+#include <functional>
+#include <map>
+
+#include "bench/dataset/dataset_job.hpp"
+#include "bench/experiments/oracle_detector.hpp"
+#include "bench/experiments/sim_source.hpp"
+#include "pipeline/detect/geometric_detector.hpp"
+#include "pipeline/detect/yolo_detector.hpp"
+#include "pipeline/pipeline.hpp"
+#include "pipeline/types/error.hpp"
+#include "pipeline/types/rng.hpp"
+
+using namespace binpick;
+namespace fs = std::filesystem;
+
+namespace {
+
+fs::path config(const std::string& name) { return fs::path(BINPICK_SOURCE_DIR) / "assets/experiments" / name; }
+
+struct SimFrame {
+  Frame frame;
+  scene::FrameGroundTruth gt;
+};
+
+struct Experiment {
+  ExperimentSpec spec;
+  ExperimentModels models;
+  EncodeParams enc;
+  std::vector<SimFrame> frames;  // 2 piles, 3 picks each
+};
+
+// Seeded frames of the paper's piles, made once per test binary.
+const Experiment& experiment(const std::string& cfg) {
+  static std::map<std::string, Experiment> cache;
+  auto it = cache.find(cfg);
+  if (it != cache.end()) return it->second;
+  Experiment e;
+  e.spec = load_experiment(config(cfg));
+  e.models = load_models(e.spec);
+  e.enc = encode_params_for(e.spec);
+  SimSource src(e.spec, e.models, 2, 3);
+  SimFrame f;
+  while (src.next(f.frame, f.gt)) e.frames.push_back(f);
+  return cache.emplace(cfg, std::move(e)).first->second;
+}
+
+std::vector<RingClass> ring_classes(const Experiment& e) {
+  std::vector<RingClass> c;
+  for (size_t i = 0; i < e.models.models.size(); ++i) c.push_back(ring_class(e.models.models[i], static_cast<int>(i)));
+  return c;
+}
+
+double iou(const cv::Rect& a, const cv::Rect& b) {
+  const double i = (a & b).area();
+  return i / (a.area() + b.area() - i);
+}
+
+bool same(const std::vector<Detection>& a, const std::vector<Detection>& b) {
+  if (a.size() != b.size()) return false;
+  for (size_t i = 0; i < a.size(); ++i)
+    if (a[i].box != b[i].box || a[i].class_id != b[i].class_id || a[i].score != b[i].score) return false;
+  return true;
+}
+
+const char* kConfigs[] = {"paper_hex.yaml", "paper_circular.yaml"};
+
+}  // namespace
+
+// The search is exact for a detector whose detections, once found, persist
+// within a coarse step; the oracle is such a detector (its reveal count only
+// grows with t). Fast must then equal naive exactly.
+TEST(DepthFilter, FastSearchEqualsNaiveWithFarFewerDetectorRuns) {
+  for (const char* cfg : kConfigs) {
+    const Experiment& e = experiment(cfg);
+    OracleDetector det;
+    int naive_runs = 0, fast_runs = 0;
+    for (const SimFrame& f : e.frames) {
+      det.set_ground_truth(&f.gt);
+      const cv::Mat encoded = encode_frame(f.frame.depth_mm, f.frame.ir, e.enc);
+      FilterParams p;
+      p.search = FilterParams::Search::Naive;
+      const FilterResult naive = filtered_detect(encoded, f.frame, e.enc, det, p);
+      p.search = FilterParams::Search::Fast;
+      const FilterResult fast = filtered_detect(encoded, f.frame, e.enc, det, p);
+      ASSERT_TRUE(naive.found) << cfg;
+      EXPECT_EQ(fast.t_mm, naive.t_mm) << cfg;
+      EXPECT_TRUE(same(fast.detections, naive.detections)) << cfg;
+      EXPECT_EQ(cv::norm(fast.filtered, naive.filtered, cv::NORM_INF), 0.0);
+      naive_runs += naive.detector_runs;
+      fast_runs += fast.detector_runs;
+    }
+    std::printf("%s, oracle: detector runs naive %d, fast %d (%.1fx fewer)\n", cfg, naive_runs, fast_runs,
+                double(naive_runs) / fast_runs);
+    EXPECT_LT(fast_runs * 5, naive_runs);
+  }
+}
+
+// The filter at t keeps exactly the ch3 pixels with valid depth <= t.
+TEST(DepthFilter, LevelKeepsExactlyThePixelsAtOrAboveT) {
+  const Experiment& e = experiment("paper_hex.yaml");
+  const SimFrame& f = e.frames[0];
+  const cv::Mat encoded = encode_frame(f.frame.depth_mm, f.frame.ir, e.enc);
+  for (double t : {650.0, 680.0, 690.0}) {
+    cv::Mat img = encoded.clone();
+    depth_filter(img, f.frame.depth_mm, t);
+    for (int v = 0; v < img.rows; ++v)
+      for (int u = 0; u < img.cols; ++u) {
+        const float d = f.frame.depth_mm.at<float>(v, u);
+        const uchar before = encoded.at<cv::Vec3b>(v, u)[2], after = img.at<cv::Vec3b>(v, u)[2];
+        ASSERT_EQ(after, d > 0 && d <= t ? before : 0) << u << "," << v;
+      }
+  }
+}
+
+// The geometric detector on the same frames: its precision against the
+// topmost ground truth, and how often the fast search reproduces the naive
+// loop for it (it is not strictly monotone in t: noise can make a ring
+// flicker between levels). Numbers are recorded in README.md.
+TEST(GeometricDetector, FindsTopmostRingsOfSeededPiles) {
+  for (const char* cfg : kConfigs) {
+    const Experiment& e = experiment(cfg);
+    GeometricDetector det(ring_classes(e), e.enc);
+    int tp = 0, fp = 0, frames_found = 0, agree = 0, naive_runs = 0, fast_runs = 0;
+    for (const SimFrame& f : e.frames) {
+      const cv::Mat encoded = encode_frame(f.frame.depth_mm, f.frame.ir, e.enc);
+      FilterParams p;
+      p.search = FilterParams::Search::Naive;
+      const FilterResult naive = filtered_detect(encoded, f.frame, e.enc, det, p);
+      p.search = FilterParams::Search::Fast;
+      const FilterResult r = filtered_detect(encoded, f.frame, e.enc, det, p);
+      agree += same(naive.detections, r.detections);
+      naive_runs += naive.detector_runs;
+      fast_runs += r.detector_runs;
+      frames_found += r.found;
+      for (const Detection& d : r.detections) {
+        bool ok = false;
+        for (const auto& o : f.gt.objects)
+          if (o.px_count_visib > 0 && o.topmost && iou(d.box, o.bbox_visib) >= 0.5) ok = true;
+        (ok ? tp : fp) += 1;
+      }
+    }
+    const int n = static_cast<int>(e.frames.size());
+    std::printf("%s, geometric: %d/%d frames with detections, %d TP, %d FP (precision %.2f); fast == naive on "
+                "%d/%d frames; runs naive %d fast %d\n",
+                cfg, frames_found, n, tp, fp, tp / std::max(1.0, double(tp + fp)), agree, n, naive_runs, fast_runs);
+    EXPECT_GE(2 * frames_found, n);
+    EXPECT_GE(tp, 2 * fp);
+  }
+}
+
+// Pipeline::process with the oracle detector: every topmost ring the oracle
+// reports gets a pose close to the truth (noisy sensor, default parameters).
+TEST(Pipeline, OracleDetectionsGivePosesNearTheTruth) {
+  for (const char* cfg : kConfigs) {
+    const Experiment& e = experiment(cfg);
+    auto oracle = std::make_shared<OracleDetector>();
+    PipelineParams pp;
+    pp.encode = e.enc;
+    const Pipeline pipe(e.models.models, oracle, pp);
+    int n = 0, good = 0;
+    for (const SimFrame& f : e.frames) {
+      oracle->set_ground_truth(&f.gt);
+      const PipelineResult r = pipe.process(f.frame);
+      ASSERT_TRUE(r.filter.found);
+      ASSERT_EQ(r.objects.size(), r.filter.detections.size());
+      EXPECT_GT(r.times.total, 0);
+      for (const ObjectEstimate& o : r.objects) {
+        // The ground-truth object behind this oracle box.
+        const scene::ObjectGroundTruth* gt = nullptr;
+        for (const auto& g : f.gt.objects)
+          if (g.bbox_visib == o.detection.box) gt = &g;
+        ASSERT_NE(gt, nullptr);
+        const Eigen::Vector3d dt = o.reg.T_cam_obj.translation() - gt->T_cam_obj.translation();
+        const double axis_deg = std::acos(std::min(1.0, std::abs(o.reg.T_cam_obj.linear().col(2).dot(
+                                                            gt->T_cam_obj.linear().col(2))))) * 180 / M_PI;
+        ++n;
+        if (!(o.ok && dt.norm() < 3.0 && axis_deg < 3.0))
+          std::printf("  miss: its %d ok %d dt %.1f mm axis %.1f deg, points %d selected %zu fitness %.2f rmse %.2f\n", o.reg.iterations, o.ok,
+                      dt.norm(), axis_deg, o.region_points, o.plane.selected.size(), o.reg.fitness,
+                      o.reg.inlier_rmse_mm);
+        good += o.ok && dt.norm() < 3.0 && axis_deg < 3.0;
+      }
+    }
+    std::printf("%s, oracle + pipeline: %d/%d poses within 3 mm and 3 deg (axis)\n", cfg, good, n);
+    EXPECT_GE(good, 0.8 * n);
+  }
+}
+
+TEST(Pipeline, BadInputGivesAClearErrorOrANotConvergedResult) {
+  const Experiment& e = experiment("paper_hex.yaml");
+  auto oracle = std::make_shared<OracleDetector>();
+  PipelineParams pp;
+  pp.encode = e.enc;
+  pp.model_points = 20000;
+  const Pipeline pipe(e.models.models, oracle, pp);
+  const SimFrame& f = e.frames[0];
+  // An empty region (nothing valid in the box): not converged, no throw.
+  Frame blank = f.frame;
+  blank.depth_mm.setTo(0);
+  const ObjectEstimate empty = pipe.estimate(blank, {cv::Rect(10, 10, 20, 20), 0, 1.0f});
+  EXPECT_FALSE(empty.ok);
+  EXPECT_EQ(empty.region_points, 0);
+  EXPECT_FALSE(empty.reg.converged);
+  // All-invalid depth: nothing to detect, no throw.
+  GeometricDetector geo(ring_classes(e), e.enc);
+  const Pipeline geo_pipe(e.models.models, std::shared_ptr<Detector>(&geo, [](Detector*) {}), pp);
+  const PipelineResult r = geo_pipe.process(blank);
+  EXPECT_FALSE(r.filter.found);
+  EXPECT_TRUE(r.objects.empty());
+  // A detector class without a model.
+  struct WrongClass : Detector {
+    std::vector<Detection> detect(const cv::Mat&, const Frame&) override { return {{cv::Rect(0, 0, 5, 5), 3, 1}}; }
+    std::string name() const override { return "wrong"; }
+  };
+  const Pipeline wrong(e.models.models, std::make_shared<WrongClass>(), pp);
+  EXPECT_THROW(wrong.process(f.frame), Error);
+  // No models, a missing model file.
+  EXPECT_THROW(Pipeline({}, oracle, pp), Error);
+  EXPECT_THROW(load_object_model("/nonexistent/ring"), Error);
+}
+
+namespace {
+
+// A tiny YOLO network ([yolo] head, as binpick trains) with seeded random
+// weights in darknet's file format: enough to exercise loading and decoding.
+std::string tiny_cfg(int classes, int filters) {
+  return "[net]\nwidth=64\nheight=64\nchannels=3\n\n"
+         "[convolutional]\nbatch_normalize=1\nfilters=" + std::to_string(filters) +
+         "\nsize=3\nstride=1\npad=1\nactivation=leaky\n\n"
+         "[maxpool]\nsize=2\nstride=2\n\n"
+         "[convolutional]\nsize=1\nstride=1\npad=1\nfilters=" + std::to_string(3 * (5 + classes)) +
+         "\nactivation=linear\n\n"
+         "[yolo]\nmask=0,1,2\nanchors=10,10,20,20,30,30\nclasses=" + std::to_string(classes) +
+         "\nnum=3\njitter=0\nignore_thresh=.7\ntruth_thresh=1\nrandom=0\n";
+}
+
+void write_tiny_weights(const fs::path& p, int classes, int filters, uint64_t seed) {
+  std::ofstream out(p, std::ios::binary);
+  const int32_t header[3] = {0, 2, 0};
+  const uint64_t seen = 0;
+  out.write(reinterpret_cast<const char*>(header), sizeof(header));
+  out.write(reinterpret_cast<const char*>(&seen), sizeof(seen));
+  Rng rng(seed);
+  const auto put = [&](int n, float lo, float hi) {
+    for (int i = 0; i < n; ++i) {
+      const float v = lo + (hi - lo) * static_cast<float>(rng.uniform());
+      out.write(reinterpret_cast<const char*>(&v), sizeof(v));
+    }
+  };
+  put(filters, -0.1f, 0.1f);          // biases
+  put(filters, 0.9f, 1.1f);           // bn scales
+  put(filters, -0.1f, 0.1f);          // rolling mean
+  put(filters, 0.9f, 1.1f);           // rolling variance
+  put(filters * 3 * 9, -0.3f, 0.3f);  // weights
+  const int out_f = 3 * (5 + classes);
+  put(out_f, -0.5f, 0.5f);
+  put(out_f * filters, -0.3f, 0.3f);
+}
+
+fs::path temp_dir(const std::string& name) {
+  const fs::path d = fs::temp_directory_path() / ("binpick_pipeline_test_" + std::to_string(getpid())) / name;
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+}  // namespace
+
+TEST(YoloDetector, LoadsADarknetModelAndDecodesBoxesInsideTheImage) {
+  const fs::path d = temp_dir("yolo");
+  std::ofstream(d / "tiny.cfg") << tiny_cfg(2, 8);
+  write_tiny_weights(d / "tiny.weights", 2, 8, 7);
+  std::ofstream(d / "tiny.names") << "hex_ring\ncircular_ring\n";
+  YoloParams yp;
+  yp.score_threshold = 0.0f;  // random weights: keep every box to exercise decoding and NMS
+  const auto det = YoloDetector::from_dir(d, yp);
+  EXPECT_EQ(det->input_size(), cv::Size(64, 64));
+  EXPECT_EQ(det->class_names().size(), 2u);
+  const Experiment& e = experiment("paper_hex.yaml");
+  const cv::Mat encoded = encode_frame(e.frames[0].frame.depth_mm, e.frames[0].frame.ir, e.enc);
+  const std::vector<Detection> a = det->detect(encoded, e.frames[0].frame);
+  ASSERT_FALSE(a.empty());
+  for (const Detection& x : a) {
+    EXPECT_TRUE((x.box & cv::Rect(0, 0, encoded.cols, encoded.rows)) == x.box);
+    EXPECT_GE(x.class_id, 0);
+    EXPECT_LT(x.class_id, 2);
+    EXPECT_GE(x.score, 0.0f);
+  }
+  EXPECT_TRUE(same(a, det->detect(encoded, e.frames[0].frame)));  // deterministic
+}
+
+TEST(YoloDetector, MissingFilesAndMismatchedWeightsAreClearErrors) {
+  const fs::path d = temp_dir("yolo_bad");
+  std::ofstream(d / "tiny.cfg") << tiny_cfg(2, 8);
+  write_tiny_weights(d / "tiny.weights", 2, 4, 7);  // weights of a narrower net
+  std::ofstream(d / "tiny.names") << "hex_ring\ncircular_ring\n";
+  const auto message = [](const std::function<void()>& f) {
+    try {
+      f();
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  const std::string mismatch = message([&] { YoloDetector::from_dir(d); });
+  EXPECT_NE(mismatch.find("weights"), std::string::npos) << mismatch;
+  EXPECT_NE(mismatch.find("tiny.cfg"), std::string::npos) << mismatch;
+  write_tiny_weights(d / "tiny.weights", 2, 8, 7);
+  std::ofstream(d / "tiny.names") << "only_one\n";
+  const std::string names = message([&] { YoloDetector::from_dir(d); });
+  EXPECT_NE(names.find("names"), std::string::npos) << names;
+  EXPECT_NE(message([&] { YoloDetector::from_dir(d / "missing"); }).find("not found"), std::string::npos);
+  fs::remove(d / "tiny.weights");
+  EXPECT_NE(message([&] { YoloDetector::from_dir(d); }).find(".weights"), std::string::npos);
+  std::ofstream(d / "x.weights") << "garbage";
+  std::ofstream(d / "tiny.cfg") << "not a cfg";
+  EXPECT_NE(message([&] { YoloDetector::from_dir(d); }).find("Darknet cfg"), std::string::npos);
+}
