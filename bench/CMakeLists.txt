@@ -19,8 +19,12 @@ add_library(binpick_dataset dataset/coco_rle.cpp dataset/dataset_job.cpp dataset
 target_link_libraries(binpick_dataset PUBLIC binpick_experiments binpick_encode binpick_sources
                       PRIVATE nlohmann_json::nlohmann_json TBB::tbb)
 
+# bench/experiments/run_job: `binpick run` (the pipeline over a frame source).
+add_library(binpick_run experiments/run_job.cpp)
+target_link_libraries(binpick_run PUBLIC binpick_dataset binpick_pipeline PRIVATE nlohmann_json::nlohmann_json)
+
 add_library(binpick_bench INTERFACE)
-target_link_libraries(binpick_bench INTERFACE binpick_experiments binpick_dataset binpick_sources)
+target_link_libraries(binpick_bench INTERFACE binpick_experiments binpick_dataset binpick_sources binpick_run)
 
 # The CLI: CLI11 is seen only by this file (compile cost, TOOLCHAIN.md).
 add_executable(binpick cli/main.cpp)
@@ -35,4 +39,7 @@ if(BINPICK_BUILD_BENCHMARKS)
   add_executable(binpick_perf_render perf/render_bench.cpp)
   target_link_libraries(binpick_perf_render PRIVATE binpick_bench benchmark::benchmark)
   target_compile_definitions(binpick_perf_render PRIVATE BINPICK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  add_executable(binpick_perf_pipeline perf/pipeline_bench.cpp)
+  target_link_libraries(binpick_perf_pipeline PRIVATE binpick_bench benchmark::benchmark)
+  target_compile_definitions(binpick_perf_pipeline PRIVATE BINPICK_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 endif()

@@ -4,10 +4,12 @@
 
 #include <cstdio>
 #include <iostream>
+#include <map>
 #include <optional>
 
 #include "bench/dataset/dataset_job.hpp"
 #include "bench/experiments/render_job.hpp"
+#include "bench/experiments/run_job.hpp"
 #include "bench/experiments/scene_job.hpp"
 #include "pipeline/model/object_model.hpp"
 #include "pipeline/types/atomic_file.hpp"
@@ -130,6 +132,23 @@ int main(int argc, char** argv) {
   ds->add_flag("--resume", dopt.resume, "Continue a killed run: done frames are kept, nothing is redone");
   ds->add_flag("--no-progress", [&](int64_t) { dopt.progress = false; }, "No progress bar");
 
+  auto* run = app.add_subcommand("run", "Run the paper's pipeline on recorded or simulated frames");
+  RunOptions ropt;
+  std::string search = "fast", method = "fast", channels = "all";
+  bool no_filter = false, no_plane = false;
+  run->add_option("--source", ropt.source, "file:DIR (BOP scene or dataset folder) or sim:CONFIG.yaml")->required();
+  run->add_option("--detector", ropt.detector, "yolo:MODEL_DIR, geometric or oracle (sim only)")->capture_default_str();
+  run->add_option("--config", ropt.config, "Experiment YAML for file sources (objects, working area)");
+  run->add_option("--out", ropt.out, "Output folder (new or empty)")->required();
+  run->add_option("--scenes", ropt.scenes, "sim: number of piles")->capture_default_str();
+  run->add_option("--frames", ropt.frames_per_scene, "sim: frames per pile, along a pick sequence")->capture_default_str();
+  run->add_option("--overlays", ropt.overlays, "Overlay PNGs for the first N frames")->capture_default_str();
+  run->add_option("--search", search, "Depth filter search: fast or naive (the paper's loop)")->capture_default_str();
+  run->add_flag("--no-filter", no_filter, "Ablation: one detector run on the unfiltered image");
+  run->add_flag("--no-plane", no_plane, "Ablation: no plane fit + shift, all box points to ICP");
+  run->add_option("--register", method, "fast, pcl (point-to-point, the paper's) or pcl-normals")->capture_default_str();
+  run->add_option("--channels", channels, "Ablation of the encoding: all, depth or ir")->capture_default_str();
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -139,6 +158,34 @@ int main(int argc, char** argv) {
     if (ring->parsed()) return model_ring(rp, mat, name, ring_out, command_line(argc, argv));
     if (sc->parsed()) return scene_cmd(scene_args.config, scene_args.seed, scene_args.out);
     if (rd->parsed()) return render_frame(render_args.config, render_args.seed, render_args.out);
+    if (run->parsed()) {
+      const std::map<std::string, FilterParams::Search> searches = {{"fast", FilterParams::Search::Fast},
+                                                                    {"naive", FilterParams::Search::Naive}};
+      const std::map<std::string, RegisterMethod> methods = {{"fast", RegisterMethod::Fast},
+                                                             {"pcl", RegisterMethod::PclIcp},
+                                                             {"pcl-normals", RegisterMethod::PclIcpNormals}};
+      const std::map<std::string, PipelineParams::Channels> chans = {{"all", PipelineParams::Channels::All},
+                                                                     {"depth", PipelineParams::Channels::DepthOnly},
+                                                                     {"ir", PipelineParams::Channels::IrOnly}};
+      if (!searches.count(search)) throw make_error("--search " + search, "unknown", "Use fast or naive");
+      if (!methods.count(method)) throw make_error("--register " + method, "unknown", "Use fast, pcl or pcl-normals");
+      if (!chans.count(channels)) throw make_error("--channels " + channels, "unknown", "Use all, depth or ir");
+      ropt.pipeline.filter.search = searches.at(search);
+      ropt.pipeline.filter.enabled = !no_filter;
+      ropt.pipeline.plane.enabled = !no_plane;
+      ropt.pipeline.reg.method = methods.at(method);
+      ropt.pipeline.channels = chans.at(channels);
+      const RunReport r = run_pipeline_job(ropt);
+      const double n = std::max(1, r.frames);
+      std::printf("run %s: %d frames, %d detections, %d poses (converged), %.1f s\n", ropt.out.c_str(), r.frames,
+                  r.detections, r.poses_ok, r.wall_s);
+      std::printf("  per frame: %.1f detector runs; ms: encode %.2f, filter + detect %.2f, back-project %.2f, "
+                  "plane %.2f, register %.2f, total %.2f\n",
+                  r.detector_runs / n, r.time_ms.encode / n, r.time_ms.filter_detect / n, r.time_ms.back_project / n,
+                  r.time_ms.plane / n, r.time_ms.reg / n, r.time_ms.total / n);
+      std::printf("  wrote estimates.csv (BOP), detections.jsonl, frames.jsonl and overlays/\n");
+      return 0;
+    }
     if (ds->parsed()) {
       parse_formats(formats, dopt);
       parse_shard(shard, dopt);

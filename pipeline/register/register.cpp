@@ -40,6 +40,25 @@ Isometry3 exp_se3(const Eigen::Matrix<double, 6, 1>& x) {
   return T;
 }
 
+// Closest-point map: for each voxel of the model's box (plus a margin), the
+// model point nearest to the voxel centre. A lookup replaces a kd-tree query
+// in the fast path; the point-to-plane residual does not care which point of
+// the face is taken, only which face.
+struct ClosestPointGrid {
+  static constexpr float kVoxelMm = 1.0f, kMarginMm = 10.0f;
+  Eigen::Vector3f origin = Eigen::Vector3f::Zero();
+  int nx = 0, ny = 0, nz = 0;
+  std::vector<int32_t> index;
+
+  int32_t lookup(const Eigen::Vector3f& q) const {
+    const Eigen::Vector3f g = (q - origin) / kVoxelMm;
+    const int x = static_cast<int>(std::floor(g.x())), y = static_cast<int>(std::floor(g.y())),
+              z = static_cast<int>(std::floor(g.z()));
+    if (x < 0 || y < 0 || z < 0 || x >= nx || y >= ny || z >= nz) return -1;
+    return index[(static_cast<size_t>(z) * ny + y) * nx + x];
+  }
+};
+
 }  // namespace
 
 ModelCloud make_model_cloud(const ObjectModel& model, int n, uint64_t seed) {
@@ -78,6 +97,7 @@ struct Registrar::Impl {
   ModelCloud model;
   CloudAdaptor adaptor;
   std::unique_ptr<KdTree> tree;
+  ClosestPointGrid grid;
   pcl::PointCloud<pcl::PointXYZ>::Ptr pcl_model{new pcl::PointCloud<pcl::PointXYZ>};
   pcl::search::KdTree<pcl::PointXYZ>::Ptr pcl_tree{new pcl::search::KdTree<pcl::PointXYZ>};
   pcl::PointCloud<pcl::PointNormal>::Ptr pcl_model_n{new pcl::PointCloud<pcl::PointNormal>};
@@ -112,11 +132,25 @@ struct Registrar::Impl {
     return scene.empty() ? 0 : trunc / scene.size();
   }
 
-  // binpick's fast path: point-to-plane Gauss-Newton, scene -> model.
+  // Truncated mean squared distance through the closest-point map (the fast
+  // path's choice between starts).
+  double grid_score(const PointCloud& scene, const Isometry3& T_obj_cam, double max_d) const {
+    double trunc = 0;
+    const Eigen::Matrix3f R = T_obj_cam.linear().cast<float>();
+    const Eigen::Vector3f t = T_obj_cam.translation().cast<float>();
+    for (const auto& p : scene) {
+      const Eigen::Vector3f q = R * p + t;
+      const int32_t i = grid.lookup(q);
+      trunc += i < 0 ? max_d * max_d : std::min<double>((q - model.points[i]).squaredNorm(), max_d * max_d);
+    }
+    return scene.empty() ? 0 : trunc / scene.size();
+  }
+
   // Point-to-plane Gauss-Newton with Levenberg-Marquardt step control: a
   // step is kept only if it lowers the truncated cost, so that switching
   // nearest neighbours on noisy points cannot cycle.
-  Isometry3 fast(const PointCloud& scene, Isometry3 T, const RegisterParams& p, int& its, bool& conv) const {
+  Isometry3 fast(const PointCloud& scene, Isometry3 T, const RegisterParams& p, int max_its, bool exact, int& its,
+                 bool& conv) const {
     const double max2 = p.max_correspondence_mm * p.max_correspondence_mm;
     using Mat6 = Eigen::Matrix<double, 6, 6>;
     using Vec6 = Eigen::Matrix<double, 6, 1>;
@@ -128,9 +162,14 @@ struct Registrar::Impl {
       double cost = 0;
       for (const auto& s : scene) {
         const Eigen::Vector3f q = R * s + t;
-        float d2;
-        const size_t i = nearest(q, d2);
-        if (d2 > max2) {
+        int32_t i;
+        if (exact) {
+          float d2;
+          i = static_cast<int32_t>(nearest(q, d2));
+        } else {
+          i = grid.lookup(q);
+        }
+        if (i < 0 || (q - model.points[i]).squaredNorm() > max2) {
           cost += max2;
           continue;
         }
@@ -148,7 +187,7 @@ struct Registrar::Impl {
     };
     conv = false;
     double lambda = 1e-4;
-    for (its = 1; its <= p.max_iterations; ++its) {
+    for (its = 1; its <= max_its; ++its) {
       Mat6 H = Mat6::Zero();
       Vec6 g = Vec6::Zero();
       int used = 0;
@@ -163,7 +202,7 @@ struct Registrar::Impl {
         g(2) = 0;
       }
       bool stepped = false;
-      while (lambda < 1e6) {
+      for (int trial = 0; trial < 6 && !stepped; ++trial) {
         Mat6 A = H;
         A.diagonal() += lambda * (H.diagonal().array() + 1e-9 * H.trace()).matrix();
         const Vec6 dx = A.ldlt().solve(-g);
@@ -173,15 +212,16 @@ struct Registrar::Impl {
           T = T1;
           lambda = std::max(lambda / 4, 1e-8);
           stepped = true;
-          if (dx.tail<3>().norm() + dx.head<3>().norm() * 50.0 < p.convergence_mm || c0 - c1 < 1e-9 * c0) conv = true;
-          break;
+          // Converged: a negligible step, or under 0.01 % less cost.
+          if (dx.tail<3>().norm() + dx.head<3>().norm() * 50.0 < p.convergence_mm || c0 - c1 < 1e-4 * c0) conv = true;
+        } else {
+          lambda *= 8;
         }
-        lambda *= 8;
       }
       if (!stepped) conv = true;  // no step lowers the cost: at a minimum
       if (conv) break;
     }
-    its = std::min(its, p.max_iterations);
+    its = std::min(its, max_its);
     return T;
   }
 
@@ -240,6 +280,27 @@ Registrar::Registrar(ModelCloud model) : impl_(std::make_unique<Impl>()) {
   s.adaptor.pts = &s.model.points;
   s.tree = std::make_unique<KdTree>(3, s.adaptor, nanoflann::KDTreeSingleIndexAdaptorParams(10));
   s.tree->buildIndex();
+  {
+    Eigen::Vector3f lo = Eigen::Vector3f::Constant(1e30f), hi = -lo;
+    for (const auto& q : s.model.points) {
+      lo = lo.cwiseMin(q);
+      hi = hi.cwiseMax(q);
+    }
+    ClosestPointGrid& g = s.grid;
+    g.origin = lo - Eigen::Vector3f::Constant(ClosestPointGrid::kMarginMm);
+    const Eigen::Vector3f size = (hi - lo + Eigen::Vector3f::Constant(2 * ClosestPointGrid::kMarginMm)) / ClosestPointGrid::kVoxelMm;
+    g.nx = static_cast<int>(std::ceil(size.x()));
+    g.ny = static_cast<int>(std::ceil(size.y()));
+    g.nz = static_cast<int>(std::ceil(size.z()));
+    g.index.resize(static_cast<size_t>(g.nx) * g.ny * g.nz);
+    for (int z = 0; z < g.nz; ++z)
+      for (int y = 0; y < g.ny; ++y)
+        for (int x = 0; x < g.nx; ++x) {
+          const Eigen::Vector3f c = g.origin + ClosestPointGrid::kVoxelMm * Eigen::Vector3f(x + 0.5f, y + 0.5f, z + 0.5f);
+          float d2;
+          g.index[(static_cast<size_t>(z) * g.ny + y) * g.nx + x] = static_cast<int32_t>(s.nearest(c, d2));
+        }
+  }
   for (size_t i = 0; i < s.model.points.size(); ++i) {
     const auto& q = s.model.points[i];
     const auto& n = s.model.normals[i];
@@ -279,11 +340,12 @@ RegisterResult Registrar::register_points(const PointCloud& scene, const PlaneFi
     bool conv = false;
     Isometry3 T_obj_cam = T_cam_obj.inverse();
     if (p.method == RegisterMethod::Fast)
-      T_obj_cam = s.fast(scene, T_obj_cam, p, its, conv);
+      T_obj_cam = s.fast(scene, T_obj_cam, p, p.max_iterations, false, its, conv);
     else
       T_obj_cam = s.pcl_icp(scene, T_obj_cam, p, p.method == RegisterMethod::PclIcpNormals, its, conv);
-    double fitness, rmse;
-    const double sc = s.score(scene, T_obj_cam, p.max_correspondence_mm, fitness, rmse);
+    double fitness = 0, rmse = 0;
+    const double sc = p.method == RegisterMethod::Fast ? s.grid_score(scene, T_obj_cam, p.max_correspondence_mm)
+                                                      : s.score(scene, T_obj_cam, p.max_correspondence_mm, fitness, rmse);
     if (sc < best_score) {
       best_score = sc;
       best.T_cam_obj = T_obj_cam.inverse();
@@ -292,6 +354,19 @@ RegisterResult Registrar::register_points(const PointCloud& scene, const PlaneFi
       best.iterations = its;
       best.converged = conv;
       best.start = k;
+    }
+  }
+  if (p.method == RegisterMethod::Fast && best.start >= 0) {
+    s.score(scene, best.T_cam_obj.inverse(), p.max_correspondence_mm, best.fitness, best.inlier_rmse_mm);
+    // Polish with exact nearest neighbours (kd-tree) when the points are
+    // nearly exact: there the voxel map's error (the wrong face within half
+    // a voxel of an edge) dominates. Sensor noise hides it otherwise.
+    if (best.inlier_rmse_mm < p.polish_below_rmse_mm && p.polish_iterations > 0) {
+      int its = 0;
+      bool conv = false;
+      best.T_cam_obj = s.fast(scene, best.T_cam_obj.inverse(), p, p.polish_iterations, true, its, conv).inverse();
+      best.iterations += its;
+      s.score(scene, best.T_cam_obj.inverse(), p.max_correspondence_mm, best.fitness, best.inlier_rmse_mm);
     }
   }
   return best;

@@ -4,8 +4,10 @@
 // Three paths, all from the same initial poses:
 //   PclIcp           PCL point-to-point ICP (the paper's method; the reference)
 //   PclIcpNormals    PCL point-to-plane ICP (IterativeClosestPointWithNormals)
-//   Fast             binpick's point-to-plane Gauss-Newton on a precomputed
-//                    nanoflann kd-tree of the model (checked against PclIcp)
+//   Fast             binpick's point-to-plane Gauss-Newton (Levenberg-Marquardt
+//                    step control) on a precomputed closest-point voxel map
+//                    of the model, polished with a nanoflann kd-tree
+//                    (checked against PclIcp)
 // The scene points are aligned to the model (each scene point finds its
 // nearest model point), which suits partial views of the top of a ring.
 #include <memory>
@@ -38,6 +40,12 @@ struct RegisterParams {
   // In-plane starts over one symmetry period. The hex ring's 60 degree
   // ambiguity is resolved by keeping the best-fitting start.
   int in_plane_starts = 6;
+  // Fast path: LM iterations with exact (kd-tree) neighbours after the
+  // closest-point map has converged, for the chosen start, when its inlier
+  // RMSE is below polish_below_rmse_mm (near-exact points; Kinect noise gives
+  // ~1.5 mm and gains nothing from it).
+  int polish_iterations = 10;
+  double polish_below_rmse_mm = 0.5;
 };
 
 struct RegisterResult {

@@ -1,0 +1,233 @@
+#include "bench/experiments/run_job.hpp"
+
+#include <chrono>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+
+#include "bench/dataset/dataset_job.hpp"
+#include "bench/experiments/oracle_detector.hpp"
+#include "bench/experiments/sim_source.hpp"
+#include "pipeline/detect/geometric_detector.hpp"
+#include "pipeline/detect/yolo_detector.hpp"
+#include "pipeline/sources/file_source.hpp"
+#include "pipeline/types/atomic_file.hpp"
+#include "pipeline/types/error.hpp"
+
+namespace binpick {
+namespace fs = std::filesystem;
+using json = nlohmann::ordered_json;
+
+namespace {
+
+std::vector<fs::path> scene_folders(const fs::path& dir) {
+  if (fs::is_regular_file(dir / "scene_camera.json")) return {dir};
+  std::vector<fs::path> out;
+  for (const fs::path& root : {dir, dir / "train_pbr"}) {
+    std::error_code ec;
+    if (!fs::is_directory(root, ec)) continue;
+    for (const auto& e : fs::directory_iterator(root, ec))
+      if (fs::is_regular_file(e.path() / "scene_camera.json")) out.push_back(e.path());
+  }
+  std::sort(out.begin(), out.end());
+  if (out.empty())
+    throw make_error(dir.string(), "no BOP scene here (no scene_camera.json in it or in its sub-folders)",
+                     "Pass a scene folder such as DATASET/train_pbr/000000, or a dataset folder");
+  return out;
+}
+
+int scene_number(const fs::path& dir, int fallback) {
+  const std::string n = dir.filename().string();
+  if (!n.empty() && std::all_of(n.begin(), n.end(), ::isdigit)) return std::stoi(n);
+  return fallback;
+}
+
+cv::Mat overlay(const Frame& f, const cv::Mat& encoded, const PipelineResult& r, const std::vector<ObjectModel>& models) {
+  cv::Mat ch[3], grey, img;
+  cv::split(encoded, ch);
+  cv::cvtColor(ch[1], img, cv::COLOR_GRAY2BGR);  // ch2: the IR
+  for (const ObjectEstimate& o : r.objects) {
+    const cv::Scalar colour = o.ok ? cv::Scalar(60, 220, 60) : cv::Scalar(60, 60, 230);
+    if (o.ok) {
+      const Mesh& mesh = models[o.detection.class_id].mesh;
+      const size_t step = std::max<size_t>(1, mesh.vertices.size() / 1500);
+      for (size_t i = 0; i < mesh.vertices.size(); i += step) {
+        const Eigen::Vector3d p = o.reg.T_cam_obj * mesh.vertices[i].cast<double>();
+        if (p.z() <= 0) continue;
+        const Eigen::Vector2d uv = f.camera.project(p);
+        cv::circle(img, cv::Point(cvRound(uv.x()), cvRound(uv.y())), 0, colour, -1);
+      }
+    }
+    cv::rectangle(img, o.detection.box, cv::Scalar(0, 220, 255), 1);
+    char label[64];
+    std::snprintf(label, sizeof(label), "%s %.2f", models[o.detection.class_id].class_name.c_str(), o.detection.score);
+    cv::putText(img, label, o.detection.box.tl() + cv::Point(0, -2), cv::FONT_HERSHEY_PLAIN, 0.7, colour);
+  }
+  cv::Mat big;
+  cv::resize(img, big, img.size() * 2, 0, 0, cv::INTER_NEAREST);
+  return big;
+}
+
+json times_json(const StageTimes& t) {
+  return {{"encode", t.encode}, {"filter_detect", t.filter_detect}, {"back_project", t.back_project},
+          {"plane", t.plane}, {"register", t.reg}, {"total", t.total}};
+}
+
+std::string fmt(double v) {
+  char b[32];
+  std::snprintf(b, sizeof(b), "%.6f", v);
+  return b;
+}
+
+double iou(const cv::Rect& a, const cv::Rect& b) {
+  const double i = (a & b).area();
+  return i > 0 ? i / (a.area() + b.area() - i) : 0.0;
+}
+
+}  // namespace
+
+RunReport run_pipeline_job(const RunOptions& o) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const bool sim = o.source.rfind("sim:", 0) == 0, file = o.source.rfind("file:", 0) == 0;
+  if (!sim && !file) throw make_error("--source " + o.source, "unknown source", "Use file:DIR or sim:CONFIG.yaml");
+  const fs::path src_path = o.source.substr(sim ? 4 : 5);
+  if (file && o.config.empty())
+    throw make_error("--source " + o.source, "a recorded source needs the experiment config",
+                     "Pass --config CFG (its objects and working area)");
+  const ExperimentSpec spec = load_experiment(sim ? src_path : o.config);
+  const ExperimentModels models = load_models(spec);
+  if (o.out.empty()) throw make_error("--out", "missing", "Pass an output folder");
+  std::error_code ec;
+  if (fs::exists(o.out, ec) && !(fs::is_directory(o.out, ec) && fs::is_empty(o.out, ec)))
+    throw make_error(o.out.string(), "output folder exists and is not empty", "Choose a new or empty --out");
+  if (o.scenes < 1 || o.frames_per_scene < 1)
+    throw make_error("--scenes / --frames", "must be >= 1", "");
+
+  PipelineParams pp = o.pipeline;
+  pp.encode = encode_params_for(spec);
+  std::shared_ptr<Detector> detector;
+  OracleDetector* oracle = nullptr;
+  if (o.detector == "geometric") {
+    std::vector<RingClass> classes;
+    for (size_t i = 0; i < models.models.size(); ++i) classes.push_back(ring_class(models.models[i], int(i)));
+    detector = std::make_shared<GeometricDetector>(classes, pp.encode);
+  } else if (o.detector == "oracle") {
+    if (!sim) throw make_error("--detector oracle", "needs ground truth", "Use it with --source sim:CFG");
+    auto d = std::make_shared<OracleDetector>();
+    oracle = d.get();
+    detector = d;
+  } else if (o.detector.rfind("yolo:", 0) == 0) {
+    auto y = YoloDetector::from_dir(o.detector.substr(5));
+    if (y->class_names().size() != models.models.size())
+      throw make_error(o.detector, "the detector has " + std::to_string(y->class_names().size()) +
+                                       " classes, the experiment " + std::to_string(models.models.size()) + " objects",
+                       "Use a detector trained for these objects");
+    detector = std::move(y);
+  } else {
+    throw make_error("--detector " + o.detector, "unknown detector", "Use yolo:MODEL_DIR, geometric or oracle");
+  }
+  const Pipeline pipe(models.models, detector, pp);
+
+  RunReport rep;
+  std::string csv = "scene_id,im_id,obj_id,score,R,t,time\n", dets, frames;
+  std::vector<std::pair<std::string, std::vector<unsigned char>>> pngs;
+  const auto process = [&](int scene_id, int im_id, const Frame& f, const scene::FrameGroundTruth* gt) {
+    if (oracle) oracle->set_ground_truth(gt);
+    const auto ti = std::chrono::steady_clock::now();
+    const PipelineResult r = pipe.process(f);
+    const double image_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - ti).count();
+    ++rep.frames;
+    rep.detector_runs += r.filter.detector_runs;
+    rep.time_ms.encode += r.times.encode;
+    rep.time_ms.filter_detect += r.times.filter_detect;
+    rep.time_ms.back_project += r.times.back_project;
+    rep.time_ms.plane += r.times.plane;
+    rep.time_ms.reg += r.times.reg;
+    rep.time_ms.total += r.times.total;
+    frames += json({{"scene_id", scene_id}, {"im_id", im_id}, {"source", f.source_id},
+                    {"found", r.filter.found}, {"t_mm", r.filter.t_mm}, {"detector_runs", r.filter.detector_runs},
+                    {"filter_levels", r.filter.levels}, {"detections", r.objects.size()},
+                    {"time_ms", times_json(r.times)}}).dump() + "\n";
+    for (const ObjectEstimate& e : r.objects) {
+      ++rep.detections;
+      rep.poses_ok += e.ok;
+      const Eigen::Matrix3d R = e.reg.T_cam_obj.linear();
+      const Eigen::Vector3d t = e.reg.T_cam_obj.translation();
+      if (e.ok) {
+        std::string Rs, ts;
+        for (int a = 0; a < 9; ++a) Rs.append(a ? " " : "").append(fmt(R(a / 3, a % 3)));
+        for (int a = 0; a < 3; ++a) ts.append(a ? " " : "").append(fmt(t(a)));
+        csv += std::to_string(scene_id) + "," + std::to_string(im_id) + "," +
+               std::to_string(e.detection.class_id + 1) + "," + fmt(e.detection.score) + "," + Rs + "," + ts + "," +
+               fmt(image_s) + "\n";
+      }
+      json j = {{"scene_id", scene_id}, {"im_id", im_id}, {"obj_id", e.detection.class_id + 1},
+                {"class", models.models[e.detection.class_id].class_name}, {"score", e.detection.score},
+                {"box", {e.detection.box.x, e.detection.box.y, e.detection.box.width, e.detection.box.height}},
+                {"t_filter_mm", r.filter.t_mm}, {"ok", e.ok}, {"region_points", e.region_points},
+                {"plane", {{"ok", e.plane.ok}, {"normal", {e.plane.normal.x(), e.plane.normal.y(), e.plane.normal.z()}},
+                           {"d", e.plane.d}, {"inliers", e.plane.inliers}, {"selected", e.plane.selected.size()}}},
+                {"register", {{"fitness", e.reg.fitness}, {"inlier_rmse_mm", e.reg.inlier_rmse_mm},
+                              {"iterations", e.reg.iterations}, {"converged", e.reg.converged},
+                              {"start", e.reg.start}}},
+                {"t_mm", {t.x(), t.y(), t.z()}}, {"time_ms", times_json(e.times)}};
+      if (gt) {  // the ground truth this box covers best
+        const scene::ObjectGroundTruth* best = nullptr;
+        double best_iou = 0;
+        for (const auto& g : gt->objects)
+          if (g.px_count_visib > 0 && iou(e.detection.box, g.bbox_visib) > best_iou) {
+            best_iou = iou(e.detection.box, g.bbox_visib);
+            best = &g;
+          }
+        if (best)
+          j["gt"] = {{"id", best->id}, {"box_iou", best_iou}, {"topmost", best->topmost},
+                     {"visib_fract", best->visib_fract},
+                     {"t_err_mm", (t - best->T_cam_obj.translation()).norm()}};
+      }
+      dets += j.dump() + "\n";
+    }
+    if (static_cast<int>(pngs.size()) < o.overlays) {
+      std::vector<unsigned char> buf;
+      cv::imencode(".png", overlay(f, r.encoded, r, models.models), buf);
+      char name[64];
+      std::snprintf(name, sizeof(name), "overlays/%06d_%06d.png", scene_id, im_id);
+      pngs.emplace_back(name, std::move(buf));
+    }
+  };
+
+  if (sim) {
+    SimSource src(spec, models, o.scenes, o.frames_per_scene);
+    Frame f;
+    scene::FrameGroundTruth gt;
+    while (src.next(f, gt)) process(src.scene_index(), src.frame_index(), f, &gt);
+  } else {
+    const std::vector<fs::path> scenes = scene_folders(src_path);
+    for (size_t s = 0; s < scenes.size(); ++s) {
+      FileSource src(scenes[s]);
+      Frame f;
+      size_t k = 0;
+      while (src.next(f)) process(scene_number(scenes[s], int(s)), src.image_ids()[k++], f, nullptr);
+    }
+  }
+
+  const auto created = create_directories_tracked(o.out / "overlays");
+  try {
+    write_file_atomic(o.out / "estimates.csv", csv);
+    write_file_atomic(o.out / "detections.jsonl", dets);
+    write_file_atomic(o.out / "frames.jsonl", frames);
+    for (const auto& [name, buf] : pngs) write_file_atomic(o.out / name, buf);
+  } catch (...) {
+    fs::remove(o.out / "estimates.csv", ec);
+    fs::remove(o.out / "detections.jsonl", ec);
+    fs::remove(o.out / "frames.jsonl", ec);
+    for (const auto& p : pngs) fs::remove(o.out / p.first, ec);
+    remove_created_directories(created);
+    throw;
+  }
+  rep.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return rep;
+}
+
+}  // namespace binpick

@@ -1,0 +1,38 @@
+#pragma once
+// `binpick run`: the pipeline over a frame source, written as
+//   estimates.csv     BOP results format: scene_id,im_id,obj_id,score,R,t,time
+//                     (R row-major, t in mm, time = the image's seconds)
+//   detections.jsonl  one line per detection: box, filter level, plane fit,
+//                     registration diagnostics, stage times (and, for
+//                     simulated frames, the ground truth it matches)
+//   frames.jsonl      one line per frame: filter levels, detector runs, times
+//   overlays/*.png    the first frames: boxes and the model at the estimated pose
+// Everything is written at the end, atomically: a failed run leaves nothing.
+#include <filesystem>
+#include <string>
+
+#include "pipeline/pipeline.hpp"
+
+namespace binpick {
+
+struct RunOptions {
+  std::string source;                  // file:DIR (a BOP scene folder or a dataset) | sim:CFG
+  std::string detector = "geometric";  // yolo:MODEL_DIR | geometric | oracle (sim only)
+  std::filesystem::path config;        // file sources: the experiment (objects, working area)
+  std::filesystem::path out;
+  int scenes = 1;            // sim: piles
+  int frames_per_scene = 5;  // sim: frames along a pick sequence
+  int overlays = 5;          // overlay PNGs for the first frames
+  PipelineParams pipeline;   // encode is replaced by the experiment's
+};
+
+struct RunReport {
+  int frames = 0, detections = 0, poses_ok = 0, detector_runs = 0;
+  StageTimes time_ms;  // summed over frames
+  double wall_s = 0;
+};
+
+// Throws binpick::Error for bad options or input; nothing is written then.
+RunReport run_pipeline_job(const RunOptions& options);
+
+}  // namespace binpick
