@@ -7,7 +7,9 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <algorithm>
 #include <map>
+#include <sstream>
 
 #include "pipeline/types/atomic_file.hpp"
 
@@ -132,6 +134,17 @@ INSTANTIATE_TEST_SUITE_P(
                 "objects:\n  - model: " + std::string(BINPICK_SOURCE_DIR) +
                     "/assets/objects/hex_ring\n    count: 2\ncamera:\n  position_mm: [900, 0, 300]\n  look_at_mm: [2000, 0, 300]\n",
                 "the camera looks away from the bin"},
+        BadCase{"RunUnknownSource", "run --source camera:0 --out {OUT}", "", "unknown source"},
+        BadCase{"RunFileNeedsConfig", "run --source file:{BASE} --out {OUT}", "", "needs the experiment config"},
+        BadCase{"RunOracleNeedsGroundTruth", "run --source file:{BASE} --config {CFG} --detector oracle --out {OUT}",
+                "objects:\n  - model: " + std::string(BINPICK_SOURCE_DIR) + "/assets/objects/hex_ring\n    count: 2\n",
+                "needs ground truth"},
+        BadCase{"RunMissingDetector", "run --source sim:{CFG} --detector yolo:{BASE}/nodet --out {OUT}",
+                "objects:\n  - model: " + std::string(BINPICK_SOURCE_DIR) + "/assets/objects/hex_ring\n    count: 2\n",
+                "detector folder not found"},
+        BadCase{"RunNoRecordedScene", "run --source file:{BASE}/cfg --config {CFG} --out {OUT}",
+                "objects:\n  - model: " + std::string(BINPICK_SOURCE_DIR) + "/assets/objects/hex_ring\n    count: 2\n",
+                "no BOP scene here"},
         BadCase{"DatasetBadFormat", "dataset --config {CFG} --scenes 1 --format bop,jpeg --out {OUT}",
                 "objects:\n  - model: " + std::string(BINPICK_SOURCE_DIR) + "/assets/objects/hex_ring\n    count: 2\n",
                 "unknown format 'jpeg'"}),
@@ -195,4 +208,57 @@ TEST(Cli, DatasetKilledMidRunResumesByteIdentical) {
     if (e.is_regular_file()) b[fs::relative(e.path(), base / "killed").string()] = binpick::read_file(e.path());
   EXPECT_EQ(a.size(), b.size());
   EXPECT_TRUE(a == b);
+}
+
+namespace {
+
+// estimates.csv without its time column (the only field that is not a
+// function of the seed).
+std::string without_time(const std::string& csv) {
+  std::string out, line;
+  std::istringstream in(csv);
+  while (std::getline(in, line)) out += line.substr(0, line.rfind(',')) + "\n";
+  return out;
+}
+
+int lines(const std::string& s) { return static_cast<int>(std::count(s.begin(), s.end(), '\n')); }
+
+}  // namespace
+
+TEST(Cli, RunOnSimulatedFramesWritesBopCsvJsonlAndOverlays) {
+  const fs::path cfg = fresh("run_sim") / "small.yaml";
+  write(cfg, kSmallHex);
+  const fs::path a = fresh("run_a"), b = fresh("run_b");
+  for (const fs::path& out : {a, b}) {
+    const CmdResult r = run("run --source sim:" + cfg.string() + " --detector oracle --frames 2 --overlays 1 --out " +
+                            out.string());
+    ASSERT_EQ(r.exit_code, 0) << r.output;
+  }
+  const std::string csv = binpick::read_file(a / "estimates.csv");
+  EXPECT_EQ(csv.substr(0, csv.find('\n')), "scene_id,im_id,obj_id,score,R,t,time");
+  EXPECT_GE(lines(csv), 3);  // header + at least one pose per frame
+  EXPECT_EQ(lines(binpick::read_file(a / "frames.jsonl")), 2);
+  EXPECT_GE(lines(binpick::read_file(a / "detections.jsonl")), lines(csv) - 1);
+  EXPECT_TRUE(fs::exists(a / "overlays/000000_000000.png"));
+  EXPECT_FALSE(fs::exists(a / "overlays/000000_000001.png"));
+  EXPECT_EQ(without_time(csv), without_time(binpick::read_file(b / "estimates.csv")));
+  // A second run into the same folder is refused, and changes nothing.
+  const CmdResult again = run("run --source sim:" + cfg.string() + " --detector oracle --out " + a.string());
+  EXPECT_NE(again.exit_code, 0);
+  EXPECT_NE(again.output.find("not empty"), std::string::npos) << again.output;
+  EXPECT_EQ(binpick::read_file(a / "estimates.csv"), csv);
+}
+
+TEST(Cli, RunReplaysARecordedBopScene) {
+  const fs::path base = fresh("run_file");
+  const fs::path cfg = base / "small.yaml", ds = base / "ds", out = base / "out";
+  write(cfg, kSmallHex);
+  ASSERT_EQ(run("dataset --config " + cfg.string() + " --scenes 1 --frames-per-scene 2 --format bop --no-progress --out " +
+                ds.string()).exit_code, 0);
+  const CmdResult r = run("run --source file:" + ds.string() + " --config " + cfg.string() +
+                          " --detector geometric --overlays 0 --out " + out.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const std::string frames = binpick::read_file(out / "frames.jsonl");
+  EXPECT_EQ(lines(frames), 2);
+  EXPECT_NE(frames.find("\"scene_id\":0,\"im_id\":1"), std::string::npos) << frames;
 }

@@ -44,10 +44,21 @@ int scene_number(const fs::path& dir, int fallback) {
   return fallback;
 }
 
+// The IR image (ch2) cropped to the ch3 foreground (the bin and its
+// contents) and enlarged 3x, with the boxes (yellow) and the model's
+// vertices at the estimated pose (green; a red label: no pose).
 cv::Mat overlay(const Frame& f, const cv::Mat& encoded, const PipelineResult& r, const std::vector<ObjectModel>& models) {
-  cv::Mat ch[3], grey, img;
+  constexpr int kScale = 3;
+  cv::Mat ch[3], img;
   cv::split(encoded, ch);
-  cv::cvtColor(ch[1], img, cv::COLOR_GRAY2BGR);  // ch2: the IR
+  cv::Rect crop = cv::boundingRect(ch[2] > 0);
+  crop = cv::Rect(crop.x - 8, crop.y - 8, crop.width + 16, crop.height + 16) & cv::Rect(0, 0, encoded.cols, encoded.rows);
+  if (crop.width < 16 || crop.height < 16) crop = cv::Rect(0, 0, encoded.cols, encoded.rows);
+  cv::cvtColor(ch[1](crop), img, cv::COLOR_GRAY2BGR);
+  cv::resize(img, img, crop.size() * kScale, 0, 0, cv::INTER_NEAREST);
+  const auto to_img = [&](double u, double v) {
+    return cv::Point(cvRound((u - crop.x + 0.5) * kScale), cvRound((v - crop.y + 0.5) * kScale));
+  };
   for (const ObjectEstimate& o : r.objects) {
     const cv::Scalar colour = o.ok ? cv::Scalar(60, 220, 60) : cv::Scalar(60, 60, 230);
     if (o.ok) {
@@ -57,17 +68,18 @@ cv::Mat overlay(const Frame& f, const cv::Mat& encoded, const PipelineResult& r,
         const Eigen::Vector3d p = o.reg.T_cam_obj * mesh.vertices[i].cast<double>();
         if (p.z() <= 0) continue;
         const Eigen::Vector2d uv = f.camera.project(p);
-        cv::circle(img, cv::Point(cvRound(uv.x()), cvRound(uv.y())), 0, colour, -1);
+        cv::circle(img, to_img(uv.x(), uv.y()), 1, colour, -1);
       }
     }
-    cv::rectangle(img, o.detection.box, cv::Scalar(0, 220, 255), 1);
+    const cv::Rect& b = o.detection.box;
+    cv::rectangle(img, to_img(b.x - 0.5, b.y - 0.5), to_img(b.x + b.width - 0.5, b.y + b.height - 0.5),
+                  cv::Scalar(0, 220, 255), 1);
     char label[64];
     std::snprintf(label, sizeof(label), "%s %.2f", models[o.detection.class_id].class_name.c_str(), o.detection.score);
-    cv::putText(img, label, o.detection.box.tl() + cv::Point(0, -2), cv::FONT_HERSHEY_PLAIN, 0.7, colour);
+    cv::putText(img, label, to_img(b.x - 0.5, b.y - 0.5) + cv::Point(0, -3), cv::FONT_HERSHEY_SIMPLEX, 0.4, colour, 1,
+                cv::LINE_AA);
   }
-  cv::Mat big;
-  cv::resize(img, big, img.size() * 2, 0, 0, cv::INTER_NEAREST);
-  return big;
+  return img;
 }
 
 json times_json(const StageTimes& t) {
