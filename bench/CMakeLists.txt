@@ -19,12 +19,16 @@ add_library(binpick_dataset dataset/coco_rle.cpp dataset/dataset_job.cpp dataset
 target_link_libraries(binpick_dataset PUBLIC binpick_experiments binpick_encode binpick_sources
                       PRIVATE nlohmann_json::nlohmann_json TBB::tbb)
 
+# bench/train: the detector network's cfg (darknet training comes with issue 5).
+add_library(binpick_train train/darknet_cfg.cpp)
+target_link_libraries(binpick_train PUBLIC binpick_types)
+
 # bench/experiments/run_job: `binpick run` (the pipeline over a frame source).
 add_library(binpick_run experiments/run_job.cpp)
 target_link_libraries(binpick_run PUBLIC binpick_dataset binpick_pipeline PRIVATE nlohmann_json::nlohmann_json)
 
 add_library(binpick_bench INTERFACE)
-target_link_libraries(binpick_bench INTERFACE binpick_experiments binpick_dataset binpick_sources binpick_run)
+target_link_libraries(binpick_bench INTERFACE binpick_experiments binpick_dataset binpick_sources binpick_run binpick_train)
 
 # The CLI: CLI11 is seen only by this file (compile cost, TOOLCHAIN.md).
 add_executable(binpick cli/main.cpp)

@@ -6,18 +6,25 @@
 //                              axis error (deg) against the truth
 //   BM_DepthFilter/<search>    the filter loop around the geometric detector:
 //                              detector runs per frame, time per frame
-//   BM_FrameToPose/<detector>  encode -> filter -> detect -> one pose
+//   BM_YoloForward/<w>/<h>     one YOLO run of binpick's network (OpenCV DNN)
+//   BM_FrameToPose/<ring>      encode -> filter -> detect -> one pose, with
+//                              the geometric detector
 // Run: build/bench/binpick_perf_pipeline
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
+#include <chrono>
+#include <fstream>
 #include <filesystem>
 #include <map>
+#include <opencv2/imgproc.hpp>
 
 #include "bench/dataset/dataset_job.hpp"
 #include "bench/experiments/oracle_detector.hpp"
 #include "bench/experiments/sim_source.hpp"
+#include "bench/train/darknet_cfg.hpp"
 #include "pipeline/detect/geometric_detector.hpp"
+#include "pipeline/detect/yolo_detector.hpp"
 #include "pipeline/pipeline.hpp"
 
 using namespace binpick;
@@ -78,10 +85,12 @@ void BM_Pose(benchmark::State& state) {
   const Data& d = data(kCfg[state.range(1)]);
   RegisterParams rp;
   rp.method = static_cast<RegisterMethod>(state.range(0));
-  // Accuracy over every object (untimed), then the timing loop.
-  std::vector<double> t_err, axis_err;
+  // Accuracy and the per-object time over every object, then the timing loop.
+  std::vector<double> t_err, axis_err, ms;
   for (const PoseInput& p : d.poses) {
+    const auto t0 = std::chrono::steady_clock::now();
     const RegisterResult r = d.registrars[p.model]->register_points(p.selected, p.plane, rp);
+    ms.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
     t_err.push_back((r.T_cam_obj.translation() - p.T_cam_obj_gt.translation()).norm());
     axis_err.push_back(std::acos(std::min(1.0, std::abs(r.T_cam_obj.linear().col(2).dot(
                                                    p.T_cam_obj_gt.linear().col(2))))) * 180 / M_PI);
@@ -92,6 +101,7 @@ void BM_Pose(benchmark::State& state) {
     benchmark::DoNotOptimize(d.registrars[p.model]->register_points(p.selected, p.plane, rp));
   }
   state.counters["objects"] = static_cast<double>(d.poses.size());
+  state.counters["ms_median"] = median(ms);
   state.counters["t_err_mm_median"] = median(t_err);
   state.counters["axis_err_deg_median"] = median(axis_err);
 }
@@ -131,12 +141,41 @@ void BM_FrameToPose(benchmark::State& state) {
   }
 }
 
+// One YOLO run (OpenCV DNN, 2 cores) of binpick's detector network on the
+// bin's working area, with seeded random weights: the time does not depend
+// on the weights' values. Multiply by the filter's runs per frame for the
+// frame -> pose budget.
+void BM_YoloForward(benchmark::State& state) {
+  const Data& d = data(kCfg[0]);
+  YoloNetSpec spec;
+  spec.width = static_cast<int>(state.range(0));
+  spec.height = static_cast<int>(state.range(1));
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() / "binpick_perf_yolo";
+  std::filesystem::create_directories(dir);
+  { std::ofstream(dir / "net.cfg") << yolo_cfg(spec); }
+  write_random_yolo_weights(spec, dir / "net.weights", 1);
+  { std::ofstream(dir / "net.names") << "hex_ring\n"; }
+  const Frame& f = d.frames[0].first;
+  const cv::Mat encoded = encode_frame(f.depth_mm, f.ir, d.enc);
+  YoloParams yp;
+  cv::Mat ch[3];
+  cv::split(encoded, ch);
+  yp.roi = cv::boundingRect(ch[2] > 0);  // the bin and its contents
+  yp.score_threshold = 0.99f;
+  YoloDetector det(dir / "net.cfg", dir / "net.weights", {"hex_ring"}, yp);
+  for (auto _ : state) benchmark::DoNotOptimize(det.detect(encoded, f));
+  state.counters["roi_w"] = yp.roi.width;
+  state.counters["roi_h"] = yp.roi.height;
+  std::filesystem::remove_all(dir);
+}
+
 }  // namespace
 
 // Args: {method: 0 PclIcp, 1 PclIcpNormals, 2 Fast} x {0 hex, 1 circular}
 BENCHMARK(BM_Pose)->ArgsProduct({{0, 1, 2}, {0, 1}})->ArgNames({"method", "ring"})->Unit(benchmark::kMillisecond);
 // Args: {search: 0 Naive, 1 Fast} x ring
-BENCHMARK(BM_DepthFilter)->ArgsProduct({{0, 1}, {0, 1}})->ArgNames({"search", "ring"})->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_FrameToPose)->Arg(0)->Arg(1)->ArgNames({"ring"})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_DepthFilter)->ArgsProduct({{0, 1}, {0, 1}})->ArgNames({"search", "ring"})->Iterations(12)->Unit(benchmark::kMillisecond);  // each frame twice
+BENCHMARK(BM_YoloForward)->Args({224, 192})->Args({416, 352})->ArgNames({"w", "h"})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_FrameToPose)->Arg(0)->Arg(1)->ArgNames({"ring"})->Iterations(30)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 BENCHMARK_MAIN();

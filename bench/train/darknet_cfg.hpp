@@ -1,0 +1,31 @@
+#pragma once
+// The detector network binpick trains with darknet: a YOLOv2-tiny-style
+// backbone (3x3 conv + batch norm + leaky, 2x2 max pools) with a YOLOv3-style
+// [yolo] head. Debian's darknet has an empty backward_region_layer, so the
+// paper's YOLOv2 [region] head never learns on CPU (TOOLCHAIN.md); this head
+// is the one deviation from the paper's network.
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace binpick {
+
+struct YoloNetSpec {
+  int width = 224, height = 192;  // multiples of 32: the working area at ~native resolution
+  int classes = 1;
+  std::vector<int> filters = {16, 32, 64, 128, 256};  // one 3x3 conv + max pool per entry (stride 32)
+  // Anchors (w, h in net input pixels) for the one [yolo] scale: rings of
+  // about 20-40 px, upright or tilted.
+  std::vector<int> anchors = {18, 18, 26, 26, 36, 36};
+};
+
+// The cfg text for darknet and OpenCV DNN.
+std::string yolo_cfg(const YoloNetSpec& spec);
+// Number of float parameters of the weights file for this cfg.
+size_t yolo_parameter_count(const YoloNetSpec& spec);
+// A darknet weights file (version 0.2 header) with seeded random values:
+// for benchmarks and tests of the loading path, not for detection.
+void write_random_yolo_weights(const YoloNetSpec& spec, const std::filesystem::path& file, uint64_t seed);
+
+}  // namespace binpick
