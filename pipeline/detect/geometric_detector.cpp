@@ -50,12 +50,15 @@ struct RingTest {
 
 // Fractions of the region's boundary pixels
 //  - next to a pixel that the filter hid (not in the foreground) but that
-//    continues the same surface: bright enough for ch3 and within
-//    continue_mm in depth. Such a boundary is a reveal front, not the ring's
-//    edge: the object is not yet whole above t;
-//  - within two pixels of a bright pixel (an object, not the bin's walls)
-//    nearer the camera by more than edge_mm: the region is partly under
-//    another object, so it is not topmost.
+//    continues the same surface below t: bright enough for ch3, its median
+//    depth beyond t and within continue_mm of the boundary's. Such a
+//    boundary is a reveal front, not the ring's edge: the object is not yet
+//    whole above t;
+//  - within two pixels of a pixel nearer the camera by more than edge_mm
+//    and at least occluder_ir_fraction as bright as ch3's threshold (an
+//    object, even a steeply tilted one, but not the bin's walls, which the
+//    camera sees at grazing angles): the region is partly under another
+//    object, so it is not topmost.
 GeometricDetector::Boundary GeometricDetector::boundary(const cv::Mat& m, cv::Point tl, const Views& im) const {
   const int W = im.depth.cols, H = im.depth.rows;
   int boundary = 0, open = 0, occluded = 0;
@@ -74,13 +77,13 @@ GeometricDetector::Boundary GeometricDetector::boundary(const cv::Mat& m, cv::Po
           // Two pixels out for the occluder (the jump cut leaves a one-pixel
           // gap); bright, so that the bin's walls do not count.
           const bool valid = im.depth_raw.at<float>(qy, qx) > 0;
-          const bool bright = im.ir.at<uchar>(qy, qx) >= ir_min_u8_;
+          const int ir = im.ir.at<uchar>(qy, qx);
+          const bool bright = ir >= ir_min_u8_;
           const float e = im.depth.at<float>(qy, qx);
-          if (valid && bright && e < d - p_.edge_mm) under = true;
+          if (valid && ir >= p_.occluder_ir_fraction * ir_min_u8_ && e < d - p_.edge_mm) under = true;
           if (std::abs(dx) > 1 || std::abs(dy) > 1) continue;
           edge = true;
-          if (!im.fg.at<uchar>(qy, qx) && valid && bright &&
-              std::abs(e - d) <= p_.continue_mm)
+          if (!im.fg.at<uchar>(qy, qx) && valid && bright && e > im.t_est && std::abs(e - d) <= p_.continue_mm)
             opens = true;
         }
       if (!edge) under = false;
@@ -179,12 +182,26 @@ std::vector<Detection> GeometricDetector::detect(const cv::Mat& encoded, const F
   cv::Mat depth;
   cv::medianBlur(depth_raw, depth, 3);  // keeps edges, halves the noise in the jump test
   const int W = encoded.cols, H = encoded.rows;
-  cv::Mat fg(H, W, CV_8U, cv::Scalar(0));
+  cv::Mat ch[3], ir;
+  cv::split(encoded, ch);
+  cv::medianBlur(ch[1], ir, 3);
+  // The filter level t, estimated as the deepest ch3 pixel left (the
+  // detector sees only the filtered image).
+  float t_est = 0;
   for (int v = 0; v < H; ++v)
     for (int u = 0; u < W; ++u)
-      if (encoded.at<cv::Vec3b>(v, u)[2] && depth_raw.at<float>(v, u) > 0) fg.at<uchar>(v, u) = 255;
-  // Speckle: near t a noisy surface is revealed pixel by pixel. A 3x3
-  // closing fills those gaps; the depth cuts below come after it.
+      if (ch[2].at<uchar>(v, u)) t_est = std::max(t_est, depth_raw.at<float>(v, u));
+  // Foreground: bright surfaces whose median depth is at most t. Near t a
+  // noisy surface is revealed pixel by pixel; its median depth decides, so a
+  // ring counts as above t once its surface is, not once each pixel's noise
+  // is. A 3x3 closing fills what is left; the depth cuts come after it.
+  cv::Mat fg(H, W, CV_8U, cv::Scalar(0));
+  for (int v = 0; v < H; ++v)
+    for (int u = 0; u < W; ++u) {
+      const float d = depth.at<float>(v, u);
+      if (depth_raw.at<float>(v, u) > 0 && d > 0 && d <= t_est && ir.at<uchar>(v, u) >= ir_min_u8_)
+        fg.at<uchar>(v, u) = 255;
+    }
   cv::morphologyEx(fg, fg, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_RECT, {3, 3}));
   // 1. Cut along depth jumps: of two neighbours more than edge_mm apart, the deeper one goes.
   cv::Mat cut = fg.clone();
@@ -200,9 +217,7 @@ std::vector<Detection> GeometricDetector::detect(const cv::Mat& encoded, const F
         if (d - e > p_.edge_mm) cut.at<uchar>(v, u) = 0;
       }
     }
-  cv::Mat ch[3];
-  cv::split(encoded, ch);
-  const Views views{depth_raw, depth, fg, ch[1]};
+  const Views views{depth_raw, depth, fg, ir, t_est};
   // 2. Regions; 3. ring tests.
   cv::Mat labels, stats, centroids;
   const int n = cv::connectedComponentsWithStats(cut, labels, stats, centroids, 8, CV_32S);

@@ -3,31 +3,39 @@
 //
 // In the depth-filtered encoded image the top layer of the pile is what is
 // left in ch3. The detector
-//   1. takes the ch3 foreground and cuts it along depth jumps larger than
-//      edge_mm between neighbouring pixels, so that touching rings at
+//   1. estimates the filter level t as the deepest ch3 pixel left, and takes
+//      as foreground the bright pixels (median IR >= ch3's threshold) whose
+//      median-filtered depth is at most t: a ring is above t once its
+//      surface is, not once every pixel's noise is. A 3x3 closing follows;
+//   2. cuts the foreground along depth jumps larger than edge_mm between
+//      neighbouring pixels (the deeper pixel goes), so that rings stacked at
 //      different heights separate;
-//   2. labels connected regions (8-connected) and, for each one, looks up its
-//      median depth z to know how large a ring would appear there:
-//      D_px = fx * D_mm / z;
-//   3. accepts a region as a ring of a class when
+//   3. labels connected regions (8-connected) and, for each one, takes its
+//      median depth z to know how large a ring would appear there
+//      (D_px = fx * D_mm / z);
+//   4. accepts a region as a ring of a class when
 //        - its outer contour's longest side (min-area rectangle) is within
 //          tolerance of the class's footprint (across flats .. across corners),
 //        - its short / long side ratio is at least min_axis_ratio (a ring
 //          tilted by up to acos(min_axis_ratio)),
 //        - its area matches the ring's projected annulus within the fill
-//          bounds, and
+//          bounds,
 //        - it shows the ring's opening: its holes (inner contours) cover at
 //          least min_hole_fraction of the projected hole, or, when the outline
-//          is open (part of the ring hidden or below t), its convex hull has
-//          the ring's projected outer area and it fills no more of the hull
-//          than a ring does;
-//      and no more than a few boundary pixels lie next to something nearer
-//      the camera (an object on top of it);
-//   4. scores it 1 - the mean relative deviation of size, area and hull area.
+//          is open (part of the ring hidden), its convex hull has the ring's
+//          projected outer area and it fills no more of the hull than a ring,
+//        - it is whole: at most max_open_boundary of its boundary is a reveal
+//          front (next to hidden bright pixels of the same surface whose
+//          median depth lies beyond t), and
+//        - it is not under another object: at most max_occluded_boundary of
+//          its boundary lies within two pixels of something nearer by more
+//          than edge_mm (and bright enough to be an object, not a wall);
+//   5. scores it 1 - the mean relative deviation of size, area and hull area.
 // A region too large for any ring is eroded by a pixel and its parts tested
-// again (rings that touch in the image). Regions that fail (a ring only
-// partly above t, or not yet whole) are not reported, so the depth filter
-// keeps raising t until a whole ring is clear.
+// again (rings that touch in the image). Regions that fail are not reported,
+// so the depth filter keeps raising t until a whole ring is clear.
+// Known weakness: a ring crossed by a steeply tilted ring that rests on it
+// (no depth jump where they touch) can pass as whole and topmost.
 // It knows rings only (ObjectModel::ring); other CAD needs YOLO.
 #include <string>
 #include <vector>
@@ -68,7 +76,8 @@ struct GeometricParams {
   double max_open_boundary = 0.15;
   double continue_mm = 3.0;
   // and at most this fraction lies next to something nearer (under another object).
-  double max_occluded_boundary = 0.05;              // erode-and-split tries for regions too large for one ring
+  double max_occluded_boundary = 0.05;
+  double occluder_ir_fraction = 0.5;  // of ch3's IR threshold: tilted rings count, grazing walls do not              // erode-and-split tries for regions too large for one ring
 };
 
 class GeometricDetector : public Detector {
@@ -84,6 +93,7 @@ class GeometricDetector : public Detector {
     const cv::Mat& depth;      // median-filtered
     const cv::Mat& fg;         // filtered ch3 foreground, closed
     const cv::Mat& ir;         // ch2
+    float t_est;               // the filter level: deepest foreground depth
   };
   void test_region(const cv::Mat& mask, cv::Point tl, const Views& im, double fx, int splits,
                    std::vector<Detection>& out) const;
