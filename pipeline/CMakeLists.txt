@@ -26,7 +26,7 @@ target_compile_definitions(binpick_geometry PRIVATE ${PCL_DEFINITIONS})
 # pipeline/register: PCL ICP (the reference) and the fast point-to-plane path (3.2).
 find_package(nanoflann 1.4 REQUIRED)
 add_library(binpick_register register/register.cpp)
-target_link_libraries(binpick_register PUBLIC binpick_geometry binpick_model
+target_link_libraries(binpick_register PUBLIC binpick_geometry binpick_model opencv_imgproc
                       PRIVATE ${PCL_LIBRARIES} nanoflann::nanoflann)
 target_include_directories(binpick_register SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 # GCC 12 false -Warray-bounds from Eigen inside PCL ICP (TOOLCHAIN.md): this file only.

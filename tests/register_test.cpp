@@ -138,13 +138,16 @@ void PrintTo(const PathCase& c, std::ostream* os) { *os << c.name; }
 class Registration : public ::testing::TestWithParam<PathCase> {};
 
 // Issue 4's accuracy targets, on dense model samples (150k: sparser samples
-// bias point-to-plane at the edges). Point-to-plane (PCL and Fast) meets the
-// exact-points target: 0.02 mm / 0.03 deg. Not yet met, so instantiated as
-// DISABLED_ with what this commit measures (run with
+// bias point-to-plane at the edges). Met: exact points with point-to-plane
+// (PCL and Fast), 0.02 mm / 0.03 deg; noisy points with PclIcp (with the
+// silhouette refinement of the in-plane pose). Not yet met, so instantiated
+// as DISABLED_ with what this commit measures (run with
 // --gtest_also_run_disabled_tests):
-//   exact points, PclIcp point-to-point: 0.09-0.18 mm, up to 3.0 deg (hex);
-//   noisy points, all paths: 1.8-7.6 deg in-plane on the hex ring.
+//   exact points, PclIcp point-to-point: 0.12-0.18 mm, up to 1.0 deg (hex);
+//   noisy points, hex ring: Fast 0.69-1.54 deg, PclIcpNormals 0.90-1.72 deg
+//   (translation < 1 mm and the round ring within 0.5 deg for all paths).
 class RegistrationAccuracy : public ::testing::TestWithParam<PathCase> {};
+class NoisyRegistrationAccuracy : public ::testing::TestWithParam<PathCase> {};
 
 TEST_P(RegistrationAccuracy, ExactPointsGiveTheKnownPose) {
   for (const RingParams& rp : {kHex, kCircular}) {
@@ -164,10 +167,10 @@ TEST_P(RegistrationAccuracy, ExactPointsGiveTheKnownPose) {
   }
 }
 
-TEST_P(RegistrationAccuracy, DISABLED_NoisyPointsWithinOneMillimetreAndOneDegree) {
+TEST_P(NoisyRegistrationAccuracy, WithinOneMillimetreAndOneDegree) {
   for (const RingParams& rp : {kHex, kCircular}) {
     RingRig rig(rp, noisy());
-    const Registrar reg(make_model_cloud(rig.model(), 20000, 5));
+    const Registrar reg(make_model_cloud(rig.model(), 150000, 5));
     RegisterParams params;
     params.method = GetParam().method;
     for (uint64_t seed = 1; seed <= 3; ++seed) {
@@ -206,6 +209,13 @@ INSTANTIATE_TEST_SUITE_P(PointToPlane, RegistrationAccuracy,
                          [](const auto& info) { return std::string(info.param.name); });
 INSTANTIATE_TEST_SUITE_P(DISABLED_PointToPoint, RegistrationAccuracy,
                          ::testing::Values(PathCase{"PclIcp", RegisterMethod::PclIcp}),
+                         [](const auto& info) { return std::string(info.param.name); });
+INSTANTIATE_TEST_SUITE_P(PointToPoint, NoisyRegistrationAccuracy,
+                         ::testing::Values(PathCase{"PclIcp", RegisterMethod::PclIcp}),
+                         [](const auto& info) { return std::string(info.param.name); });
+INSTANTIATE_TEST_SUITE_P(DISABLED_PointToPlane, NoisyRegistrationAccuracy,
+                         ::testing::Values(PathCase{"PclIcpNormals", RegisterMethod::PclIcpNormals},
+                                           PathCase{"Fast", RegisterMethod::Fast}),
                          [](const auto& info) { return std::string(info.param.name); });
 INSTANTIATE_TEST_SUITE_P(Paths, Registration,
                          ::testing::Values(PathCase{"PclIcp", RegisterMethod::PclIcp},

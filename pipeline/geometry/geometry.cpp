@@ -117,13 +117,16 @@ PlaneFitResult fit_plane_and_select(const PointCloud& points, const PlaneFitPara
       ++on_plane;
     }
   res.centroid /= static_cast<float>(std::max(on_plane, 1));
-  std::vector<int> keep;
+  std::vector<int> keep, beyond;
   for (size_t i = 0; i < points.size(); ++i) {
     const float s = n.dot(points[i]) + d;  // > 0: beyond the plane (deeper)
     if (s >= -p.above_mm && s <= p.delta_mm) keep.push_back(static_cast<int>(i));
+    else if (s > p.delta_mm) beyond.push_back(static_cast<int>(i));
   }
   subsample(keep, p.max_points, p.seed);
+  subsample(beyond, p.max_points, mix_seed(p.seed, 2));
   for (int i : keep) res.selected.push_back(points[i]);
+  for (int i : beyond) res.beyond.push_back(points[i]);
   return res;
 }
 

@@ -40,6 +40,8 @@ struct PlaneFitResult {
   float d = 0;
   int inliers = 0;
   PointCloud selected;  // the region points kept by Eq. 5, subsampled to K
+  PointCloud beyond;    // region points deeper than delta (floor, lower rings), subsampled to K:
+                        // free-space evidence for registration (their rays pass the top face)
   Eigen::Vector3f centroid = Eigen::Vector3f::Zero();  // of the plane inliers
 };
 

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <limits>
 #include <nanoflann.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "pipeline/types/error.hpp"
 #include "pipeline/types/rng.hpp"
@@ -81,6 +82,25 @@ ModelCloud make_model_cloud(const ObjectModel& model, int n, uint64_t seed) {
     c.normals.push_back((b - a).cross(cc - a).normalized().cast<float>());
   }
   c.top_z_mm = static_cast<float>(mesh_bbox(m).max().z());
+  {  // Top-face footprint: samples on the top face, rasterised, closed, distance-transformed.
+    const auto box = mesh_bbox(m);
+    const float cell = c.footprint_cell_mm, margin = 3.0f;
+    c.footprint_origin = box.min().head<2>().cast<float>() - Eigen::Vector2f::Constant(margin);
+    const int w = static_cast<int>(std::ceil((box.sizes().x() + 2 * margin) / cell));
+    const int h = static_cast<int>(std::ceil((box.sizes().y() + 2 * margin) / cell));
+    cv::Mat mask(h, w, CV_8U, cv::Scalar(0));
+    for (size_t i = 0; i < c.points.size(); ++i) {
+      if (c.points[i].z() < c.top_z_mm - 0.3f || c.normals[i].z() < 0.9f) continue;
+      const Eigen::Vector2f g = (c.points[i].head<2>() - c.footprint_origin) / cell;
+      const int x = static_cast<int>(g.x()), y = static_cast<int>(g.y());
+      if (x >= 0 && y >= 0 && x < w && y < h) mask.at<uchar>(y, x) = 255;
+    }
+    cv::morphologyEx(mask, mask, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_ELLIPSE, {5, 5}));
+    cv::Mat inside, outside, not_mask = 255 - mask;
+    cv::distanceTransform(mask, inside, cv::DIST_L2, 3);
+    cv::distanceTransform(not_mask, outside, cv::DIST_L2, 3);
+    c.footprint_sdf = (outside - inside) * cell;
+  }
   // In-plane symmetry period: the smallest rotation about z among the symmetries.
   c.symmetry_period_rad = 2 * M_PI;
   for (const auto& s : model.symmetries.continuous)
@@ -130,6 +150,81 @@ struct Registrar::Impl {
     fitness = scene.empty() ? 0 : double(in) / scene.size();
     rmse = in ? std::sqrt(sq / in) : 0;
     return scene.empty() ? 0 : trunc / scene.size();
+  }
+
+  // Signed distance (mm, < 0 inside) of object-frame xy to the top face.
+  float footprint_distance(const Eigen::Vector3d& q) const {
+    const cv::Mat& f = model.footprint_sdf;
+    const int x = static_cast<int>((q.x() - model.footprint_origin.x()) / model.footprint_cell_mm);
+    const int y = static_cast<int>((q.y() - model.footprint_origin.y()) / model.footprint_cell_mm);
+    if (x < 0 || y < 0 || x >= f.cols || y >= f.rows) return 3.0f;  // outside, beyond the margin
+    return f.at<float>(y, x);
+  }
+
+  float footprint_distance(const Eigen::Vector2d& q) const {
+    return footprint_distance(Eigen::Vector3d(q.x(), q.y(), 0));
+  }
+
+  // The in-plane pose (angle about the object's own z axis when the
+  // symmetry is discrete, and the shift in its xy plane) that best explains
+  // the silhouette, on a coarse then a fine grid, angle first. Penalty (mean
+  // mm): selected points outside the top face's footprint, and rays to
+  // deeper points that cross the top face's plane inside it (they should
+  // have hit the object). A move M (rotation about z, shift in xy) keeps
+  // the plane z = top_z, so every point's footprint coordinates are
+  // computed once and only moved in 2D: q' = R(a)^T (q - t).
+  Isometry3 refine_in_plane(const PlaneFitResult& plane, const Isometry3& T_cam_obj, bool angle) const {
+    const Isometry3 T_obj_cam = T_cam_obj.inverse();
+    const Eigen::Vector3d c = T_obj_cam.translation();  // the camera in the object frame
+    std::vector<Eigen::Vector2d> inside, outside;       // must be inside / outside the footprint
+    const size_t ss = std::max<size_t>(1, plane.selected.size() / 200), sb = std::max<size_t>(1, plane.beyond.size() / 200);
+    for (size_t i = 0; i < plane.selected.size(); i += ss)
+      inside.push_back((T_obj_cam * plane.selected[i].cast<double>()).head<2>());
+    for (size_t i = 0; i < plane.beyond.size(); i += sb) {
+      const Eigen::Vector3d dir = T_obj_cam * plane.beyond[i].cast<double>() - c;
+      if (std::abs(dir.z()) < 1e-9) continue;
+      const double lambda = (model.top_z_mm - c.z()) / dir.z();
+      if (lambda > 0 && lambda < 1) outside.push_back((c + lambda * dir).head<2>());
+    }
+    const size_t n = inside.size() + outside.size();
+    if (n == 0) return T_cam_obj;
+    const auto penalty = [&](double a, double dx, double dy) {
+      const Eigen::Matrix2d Rt = Eigen::Rotation2Dd(a).toRotationMatrix().transpose();
+      const Eigen::Vector2d t(dx, dy);
+      double pen = 0;
+      for (const auto& q : inside) pen += std::max(0.0f, footprint_distance(Eigen::Vector2d(Rt * (q - t))));
+      for (const auto& q : outside) pen += std::max(0.0f, -footprint_distance(Eigen::Vector2d(Rt * (q - t))));
+      return pen / n;
+    };
+    const double base = penalty(0, 0, 0);
+    double best = base, a = 0, x = 0, y = 0;
+    const auto search = [&](double a_half, double a_step, double t_half, double t_step) {
+      const double ca = a, cx = x, cy = y;
+      for (double da = -a_half; da <= a_half + 1e-12; da += a_step)
+        for (double dx = -t_half; dx <= t_half + 1e-12; dx += t_step)
+          for (double dy = -t_half; dy <= t_half + 1e-12; dy += t_step) {
+            const double pen = penalty(ca + da, cx + dx, cy + dy);
+            if (pen < best - 1e-12) {
+              best = pen;
+              a = ca + da;
+              x = cx + dx;
+              y = cy + dy;
+            }
+          }
+    };
+    const double deg = M_PI / 180;
+    if (angle) search(10 * deg, 1.0 * deg, 0, 1);
+    search(0, 1, 1.0, 0.5);
+    if (angle) search(0.5 * deg, 0.1 * deg, 0, 1);
+    search(0, 1, 0.2, 0.1);
+    if (angle) search(0.1 * deg, 0.05 * deg, 0, 1);
+    // Move only for a clear gain: with exact points the ICP pose is right
+    // and the penalty is flat near zero.
+    if (!(best < 0.9 * base - 1e-3)) return T_cam_obj;
+    Isometry3 M = Isometry3::Identity();
+    M.linear() = Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    M.translation() = Eigen::Vector3d(x, y, 0);
+    return T_cam_obj * M;
   }
 
   // Truncated mean squared distance through the closest-point map (the fast
@@ -368,6 +463,14 @@ RegisterResult Registrar::register_points(const PointCloud& scene, const PlaneFi
       best.iterations += its;
       s.score(scene, best.T_cam_obj.inverse(), p.max_correspondence_mm, best.fitness, best.inlier_rmse_mm);
     }
+  }
+  // The silhouette is pixel-quantised: it helps only where surface noise
+  // dominates (inlier RMSE above the polish threshold), not on near-exact points.
+  if (p.refine_in_plane && best.start >= 0 && !s.model.footprint_sdf.empty() &&
+      best.inlier_rmse_mm >= p.polish_below_rmse_mm) {
+    const bool angle = s.model.symmetry_period_rad > 0;  // 0: continuous symmetry, the angle is free
+    best.T_cam_obj = s.refine_in_plane(plane, best.T_cam_obj, angle);
+    s.score(scene, best.T_cam_obj.inverse(), p.max_correspondence_mm, best.fitness, best.inlier_rmse_mm);
   }
   return best;
 }

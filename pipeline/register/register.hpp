@@ -11,6 +11,7 @@
 // The scene points are aligned to the model (each scene point finds its
 // nearest model point), which suits partial views of the top of a ring.
 #include <memory>
+#include <opencv2/core.hpp>
 #include <vector>
 
 #include "pipeline/geometry/geometry.hpp"
@@ -25,6 +26,12 @@ struct ModelCloud {
   std::vector<Eigen::Vector3f> normals;
   float top_z_mm = 0;              // highest model z: the top face the camera sees first
   double symmetry_period_rad = 0;  // in-plane rotation period about z (0 = continuous)
+  // The top face's footprint in the object's xy plane as a signed distance
+  // field (mm; < 0 inside), cell `footprint_cell_mm`, cell (0, 0) at
+  // `footprint_origin`. Used to refine the in-plane angle.
+  cv::Mat footprint_sdf;  // CV_32F
+  Eigen::Vector2f footprint_origin = Eigen::Vector2f::Zero();
+  float footprint_cell_mm = 0.25f;
 };
 // Dense by default: with sparse samples, point-to-plane is biased near edges
 // (150k samples: 0.02 mm / 0.03 deg from exact points; 20k: 0.24 deg).
@@ -46,6 +53,15 @@ struct RegisterParams {
   // ~1.5 mm and gains nothing from it).
   int polish_iterations = 10;
   double polish_below_rmse_mm = 0.5;
+  // After ICP: search the in-plane pose, the angle about the object's axis
+  // (+-10 deg; only for a discrete symmetry such as the hex ring's) and the
+  // shift in its plane (+-1.2 mm), that best explains the silhouette:
+  // selected points inside the top face's footprint, and the rays of the
+  // deeper region points (PlaneFitResult::beyond) outside it. The top face
+  // alone does not constrain these, and its edges are a few noisy pixels.
+  // Applied when the inlier RMSE is at least polish_below_rmse_mm (noisy
+  // points; on near-exact points ICP is finer than the pixel silhouette).
+  bool refine_in_plane = true;
 };
 
 struct RegisterResult {
