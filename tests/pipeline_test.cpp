@@ -9,11 +9,13 @@
 #include <fstream>
 #include <functional>
 #include <map>
+#include <opencv2/imgcodecs.hpp>
 
 #include "bench/dataset/dataset_job.hpp"
 #include "bench/experiments/oracle_detector.hpp"
 #include "bench/experiments/sim_source.hpp"
 #include "bench/train/darknet_cfg.hpp"
+#include "bench/train/evaluate.hpp"
 #include "pipeline/detect/geometric_detector.hpp"
 #include "pipeline/detect/yolo_detector.hpp"
 #include "pipeline/pipeline.hpp"
@@ -349,4 +351,80 @@ TEST(YoloDetector, BinpicksNetworkCfgLoadsWithItsParameterCount) {
   EXPECT_EQ(det->input_size(), cv::Size(spec.width, spec.height));
   spec.width = 100;  // not a multiple of 32
   EXPECT_THROW(yolo_cfg(spec), Error);
+}
+
+namespace {
+
+// Replays fixed detections, one list per call (image order of the list).
+struct ScriptedDetector : Detector {
+  std::vector<std::vector<Detection>> per_image;
+  size_t next = 0;
+  std::vector<Detection> detect(const cv::Mat&, const Frame&) override { return per_image.at(next++); }
+  std::string name() const override { return "scripted"; }
+};
+
+// A two-image Darknet split, 100 x 50 px: image 0 has boxes A and B of class 0.
+fs::path tiny_darknet_split(const std::string& name, const std::string& labels0) {
+  const fs::path d = temp_dir(name);
+  fs::create_directories(d / "images");
+  fs::create_directories(d / "labels");
+  for (const char* n : {"a", "b"}) cv::imwrite((d / "images" / (std::string(n) + ".png")).string(), cv::Mat(50, 100, CV_8UC3, cv::Scalar(0)));
+  std::ofstream(d / "labels/a.txt") << labels0;
+  std::ofstream(d / "valid.txt") << "images/a.png\nimages/b.png\n";
+  return d;
+}
+
+}  // namespace
+
+TEST(DetectorEvaluation, KnownCasesGiveKnownApPrecisionAndRecall) {
+  // Box A: x 10-30, y 10-30; box B: x 60-80, y 20-40.
+  const fs::path d = tiny_darknet_split("eval", "0 0.2 0.4 0.2 0.4\n0 0.7 0.6 0.2 0.4\n");
+  const Detection A{cv::Rect(10, 10, 20, 20), 0, 0.9f}, B{cv::Rect(60, 20, 20, 20), 0, 0.8f};
+  ScriptedDetector perfect;
+  perfect.per_image = {{A, B}, {}};
+  const DetectionEval p = evaluate_detector(perfect, d, "valid.txt", 1);
+  EXPECT_DOUBLE_EQ(p.ap, 1.0);
+  EXPECT_DOUBLE_EQ(p.precision, 1.0);
+  EXPECT_DOUBLE_EQ(p.recall, 1.0);
+  EXPECT_EQ(p.ground_truth, 2);
+  // A false positive scored below both hits leaves AP at 1; at the threshold
+  // it costs precision (2 of 3).
+  ScriptedDetector extra;
+  extra.per_image = {{A, B}, {{cv::Rect(0, 0, 10, 10), 0, 0.5f}}};
+  const DetectionEval e = evaluate_detector(extra, d, "valid.txt", 1);
+  EXPECT_DOUBLE_EQ(e.ap, 1.0);
+  EXPECT_NEAR(e.precision, 2.0 / 3, 1e-12);
+  // Only A found: recall 1/2, AP 1/2. A false positive scored above it: AP 1/4.
+  ScriptedDetector half;
+  half.per_image = {{A}, {}};
+  EXPECT_DOUBLE_EQ(evaluate_detector(half, d, "valid.txt", 1).ap, 0.5);
+  ScriptedDetector worse;
+  worse.per_image = {{A, {cv::Rect(40, 0, 10, 10), 0, 0.95f}}, {}};
+  EXPECT_DOUBLE_EQ(evaluate_detector(worse, d, "valid.txt", 1).ap, 0.25);
+  // A wrong class matches nothing.
+  ScriptedDetector wrong;
+  wrong.per_image = {{{A.box, 1, 0.9f}}, {}};
+  EXPECT_DOUBLE_EQ(evaluate_detector(wrong, d, "valid.txt", 2).ap, 0.0);
+}
+
+TEST(DetectorEvaluation, BadDatasetsAreClearErrors) {
+  ScriptedDetector none;
+  none.per_image = {{}, {}};
+  const auto message = [&](const fs::path& d, const std::string& list) {
+    none.next = 0;
+    try {
+      evaluate_detector(none, d, list, 1);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_NE(message("/nonexistent/ds", "valid.txt").find("dataset folder not found"), std::string::npos);
+  const fs::path bad = tiny_darknet_split("eval_bad", "0 0.2 1.4 0.2 0.4\n");
+  const std::string m = message(bad, "valid.txt");
+  EXPECT_NE(m.find("labels/a.txt:1"), std::string::npos) << m;
+  EXPECT_NE(m.find("outside [0, 1]"), std::string::npos) << m;
+  std::ofstream(bad / "empty.txt") << "";
+  EXPECT_NE(message(bad, "empty.txt").find("lists no images"), std::string::npos);
+  EXPECT_NE(message(bad, "missing.txt").find("image list not found"), std::string::npos);
 }

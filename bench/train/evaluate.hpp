@@ -1,0 +1,31 @@
+#pragma once
+// Detector evaluation on a binpick Darknet dataset (darknet has no mAP
+// command): AP@IoU (all-point interpolated, per class, then the mean over
+// classes with ground truth), and precision / recall of the detections
+// scoring at least `threshold`. Greedy matching by score, one detection per
+// ground-truth box. Labels are darknet's: "class cx cy w h", normalised.
+// The detector sees the encoded image only (Frame depth is empty), as YOLO
+// does.
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "pipeline/detect/detector.hpp"
+
+namespace binpick {
+
+struct DetectionEval {
+  double ap = 0;                 // mean over classes with ground truth
+  std::vector<double> ap_per_class;
+  double precision = 0, recall = 0;  // at `threshold`
+  int images = 0, ground_truth = 0, detections = 0;
+  double ms_per_image = 0;
+};
+
+// `list`: a file of image paths relative to `dataset` (valid.txt). Throws
+// binpick::Error naming the file (and line) for a missing or empty dataset,
+// an unreadable image, or a label outside [0, 1] or with an unknown class.
+DetectionEval evaluate_detector(Detector& detector, const std::filesystem::path& dataset, const std::string& list,
+                                int classes, double iou = 0.5, double threshold = 0.25);
+
+}  // namespace binpick
