@@ -11,6 +11,7 @@
 #include <map>
 #include <sstream>
 
+#include "bench/train/darknet_cfg.hpp"
 #include "pipeline/types/atomic_file.hpp"
 
 namespace fs = std::filesystem;
@@ -261,4 +262,34 @@ TEST(Cli, RunReplaysARecordedBopScene) {
   const std::string frames = binpick::read_file(out / "frames.jsonl");
   EXPECT_EQ(lines(frames), 2);
   EXPECT_NE(frames.find("\"scene_id\":0,\"im_id\":1"), std::string::npos) << frames;
+}
+
+TEST(Cli, RunAblationsAndTheYoloPathComplete) {
+  const fs::path base = fresh("run_ablate");
+  const fs::path cfg = base / "small.yaml";
+  write(cfg, kSmallHex);
+  for (const std::string flags : {"--search naive", "--no-filter", "--no-plane", "--register pcl", "--channels depth"}) {
+    const fs::path out = base / ("out" + std::to_string(std::hash<std::string>{}(flags) % 100000));
+    const CmdResult r = run("run --source sim:" + cfg.string() + " --detector oracle --frames 1 --overlays 0 " + flags +
+                            " --out " + out.string());
+    EXPECT_EQ(r.exit_code, 0) << flags << ": " << r.output;
+    EXPECT_EQ(lines(binpick::read_file(out / "frames.jsonl")), 1) << flags;
+  }
+  // binpick's YOLO network (random weights: this checks the path, not accuracy).
+  const fs::path det = base / "det";
+  fs::create_directories(det);
+  binpick::YoloNetSpec spec;
+  std::ofstream(det / "net.cfg") << binpick::yolo_cfg(spec);
+  binpick::write_random_yolo_weights(spec, det / "net.weights", 1);
+  std::ofstream(det / "net.names") << "hex_ring\n";
+  const CmdResult y = run("run --source sim:" + cfg.string() + " --detector yolo:" + det.string() +
+                          " --frames 1 --overlays 0 --out " + (base / "yolo").string());
+  EXPECT_EQ(y.exit_code, 0) << y.output;
+  // A detector for two classes on a one-object experiment is refused.
+  std::ofstream(det / "net.names") << "hex_ring\ncircular_ring\n";
+  const CmdResult two = run("run --source sim:" + cfg.string() + " --detector yolo:" + det.string() + " --out " +
+                            (base / "yolo2").string());
+  EXPECT_NE(two.exit_code, 0);
+  EXPECT_NE(two.output.find("classes"), std::string::npos) << two.output;
+  EXPECT_TRUE(nothing_written(base / "yolo2"));
 }
