@@ -19,10 +19,11 @@ add_library(binpick_dataset dataset/coco_rle.cpp dataset/dataset_job.cpp dataset
 target_link_libraries(binpick_dataset PUBLIC binpick_experiments binpick_encode binpick_sources
                       PRIVATE nlohmann_json::nlohmann_json TBB::tbb)
 
-# bench/train: the detector network's cfg and its evaluation (AP on a Darknet
-# split); darknet training itself comes with issue 5.
-add_library(binpick_train train/darknet_cfg.cpp train/evaluate.cpp)
-target_link_libraries(binpick_train PUBLIC binpick_types binpick_detect PRIVATE opencv_imgcodecs)
+# bench/train: the detector network's cfg, darknet training (a subprocess:
+# darknet.h is never included) and evaluation (AP on a Darknet split).
+add_library(binpick_train train/darknet_cfg.cpp train/evaluate.cpp train/train_job.cpp)
+target_link_libraries(binpick_train PUBLIC binpick_types binpick_detect
+                      PRIVATE opencv_imgcodecs opencv_imgproc nlohmann_json::nlohmann_json)
 
 # bench/experiments/run_job: `binpick run` (the pipeline over a frame source).
 add_library(binpick_run experiments/run_job.cpp)

@@ -146,6 +146,8 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"RunNoRecordedScene", "run --source file:{BASE}/cfg --config {CFG} --out {OUT}",
                 "objects:\n  - model: " + std::string(BINPICK_SOURCE_DIR) + "/assets/objects/hex_ring\n    count: 2\n",
                 "no BOP scene here"},
+        BadCase{"TrainMissingDataset", "train --dataset {BASE}/nope --out {OUT}", "", "dataset folder not found"},
+        BadCase{"TrainBadInput", "train --dataset {BASE} --out {OUT} --input 224", "", "not WxH"},
         BadCase{"DatasetBadFormat", "dataset --config {CFG} --scenes 1 --format bop,jpeg --out {OUT}",
                 "objects:\n  - model: " + std::string(BINPICK_SOURCE_DIR) + "/assets/objects/hex_ring\n    count: 2\n",
                 "unknown format 'jpeg'"}),

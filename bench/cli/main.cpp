@@ -5,11 +5,13 @@
 #include <cstdio>
 #include <iostream>
 #include <map>
+#include <sstream>
 #include <optional>
 
 #include "bench/dataset/dataset_job.hpp"
 #include "bench/experiments/render_job.hpp"
 #include "bench/experiments/run_job.hpp"
+#include "bench/train/train_job.hpp"
 #include "bench/experiments/scene_job.hpp"
 #include "pipeline/model/object_model.hpp"
 #include "pipeline/types/atomic_file.hpp"
@@ -149,6 +151,15 @@ int main(int argc, char** argv) {
   run->add_option("--register", method, "fast, pcl (point-to-point, the paper's) or pcl-normals")->capture_default_str();
   run->add_option("--channels", channels, "Ablation of the encoding: all, depth or ir")->capture_default_str();
 
+  auto* tr = app.add_subcommand("train", "Train the YOLO detector with darknet on a binpick Darknet dataset");
+  TrainOptions topt;
+  std::string input = "224x192";
+  tr->add_option("--dataset", topt.dataset, "A binpick dataset made with --format darknet")->required();
+  tr->add_option("--out", topt.out, "Model folder, e.g. assets/detectors/NAME (new or empty)")->required();
+  tr->add_option("--iterations", topt.net.iterations, "darknet iterations (batches)")->capture_default_str();
+  tr->add_option("--batch", topt.net.batch, "Images per iteration")->capture_default_str();
+  tr->add_option("--input", input, "Net input WxH, multiples of 32 (the bin's working area)")->capture_default_str();
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -184,6 +195,21 @@ int main(int argc, char** argv) {
                   r.detector_runs / n, r.time_ms.encode / n, r.time_ms.filter_detect / n, r.time_ms.back_project / n,
                   r.time_ms.plane / n, r.time_ms.reg / n, r.time_ms.total / n);
       std::printf("  wrote estimates.csv (BOP), detections.jsonl, frames.jsonl and overlays/\n");
+      return 0;
+    }
+    if (tr->parsed()) {
+      int w = 0, h = 0;
+      char x = 0;
+      std::istringstream in(input);
+      if (!(in >> w >> x >> h) || x != 'x') throw make_error("--input " + input, "not WxH", "Use e.g. 224x192");
+      topt.net.width = w;
+      topt.net.height = h;
+      topt.command = command_line(argc, argv);
+      const TrainReport r = run_training(topt);
+      std::printf("train %s: %d iterations, final avg loss %.3f, %d checkpoints; best AP@0.5 %.3f at iteration %d "
+                  "(valid split), %.0f s\n",
+                  topt.out.c_str(), r.iterations_run, r.final_loss, r.checkpoints, r.best_ap, r.best_iteration,
+                  r.wall_s);
       return 0;
     }
     if (ds->parsed()) {

@@ -1,6 +1,7 @@
 #include "bench/train/darknet_cfg.hpp"
 
 #include <cmath>
+#include <algorithm>
 #include <fstream>
 #include <sstream>
 
@@ -23,8 +24,8 @@ std::vector<Conv> convs(const YoloNetSpec& s) {
     c.push_back({in, f, 3, true});
     in = f;
   }
-  c.push_back({in, 2 * in, 3, true});
-  c.push_back({2 * in, static_cast<int>(s.anchors.size() / 2) * (5 + s.classes), 1, false});
+  c.push_back({in, in, 3, true});  // one more 3x3 at stride 32 before the head
+  c.push_back({in, static_cast<int>(s.anchors.size() / 2) * (5 + s.classes), 1, false});
   return c;
 }
 
@@ -33,13 +34,15 @@ std::vector<Conv> convs(const YoloNetSpec& s) {
 std::string yolo_cfg(const YoloNetSpec& s) {
   if (s.width % 32 || s.height % 32 || s.width <= 0 || s.height <= 0)
     throw make_error("yolo cfg", "width and height must be positive multiples of 32", "Use e.g. 224 x 192");
+  if (s.iterations < 1 || s.batch < 1) throw make_error("yolo cfg", "iterations and batch must be >= 1", "");
   if (s.classes < 1 || s.anchors.empty() || s.anchors.size() % 2)
     throw make_error("yolo cfg", "need >= 1 class and anchor pairs", "");
   std::ostringstream o;
   o << "# binpick detector: YOLOv2-tiny-style backbone, [yolo] head (see bench/train/darknet_cfg.hpp)\n"
-    << "[net]\nbatch=16\nsubdivisions=1\nwidth=" << s.width << "\nheight=" << s.height << "\nchannels=3\n"
+    << "[net]\nbatch=" << s.batch << "\nsubdivisions=1\nwidth=" << s.width << "\nheight=" << s.height << "\nchannels=3\n"
     << "momentum=0.9\ndecay=0.0005\nangle=0\nsaturation=1\nexposure=1\nhue=0\n"
-    << "learning_rate=0.001\nburn_in=100\nmax_batches=2000\npolicy=steps\nsteps=1600,1800\nscales=.1,.1\n\n";
+    << "learning_rate=0.001\nburn_in=" << s.burn_in << "\nmax_batches=" << s.iterations << "\npolicy=steps\nsteps="
+    << std::max(1, s.iterations * 8 / 10) << "," << std::max(1, s.iterations * 9 / 10) << "\nscales=.1,.1\n\n";
   const std::vector<Conv> c = convs(s);
   for (size_t i = 0; i + 2 < c.size(); ++i) {
     o << "[convolutional]\nbatch_normalize=1\nfilters=" << c[i].out << "\nsize=3\nstride=1\npad=1\nactivation=leaky\n\n"

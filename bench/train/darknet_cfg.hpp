@@ -18,6 +18,11 @@ struct YoloNetSpec {
   // Anchors (w, h in net input pixels) for the one [yolo] scale: rings of
   // about 20-40 px, upright or tilted.
   std::vector<int> anchors = {18, 18, 26, 26, 36, 36};
+  // Training: iterations (darknet's max_batches; the rate drops 10x at 80 %
+  // and 90 %), images per iteration.
+  int iterations = 2000;
+  int batch = 16;
+  int burn_in = 100;
 };
 
 // The cfg text for darknet and OpenCV DNN.

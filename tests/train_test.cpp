@@ -1,0 +1,114 @@
+// `binpick train` (bench/train): a tiny darknet run proves the loop closes
+// (cfg generated, darknet runs, the weights load in OpenCV DNN, the
+// evaluation runs) without asserting accuracy; bad input is a clear error
+// and leaves nothing behind.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "bench/dataset/dataset_job.hpp"
+#include "bench/train/train_job.hpp"
+#include "pipeline/detect/yolo_detector.hpp"
+#include "pipeline/types/atomic_file.hpp"
+#include "pipeline/types/error.hpp"
+
+using namespace binpick;
+namespace fs = std::filesystem;
+
+namespace {
+
+fs::path temp(const std::string& name) {
+  const fs::path d = fs::temp_directory_path() / ("binpick_train_test_" + std::to_string(getpid())) / name;
+  fs::remove_all(d);
+  return d;
+}
+
+// A 4-image Darknet dataset of a small hex pile; valid.txt = train.txt so
+// that the split is never empty.
+fs::path tiny_dataset() {
+  static fs::path ds;
+  if (!ds.empty()) return ds;
+  ds = temp("dataset");
+  const fs::path cfg = temp("cfg") / "small.yaml";
+  fs::create_directories(cfg.parent_path());
+  std::ofstream(cfg) << "objects:\n  - model: " << BINPICK_SOURCE_DIR << "/assets/objects/hex_ring\n    count: 6\n"
+                     << "encode:\n  ir_threshold: 14000\n";
+  DatasetOptions o;
+  o.config = cfg;
+  o.out = ds;
+  o.scenes = 2;
+  o.frames_per_scene = 2;
+  o.bop = o.coco = false;
+  o.progress = false;
+  run_dataset(o);
+  fs::copy_file(ds / "train.txt", ds / "valid.txt", fs::copy_options::overwrite_existing);
+  return ds;
+}
+
+std::string error_of(const TrainOptions& o) {
+  try {
+    run_training(o);
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "no error";
+}
+
+TrainOptions tiny_options(const fs::path& dataset, const fs::path& out) {
+  TrainOptions o;
+  o.dataset = dataset;
+  o.out = out;
+  o.net.iterations = 2;
+  o.net.batch = 2;
+  o.command = "binpick train (test)";
+  return o;
+}
+
+}  // namespace
+
+TEST(Train, TinyRunClosesTheLoop) {
+  const fs::path out = temp("model");
+  const TrainReport r = run_training(tiny_options(tiny_dataset(), out));
+  EXPECT_EQ(r.iterations_run, 2);
+  EXPECT_GE(r.checkpoints, 1);
+  EXPECT_GE(r.best_ap, 0.0);
+  const std::string cfg = read_file(out / "model.cfg");
+  EXPECT_NE(cfg.find("[yolo]"), std::string::npos);
+  EXPECT_NE(cfg.find("max_batches=2"), std::string::npos);
+  EXPECT_NE(read_file(out / "train.log").find("avg"), std::string::npos);
+  EXPECT_TRUE(fs::exists(out / "loss.png"));
+  EXPECT_FALSE(fs::exists(out / "backup"));
+  const auto ev = nlohmann::json::parse(read_file(out / "eval.json"));
+  EXPECT_EQ(ev["checkpoints"].size(), static_cast<size_t>(r.checkpoints));
+  EXPECT_EQ(ev["best"]["iteration"].get<int>(), r.best_iteration);
+  // The model folder loads as the pipeline's detector.
+  const auto det = YoloDetector::from_dir(out);
+  EXPECT_EQ(det->class_names(), std::vector<std::string>{"hex_ring"});
+}
+
+TEST(Train, BadInputIsAClearErrorAndWritesNothing) {
+  const fs::path ds = tiny_dataset();
+  const fs::path out = temp("bad_out");
+  EXPECT_NE(error_of(tiny_options("/nonexistent/ds", out)).find("dataset folder not found"), std::string::npos);
+  const fs::path empty = temp("empty");
+  fs::create_directories(empty);
+  std::ofstream(empty / "obj.names") << "hex_ring\n";
+  std::ofstream(empty / "train.txt") << "";
+  EXPECT_NE(error_of(tiny_options(empty, out)).find("empty"), std::string::npos);
+  // A label outside [0, 1].
+  const fs::path broken = temp("broken");
+  fs::copy(ds, broken, fs::copy_options::recursive);
+  const fs::path label = *fs::directory_iterator(broken / "labels");
+  std::ofstream(label) << "0 0.5 1.7 0.1 0.1\n";
+  const std::string m = error_of(tiny_options(broken, out));
+  EXPECT_NE(m.find(label.filename().string() + ":1"), std::string::npos) << m;
+  EXPECT_NE(m.find("outside [0, 1]"), std::string::npos) << m;
+  // darknet not installed.
+  TrainOptions no_darknet = tiny_options(ds, out);
+  no_darknet.darknet = "binpick-no-such-darknet";
+  EXPECT_NE(error_of(no_darknet).find("not installed"), std::string::npos);
+  EXPECT_FALSE(fs::exists(out));
+}
