@@ -240,40 +240,15 @@ TEST(Pipeline, BadInputGivesAClearErrorOrANotConvergedResult) {
 
 namespace {
 
-// A tiny YOLO network ([yolo] head, as binpick trains) with seeded random
-// weights in darknet's file format: enough to exercise loading and decoding.
-std::string tiny_cfg(int classes, int filters) {
-  return "[net]\nwidth=64\nheight=64\nchannels=3\n\n"
-         "[convolutional]\nbatch_normalize=1\nfilters=" + std::to_string(filters) +
-         "\nsize=3\nstride=1\npad=1\nactivation=leaky\n\n"
-         "[maxpool]\nsize=2\nstride=2\n\n"
-         "[convolutional]\nsize=1\nstride=1\npad=1\nfilters=" + std::to_string(3 * (5 + classes)) +
-         "\nactivation=linear\n\n"
-         "[yolo]\nmask=0,1,2\nanchors=10,10,20,20,30,30\nclasses=" + std::to_string(classes) +
-         "\nnum=3\njitter=0\nignore_thresh=.7\ntruth_thresh=1\nrandom=0\n";
-}
-
-void write_tiny_weights(const fs::path& p, int classes, int filters, uint64_t seed) {
-  std::ofstream out(p, std::ios::binary);
-  const int32_t header[3] = {0, 2, 0};
-  const uint64_t seen = 0;
-  out.write(reinterpret_cast<const char*>(header), sizeof(header));
-  out.write(reinterpret_cast<const char*>(&seen), sizeof(seen));
-  Rng rng(seed);
-  const auto put = [&](int n, float lo, float hi) {
-    for (int i = 0; i < n; ++i) {
-      const float v = lo + (hi - lo) * static_cast<float>(rng.uniform());
-      out.write(reinterpret_cast<const char*>(&v), sizeof(v));
-    }
-  };
-  put(filters, -0.1f, 0.1f);          // biases
-  put(filters, 0.9f, 1.1f);           // bn scales
-  put(filters, -0.1f, 0.1f);          // rolling mean
-  put(filters, 0.9f, 1.1f);           // rolling variance
-  put(filters * 3 * 9, -0.3f, 0.3f);  // weights
-  const int out_f = 3 * (5 + classes);
-  put(out_f, -0.5f, 0.5f);
-  put(out_f * filters, -0.3f, 0.3f);
+// A tiny version of binpick's YOLO network (bench/train) at 64 x 64: enough
+// to exercise loading and decoding with seeded random weights.
+YoloNetSpec tiny_net(int classes, int filters) {
+  YoloNetSpec n;
+  n.width = n.height = 64;
+  n.classes = classes;
+  n.filters = {filters};
+  n.anchors = {10, 10, 20, 20, 30, 30};
+  return n;
 }
 
 fs::path temp_dir(const std::string& name) {
@@ -287,8 +262,8 @@ fs::path temp_dir(const std::string& name) {
 
 TEST(YoloDetector, LoadsADarknetModelAndDecodesBoxesInsideTheImage) {
   const fs::path d = temp_dir("yolo");
-  std::ofstream(d / "tiny.cfg") << tiny_cfg(2, 8);
-  write_tiny_weights(d / "tiny.weights", 2, 8, 7);
+  std::ofstream(d / "tiny.cfg") << yolo_cfg(tiny_net(2, 8));
+  write_random_yolo_weights(tiny_net(2, 8), d / "tiny.weights", 7);
   std::ofstream(d / "tiny.names") << "hex_ring\ncircular_ring\n";
   YoloParams yp;
   yp.score_threshold = 0.0f;  // random weights: keep every box to exercise decoding and NMS
@@ -310,8 +285,8 @@ TEST(YoloDetector, LoadsADarknetModelAndDecodesBoxesInsideTheImage) {
 
 TEST(YoloDetector, MissingFilesAndMismatchedWeightsAreClearErrors) {
   const fs::path d = temp_dir("yolo_bad");
-  std::ofstream(d / "tiny.cfg") << tiny_cfg(2, 8);
-  write_tiny_weights(d / "tiny.weights", 2, 4, 7);  // weights of a narrower net
+  std::ofstream(d / "tiny.cfg") << yolo_cfg(tiny_net(2, 8));
+  write_random_yolo_weights(tiny_net(2, 4), d / "tiny.weights", 7);  // weights of a narrower net
   std::ofstream(d / "tiny.names") << "hex_ring\ncircular_ring\n";
   const auto message = [](const std::function<void()>& f) {
     try {
@@ -324,7 +299,7 @@ TEST(YoloDetector, MissingFilesAndMismatchedWeightsAreClearErrors) {
   const std::string mismatch = message([&] { YoloDetector::from_dir(d); });
   EXPECT_NE(mismatch.find("weights"), std::string::npos) << mismatch;
   EXPECT_NE(mismatch.find("tiny.cfg"), std::string::npos) << mismatch;
-  write_tiny_weights(d / "tiny.weights", 2, 8, 7);
+  write_random_yolo_weights(tiny_net(2, 8), d / "tiny.weights", 7);
   std::ofstream(d / "tiny.names") << "only_one\n";
   const std::string names = message([&] { YoloDetector::from_dir(d); });
   EXPECT_NE(names.find("names"), std::string::npos) << names;
