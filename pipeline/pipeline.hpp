@@ -58,7 +58,7 @@ class Pipeline {
 
   // 2.1-2.3 only: encoded image, filter levels, detections.
   PipelineResult detect(const Frame& frame) const;
-  // 3.1-3.2 for one detection of `r` (adds to r.times).
+  // 3.1-3.2 for one detection; its stage times are also added to *add_to.
   ObjectEstimate estimate(const Frame& frame, const Detection& detection, StageTimes* add_to = nullptr) const;
   // Everything: detect, then the pose of every detection.
   PipelineResult process(const Frame& frame) const;

@@ -62,10 +62,6 @@ std::vector<RingClass> ring_classes(const Experiment& e) {
   return c;
 }
 
-double iou(const cv::Rect& a, const cv::Rect& b) {
-  const double i = (a & b).area();
-  return i / (a.area() + b.area() - i);
-}
 
 bool same(const std::vector<Detection>& a, const std::vector<Detection>& b) {
   if (a.size() != b.size()) return false;
@@ -75,6 +71,21 @@ bool same(const std::vector<Detection>& a, const std::vector<Detection>& b) {
 }
 
 const char* kConfigs[] = {"paper_hex.yaml", "paper_circular.yaml"};
+
+struct BothSearches {
+  FilterResult naive, fast;
+};
+// The paper's loop and the fast search on one frame, same detector.
+BothSearches both_searches(const Experiment& e, const SimFrame& f, Detector& det) {
+  const cv::Mat encoded = encode_frame(f.frame.depth_mm, f.frame.ir, e.enc);
+  FilterParams p;
+  p.search = FilterParams::Search::Naive;
+  BothSearches b;
+  b.naive = filtered_detect(encoded, f.frame, e.enc, det, p);
+  p.search = FilterParams::Search::Fast;
+  b.fast = filtered_detect(encoded, f.frame, e.enc, det, p);
+  return b;
+}
 
 }  // namespace
 
@@ -88,12 +99,7 @@ TEST(DepthFilter, FastSearchEqualsNaiveWithFarFewerDetectorRuns) {
     int naive_runs = 0, fast_runs = 0;
     for (const SimFrame& f : e.frames) {
       det.set_ground_truth(&f.gt);
-      const cv::Mat encoded = encode_frame(f.frame.depth_mm, f.frame.ir, e.enc);
-      FilterParams p;
-      p.search = FilterParams::Search::Naive;
-      const FilterResult naive = filtered_detect(encoded, f.frame, e.enc, det, p);
-      p.search = FilterParams::Search::Fast;
-      const FilterResult fast = filtered_detect(encoded, f.frame, e.enc, det, p);
+      const auto [naive, fast] = both_searches(e, f, det);
       ASSERT_TRUE(naive.found) << cfg;
       EXPECT_EQ(fast.t_mm, naive.t_mm) << cfg;
       EXPECT_TRUE(same(fast.detections, naive.detections)) << cfg;
@@ -134,12 +140,7 @@ TEST(GeometricDetector, FindsTopmostRingsOfSeededPiles) {
     GeometricDetector det(ring_classes(e), e.enc);
     int tp = 0, fp = 0, frames_found = 0, agree = 0, naive_runs = 0, fast_runs = 0;
     for (const SimFrame& f : e.frames) {
-      const cv::Mat encoded = encode_frame(f.frame.depth_mm, f.frame.ir, e.enc);
-      FilterParams p;
-      p.search = FilterParams::Search::Naive;
-      const FilterResult naive = filtered_detect(encoded, f.frame, e.enc, det, p);
-      p.search = FilterParams::Search::Fast;
-      const FilterResult r = filtered_detect(encoded, f.frame, e.enc, det, p);
+      const auto [naive, r] = both_searches(e, f, det);
       agree += same(naive.detections, r.detections);
       naive_runs += naive.detector_runs;
       fast_runs += r.detector_runs;
@@ -148,13 +149,13 @@ TEST(GeometricDetector, FindsTopmostRingsOfSeededPiles) {
         bool ok = false;
         const scene::ObjectGroundTruth* best = nullptr;
         for (const auto& o : f.gt.objects) {
-          if (o.px_count_visib > 0 && o.topmost && iou(d.box, o.bbox_visib) >= 0.5) ok = true;
-          if (o.px_count_visib > 0 && (!best || iou(d.box, o.bbox_visib) > iou(d.box, best->bbox_visib))) best = &o;
+          if (o.px_count_visib > 0 && o.topmost && box_iou(d.box, o.bbox_visib) >= 0.5) ok = true;
+          if (o.px_count_visib > 0 && (!best || box_iou(d.box, o.bbox_visib) > box_iou(d.box, best->bbox_visib))) best = &o;
         }
         (ok ? tp : fp) += 1;
         if (!ok && best)
           std::printf("  FP: box iou %.2f with object %d (topmost %d, visib %.2f, %d px under others)\n",
-                      iou(d.box, best->bbox_visib), best->id, best->topmost, best->visib_fract,
+                      box_iou(d.box, best->bbox_visib), best->id, best->topmost, best->visib_fract,
                       best->px_occluded_by_objects);
       }
     }

@@ -93,10 +93,6 @@ std::string fmt(double v) {
   return b;
 }
 
-double iou(const cv::Rect& a, const cv::Rect& b) {
-  const double i = (a & b).area();
-  return i > 0 ? i / (a.area() + b.area() - i) : 0.0;
-}
 
 }  // namespace
 
@@ -189,8 +185,8 @@ RunReport run_pipeline_job(const RunOptions& o) {
         const scene::ObjectGroundTruth* best = nullptr;
         double best_iou = 0;
         for (const auto& g : gt->objects)
-          if (g.px_count_visib > 0 && iou(e.detection.box, g.bbox_visib) > best_iou) {
-            best_iou = iou(e.detection.box, g.bbox_visib);
+          if (g.px_count_visib > 0 && box_iou(e.detection.box, g.bbox_visib) > best_iou) {
+            best_iou = box_iou(e.detection.box, g.bbox_visib);
             best = &g;
           }
         if (best)

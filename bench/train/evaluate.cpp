@@ -19,10 +19,6 @@ struct Box {
   double score = 1;
 };
 
-double iou(const cv::Rect2d& a, const cv::Rect2d& b) {
-  const double i = (a & b).area();
-  return i > 0 ? i / (a.area() + b.area() - i) : 0.0;
-}
 
 std::vector<Box> read_labels(const fs::path& file, int image, cv::Size size, int classes) {
   std::vector<Box> out;
@@ -62,8 +58,8 @@ double average_precision(std::vector<Box> dets, const std::vector<Box>& gts, dou
     int best = -1;
     double best_iou = min_iou;
     for (size_t g = 0; g < gts.size(); ++g)
-      if (!used[g] && gts[g].image == d.image && iou(d.r, gts[g].r) >= best_iou) {
-        best_iou = iou(d.r, gts[g].r);
+      if (!used[g] && gts[g].image == d.image && box_iou(d.r, gts[g].r) >= best_iou) {
+        best_iou = box_iou(d.r, gts[g].r);
         best = static_cast<int>(g);
       }
     if (best >= 0) {
@@ -146,8 +142,8 @@ DetectionEval evaluate_detector(Detector& det, const fs::path& dataset, const st
     int best = -1;
     double best_iou = min_iou;
     for (size_t g = 0; g < gts.size(); ++g)
-      if (!used[g] && gts[g].image == d.image && gts[g].cls == d.cls && iou(d.r, gts[g].r) >= best_iou) {
-        best_iou = iou(d.r, gts[g].r);
+      if (!used[g] && gts[g].image == d.image && gts[g].cls == d.cls && box_iou(d.r, gts[g].r) >= best_iou) {
+        best_iou = box_iou(d.r, gts[g].r);
         best = static_cast<int>(g);
       }
     if (best >= 0) {

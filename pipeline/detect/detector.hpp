@@ -17,6 +17,12 @@ struct Detection {
   float score = 0;     // [0, 1]
 };
 
+// Intersection over union of two boxes (0 when they do not overlap).
+inline double box_iou(const cv::Rect2d& a, const cv::Rect2d& b) {
+  const double i = (a & b).area();
+  return i > 0 ? i / (a.area() + b.area() - i) : 0.0;
+}
+
 class Detector {
  public:
   virtual ~Detector() = default;

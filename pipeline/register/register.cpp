@@ -469,8 +469,11 @@ RegisterResult Registrar::register_points(const PointCloud& scene, const PlaneFi
   if (p.refine_in_plane && best.start >= 0 && !s.model.footprint_sdf.empty() &&
       best.inlier_rmse_mm >= p.polish_below_rmse_mm) {
     const bool angle = s.model.symmetry_period_rad > 0;  // 0: continuous symmetry, the angle is free
-    best.T_cam_obj = s.refine_in_plane(plane, best.T_cam_obj, angle);
-    s.score(scene, best.T_cam_obj.inverse(), p.max_correspondence_mm, best.fitness, best.inlier_rmse_mm);
+    const Isometry3 refined = s.refine_in_plane(plane, best.T_cam_obj, angle);
+    if (refined.matrix() != best.T_cam_obj.matrix()) {  // re-score only a moved pose (kd-tree queries)
+      best.T_cam_obj = refined;
+      s.score(scene, best.T_cam_obj.inverse(), p.max_correspondence_mm, best.fitness, best.inlier_rmse_mm);
+    }
   }
   return best;
 }
