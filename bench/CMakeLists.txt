@@ -3,8 +3,12 @@ add_library(binpick_bench_config config/experiment.cpp config/sensor_profile.cpp
 target_link_libraries(binpick_bench_config PUBLIC binpick_types binpick_model binpick_physics binpick_sensor binpick_encode
                       PRIVATE binpick_config_yaml nlohmann_json::nlohmann_json)
 
+# bench/metrics: BOP pose errors and scores. Eigen and the object model only.
+add_library(binpick_metrics metrics/pose_error.cpp metrics/scores.cpp)
+target_link_libraries(binpick_metrics PUBLIC binpick_model Eigen3::Eigen)
+
 # bench/report: images and summaries (OpenCV).
-add_library(binpick_report report/height_map.cpp)
+add_library(binpick_report report/height_map.cpp report/plot.cpp)
 target_link_libraries(binpick_report PUBLIC binpick_types binpick_model ${OpenCV_LIBS})
 target_include_directories(binpick_report PUBLIC ${OpenCV_INCLUDE_DIRS})
 
@@ -29,8 +33,13 @@ target_link_libraries(binpick_train PUBLIC binpick_types binpick_detect
 add_library(binpick_run experiments/run_job.cpp)
 target_link_libraries(binpick_run PUBLIC binpick_dataset binpick_pipeline PRIVATE nlohmann_json::nlohmann_json)
 
+# bench/experiments/bench_job: `binpick bench` (the paper's pick loop, scored).
+add_library(binpick_bench_job experiments/bench_job.cpp)
+target_link_libraries(binpick_bench_job PUBLIC binpick_run binpick_metrics PRIVATE nlohmann_json::nlohmann_json)
+
 add_library(binpick_bench INTERFACE)
-target_link_libraries(binpick_bench INTERFACE binpick_experiments binpick_dataset binpick_sources binpick_run binpick_train)
+target_link_libraries(binpick_bench INTERFACE binpick_experiments binpick_dataset binpick_sources binpick_run binpick_train
+                      binpick_bench_job binpick_metrics)
 
 # The CLI: CLI11 is seen only by this file (compile cost, TOOLCHAIN.md).
 add_executable(binpick cli/main.cpp)

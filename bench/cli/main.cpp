@@ -11,6 +11,7 @@
 #include "bench/dataset/dataset_job.hpp"
 #include "bench/experiments/render_job.hpp"
 #include "bench/experiments/run_job.hpp"
+#include "bench/experiments/bench_job.hpp"
 #include "bench/train/train_job.hpp"
 #include "bench/experiments/scene_job.hpp"
 #include "pipeline/model/object_model.hpp"
@@ -85,6 +86,27 @@ int render_frame(const fs::path& config, std::optional<uint64_t> seed, const fs:
 
 }  // namespace
 
+// The ablation flags shared by run and bench.
+void apply_ablations(PipelineParams& p, const std::string& search, const std::string& method,
+                     const std::string& channels, bool no_filter, bool no_plane) {
+  const std::map<std::string, FilterParams::Search> searches = {{"fast", FilterParams::Search::Fast},
+                        {"naive", FilterParams::Search::Naive}};
+  const std::map<std::string, RegisterMethod> methods = {{"fast", RegisterMethod::Fast},
+                     {"pcl", RegisterMethod::PclIcp},
+                     {"pcl-normals", RegisterMethod::PclIcpNormals}};
+  const std::map<std::string, PipelineParams::Channels> chans = {{"all", PipelineParams::Channels::All},
+                         {"depth", PipelineParams::Channels::DepthOnly},
+                         {"ir", PipelineParams::Channels::IrOnly}};
+  if (!searches.count(search)) throw make_error("--search " + search, "unknown", "Use fast or naive");
+  if (!methods.count(method)) throw make_error("--register " + method, "unknown", "Use fast, pcl or pcl-normals");
+  if (!chans.count(channels)) throw make_error("--channels " + channels, "unknown", "Use all, depth or ir");
+  p.filter.search = searches.at(search);
+  p.filter.enabled = !no_filter;
+  p.plane.enabled = !no_plane;
+  p.reg.method = methods.at(method);
+  p.channels = chans.at(channels);
+}
+
 int main(int argc, char** argv) {
   CLI::App app{"binpick: simulation and benchmark harness for robotic bin picking"};
   app.require_subcommand(1);
@@ -151,14 +173,33 @@ int main(int argc, char** argv) {
   run->add_option("--register", method, "fast, pcl (point-to-point, the paper's) or pcl-normals")->capture_default_str();
   run->add_option("--channels", channels, "Ablation of the encoding: all, depth or ir")->capture_default_str();
 
+  auto* bn = app.add_subcommand("bench", "The paper's pick loop on simulated piles, scored (Tables 2-3, BOP, ablations)");
+  BenchOptions bopt;
+  std::string b_search = "fast", b_method = "fast", b_channels = "all";
+  bool b_no_filter = false, b_no_plane = false;
+  bn->add_option("--config", bopt.configs, "Experiment YAML, once per object type (its bench: section)")->required();
+  bn->add_option("--out", bopt.out, "Output folder (new or empty), e.g. results/paper_reproduction")->required();
+  bn->add_option("--detector", bopt.detector, "yolo:MODEL_DIR, geometric or oracle (default: each config's)");
+  bn->add_option("--tests", bopt.tests, "Piles per config (default: each config's bench.tests)");
+  bn->add_option("--noise-scale", bopt.noise_scale, "x every sensor noise effect")->capture_default_str();
+  bn->add_option("--sweep", bopt.sweep, "Ablations: all, or a comma list of default, depth_only, ir_only, "
+                                        "no_filter, no_plane, geometric, oracle, noise_0, noise_0.5, noise_2, noise_4");
+  bn->add_option("--overlays", bopt.overlays, "TP and FP overlay PNGs each")->capture_default_str();
+  bn->add_option("--search", b_search, "Depth filter search: fast or naive")->capture_default_str();
+  bn->add_flag("--no-filter", b_no_filter, "Ablation: no depth filter");
+  bn->add_flag("--no-plane", b_no_plane, "Ablation: no plane fit + shift");
+  bn->add_option("--register", b_method, "fast, pcl or pcl-normals")->capture_default_str();
+  bn->add_option("--channels", b_channels, "Ablation of the encoding: all, depth or ir")->capture_default_str();
+  bn->add_flag("--no-progress", [&](int64_t) { bopt.progress = false; }, "No progress lines");
+
   auto* tr = app.add_subcommand("train", "Train the YOLO detector with darknet on a binpick Darknet dataset");
   TrainOptions topt;
-  std::string input = "224x192";
+  std::string input = "auto";
   tr->add_option("--dataset", topt.dataset, "A binpick dataset made with --format darknet")->required();
   tr->add_option("--out", topt.out, "Model folder, e.g. assets/detectors/NAME (new or empty)")->required();
   tr->add_option("--iterations", topt.net.iterations, "darknet iterations (batches)")->capture_default_str();
   tr->add_option("--batch", topt.net.batch, "Images per iteration")->capture_default_str();
-  tr->add_option("--input", input, "Net input WxH, multiples of 32 (the bin's working area)")->capture_default_str();
+  tr->add_option("--input", input, "Net input WxH, multiples of 32, or auto (the bin's working area, roi.txt)")->capture_default_str();
 
   try {
     app.parse(argc, argv);
@@ -170,22 +211,7 @@ int main(int argc, char** argv) {
     if (sc->parsed()) return scene_cmd(scene_args.config, scene_args.seed, scene_args.out);
     if (rd->parsed()) return render_frame(render_args.config, render_args.seed, render_args.out);
     if (run->parsed()) {
-      const std::map<std::string, FilterParams::Search> searches = {{"fast", FilterParams::Search::Fast},
-                                                                    {"naive", FilterParams::Search::Naive}};
-      const std::map<std::string, RegisterMethod> methods = {{"fast", RegisterMethod::Fast},
-                                                             {"pcl", RegisterMethod::PclIcp},
-                                                             {"pcl-normals", RegisterMethod::PclIcpNormals}};
-      const std::map<std::string, PipelineParams::Channels> chans = {{"all", PipelineParams::Channels::All},
-                                                                     {"depth", PipelineParams::Channels::DepthOnly},
-                                                                     {"ir", PipelineParams::Channels::IrOnly}};
-      if (!searches.count(search)) throw make_error("--search " + search, "unknown", "Use fast or naive");
-      if (!methods.count(method)) throw make_error("--register " + method, "unknown", "Use fast, pcl or pcl-normals");
-      if (!chans.count(channels)) throw make_error("--channels " + channels, "unknown", "Use all, depth or ir");
-      ropt.pipeline.filter.search = searches.at(search);
-      ropt.pipeline.filter.enabled = !no_filter;
-      ropt.pipeline.plane.enabled = !no_plane;
-      ropt.pipeline.reg.method = methods.at(method);
-      ropt.pipeline.channels = chans.at(channels);
+      apply_ablations(ropt.pipeline, search, method, channels, no_filter, no_plane);
       const RunReport r = run_pipeline_job(ropt);
       const double n = std::max(1, r.frames);
       std::printf("run %s: %d frames, %d detections, %d poses (converged), %.1f s\n", ropt.out.c_str(), r.frames,
@@ -197,11 +223,23 @@ int main(int argc, char** argv) {
       std::printf("  wrote estimates.csv (BOP), detections.jsonl, frames.jsonl and overlays/\n");
       return 0;
     }
+    if (bn->parsed()) {
+      apply_ablations(bopt.pipeline, b_search, b_method, b_channels, b_no_filter, b_no_plane);
+      bopt.command = command_line(argc, argv);
+      for (const BenchTotals& t : run_bench(bopt))
+        std::printf("bench %s: %d picks, TP %d, FP %d, precision %.1f %% (95 %% CI %.1f-%.1f), recall of topmost "
+                    "%.1f %%, %d of %d left in the bin, BOP AR %.3f\n",
+                    t.config.c_str(), t.picks, t.tp, t.fp, t.precision, t.precision_lo, t.precision_hi,
+                    t.recall_topmost, t.left_in_bin, t.objects, t.ar);
+      std::printf("  wrote %s\n", (bopt.out / (bopt.sweep.empty() ? "report.md" : "sweep.md")).c_str());
+      return 0;
+    }
     if (tr->parsed()) {
       int w = 0, h = 0;
       char x = 0;
       std::istringstream in(input);
-      if (!(in >> w >> x >> h) || x != 'x') throw make_error("--input " + input, "not WxH", "Use e.g. 224x192");
+      if (input != "auto" && (!(in >> w >> x >> h) || x != 'x'))
+        throw make_error("--input " + input, "not WxH", "Use e.g. 192x160, or auto");
       topt.net.width = w;
       topt.net.height = h;
       topt.command = command_line(argc, argv);

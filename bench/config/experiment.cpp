@@ -83,6 +83,20 @@ ExperimentSpec from_yaml(YamlMap y, const std::filesystem::path& file) {
   else throw make_error(ds.where("labels"), "unknown value '" + labels + "'", "Use visible or topmost");
   s.dataset.min_visib_fract = ds.number("min_visib_fract", s.dataset.min_visib_fract, NumberRange::closed(0, 1));
   s.dataset.valid_fraction = ds.number("valid_fraction", s.dataset.valid_fraction, NumberRange::closed(0, 1));
+  s.dataset.filter_variants = static_cast<int>(ds.integer("filter_variants", s.dataset.filter_variants, 0, 16));
+  YamlMap bn = y.map("bench");
+  s.bench.tests = static_cast<int>(bn.integer("tests", s.bench.tests, 1, 1000));
+  s.bench.detector = bn.string("detector", s.bench.detector);
+  if (s.bench.detector.rfind("yolo:", 0) == 0) {
+    const std::filesystem::path d = s.bench.detector.substr(5);
+    s.bench.detector = "yolo:" + (d.is_absolute() ? d : (file.parent_path() / d).lexically_normal()).string();
+  } else if (s.bench.detector != "geometric" && s.bench.detector != "oracle") {
+    throw make_error(bn.where("detector"), "unknown detector '" + s.bench.detector + "'",
+                     "Use yolo:MODEL_DIR (relative to this file), geometric or oracle");
+  }
+  s.bench.mask_iou_min = bn.number("mask_iou_min", s.bench.mask_iou_min, NumberRange::closed(0, 1));
+  s.bench.mssd_max_frac = bn.number("mssd_max_frac", s.bench.mssd_max_frac, NumberRange::positive());
+  s.bench.max_picks = static_cast<int>(bn.integer("max_picks", s.bench.max_picks, 0, 100000));
   if (total == 0)
     throw make_error(y.where("objects"), "the experiment has zero objects",
                      "Give at least one entry with count >= 1");
@@ -134,7 +148,10 @@ std::string experiment_to_json(const ExperimentSpec& s) {
                  {"depth_range", s.encode_depth_range_auto ? "auto" : "config"},
                  {"ir_max", s.encode.ir_max}, {"ir_threshold", s.encode.ir_threshold}};
   j["dataset"] = {{"labels", s.dataset.labels == DatasetSpec::Labels::Visible ? "visible" : "topmost"},
-                  {"min_visib_fract", s.dataset.min_visib_fract}, {"valid_fraction", s.dataset.valid_fraction}};
+                  {"min_visib_fract", s.dataset.min_visib_fract}, {"valid_fraction", s.dataset.valid_fraction},
+                  {"filter_variants", s.dataset.filter_variants}};
+  j["bench"] = {{"tests", s.bench.tests}, {"detector", s.bench.detector}, {"mask_iou_min", s.bench.mask_iou_min},
+                {"mssd_max_frac", s.bench.mssd_max_frac}, {"max_picks", s.bench.max_picks}};
   j["objects"] = nlohmann::ordered_json::array();
   for (const auto& o : s.objects) j["objects"].push_back({{"model", o.model_ref}, {"count", o.count}});
   return j.dump();

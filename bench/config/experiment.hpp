@@ -27,6 +27,18 @@ struct DatasetSpec {
   enum class Labels { Visible, Topmost } labels = Labels::Visible;
   double min_visib_fract = 0.3;  // Visible: label objects at least this visible
   double valid_fraction = 0.1;   // scenes that go to the validation list
+  // Darknet: depth-filtered copies of each frame (paper 2.2) at the levels the
+  // filter loop meets at run time: t = nearest ch3 depth + U(2, 50) mm.
+  int filter_variants = 2;
+};
+
+// The pick loop of `binpick bench` (paper 4.1).
+struct BenchSpec {
+  int tests = 5;                     // piles, each picked until nothing is detected
+  std::string detector = "geometric";  // yolo:DIR (relative to the config) | geometric | oracle
+  double mask_iou_min = 0.5;         // TP: projected model vs the true visible mask
+  double mssd_max_frac = 0.1;        // TP: MSSD <= this x diameter (BOP's loosest-but-one)
+  int max_picks = 0;                 // per test; 0 = 2 x the objects
 };
 
 struct ExperimentSpec {
@@ -46,6 +58,7 @@ struct ExperimentSpec {
   EncodeParams encode;
   bool encode_depth_range_auto = true;
   DatasetSpec dataset;
+  BenchSpec bench;
 };
 
 // Strict: unknown keys, wrong types and out-of-range values throw

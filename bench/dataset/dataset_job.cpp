@@ -63,6 +63,31 @@ bool labelled(const ExperimentSpec& spec, const scene::ObjectGroundTruth& o) {
   return o.visib_fract >= spec.dataset.min_visib_fract;
 }
 
+// Darknet labels of an encoded (possibly depth-filtered) image cropped to
+// roi: the labelled objects of which at least half the visible mask shows in
+// ch3 (the oracle's rule, bench/experiments/oracle_detector.hpp), with their
+// visible box, normalised to the crop.
+std::string darknet_labels(const ExperimentSpec& spec, const scene::FrameGroundTruth& gt, const cv::Mat& encoded,
+                           const cv::Rect& roi) {
+  std::string out;
+  for (const auto& ob : gt.objects) {
+    if (!labelled(spec, ob)) continue;
+    int shown = 0;
+    const cv::Rect& b = ob.bbox_visib;
+    for (int v = b.y; v < b.y + b.height; ++v)
+      for (int u = b.x; u < b.x + b.width; ++u)
+        shown += ob.mask_visib.at<uchar>(v, u) && encoded.at<cv::Vec3b>(v, u)[2];
+    const cv::Rect c = b & roi;
+    if (shown < 0.5 * ob.px_count_visib || c.area() == 0) continue;
+    char line[160];
+    std::snprintf(line, sizeof(line), "%d %.6f %.6f %.6f %.6f\n", ob.model_index,
+                  (c.x - roi.x + c.width / 2.0) / roi.width, (c.y - roi.y + c.height / 2.0) / roi.height,
+                  double(c.width) / roi.width, double(c.height) / roi.height);
+    out += line;
+  }
+  return out;
+}
+
 bool is_valid_scene(const ExperimentSpec& spec, int scene) {
   return static_cast<double>(mix_seed(spec.seed ^ 0x5641u, static_cast<uint64_t>(scene)) >> 11) * 0x1.0p-53 <
          spec.dataset.valid_fraction;
@@ -118,7 +143,6 @@ json write_frame(const Layout& L, const DatasetOptions& o, const ExperimentSpec&
     images.emplace_back(sd / "depth" / (id6(frame) + ".png"), d16);
     images.emplace_back(sd / "ir" / (id6(frame) + ".png"), ir16);
   }
-  std::ostringstream labels;
   json coco_anns = json::array();
   for (size_t g = 0; g < f.gt.objects.size(); ++g) {
     const auto& ob = f.gt.objects[g];
@@ -138,10 +162,6 @@ json write_frame(const Layout& L, const DatasetOptions& o, const ExperimentSpec&
     }
     if (!labelled(spec, ob)) continue;
     const cv::Rect& b = ob.bbox_visib;
-    char line[160];
-    std::snprintf(line, sizeof(line), "%d %.6f %.6f %.6f %.6f\n", ob.model_index, (b.x + b.width / 2.0) / cam.width,
-                  (b.y + b.height / 2.0) / cam.height, double(b.width) / cam.width, double(b.height) / cam.height);
-    labels << line;
     coco_anns.push_back({{"category_id", ob.model_index + 1},
                          {"bbox", rect(b)},
                          {"area", ob.px_count_visib},
@@ -151,13 +171,40 @@ json write_frame(const Layout& L, const DatasetOptions& o, const ExperimentSpec&
                          {"binpick_id", ob.id}});
   }
   const std::string image = "images/" + frame_key(scene, frame) + ".png";
-  if (o.coco || o.darknet) images.emplace_back(L.root / image, encode_frame(depth, f.sensor.frame.ir, enc));
-  if (o.darknet) {
-    const std::string text = labels.str();
-    files.emplace_back(L.root / "labels" / (frame_key(scene, frame) + ".txt"),
-                       std::vector<unsigned char>(text.begin(), text.end()));
+  const cv::Mat encoded = encode_frame(depth, f.sensor.frame.ir, enc);
+  if (o.coco) {
+    images.emplace_back(L.root / image, encoded);
+    rec["image"] = image;
   }
-  rec["image"] = image;
+  if (o.darknet) {
+    // The working area at native resolution, unfiltered, then at the depth
+    // filter's levels just below the top of the pile.
+    const cv::Rect roi = bin_roi(spec);
+    rec["darknet_images"] = json::array();
+    const auto add = [&](const std::string& key, const cv::Mat& img) {
+      const std::string name = "images/" + key + ".png";
+      images.emplace_back(L.root / "darknet" / name, img(roi).clone());
+      const std::string text = darknet_labels(spec, f.gt, img, roi);
+      files.emplace_back(L.root / "darknet" / "labels" / (key + ".txt"),
+                         std::vector<unsigned char>(text.begin(), text.end()));
+      rec["darknet_images"].push_back(name);
+    };
+    add(frame_key(scene, frame), encoded);
+    // The top of the pile: the nearest valid depth on an object (the bin's
+    // wall tops are nearer still, and the filter loop passes them first).
+    double nearest = 1e12;
+    for (int v = 0; v < depth.rows; ++v)
+      for (int u = 0; u < depth.cols; ++u)
+        if (f.gt.instance_ids.at<int>(v, u) >= 0 && encoded.at<cv::Vec3b>(v, u)[2] && depth.at<float>(v, u) > 0)
+          nearest = std::min(nearest, double(depth.at<float>(v, u)));
+    Rng rng(mix_seed(mix_seed(spec.seed ^ 0xF17u, static_cast<uint64_t>(scene)), static_cast<uint64_t>(frame)));
+    for (int k = 0; k < spec.dataset.filter_variants && nearest < 1e12; ++k) {
+      const double t_mm = nearest + 2 + 48 * rng.uniform();
+      cv::Mat filtered = encoded.clone();
+      depth_filter(filtered, depth, t_mm);
+      add(frame_key(scene, frame) + "_t" + std::to_string(k + 1), filtered);
+    }
+  }
   rec["valid_split"] = is_valid_scene(spec, scene);
   rec["coco_annotations"] = coco_anns;
   const size_t first_image = files.size();
@@ -239,25 +286,32 @@ void finalize(const Layout& L, const DatasetOptions& o, const ExperimentSpec& sp
   int ann_id = 1;
   for (int s = 0; s < o.scenes; ++s)
     for (const auto& r : scene_records(L, s, o.frames_per_scene)) {
-      const int image_id = s * 10000 + r["frame"].get<int>();
-      coco["images"].push_back({{"id", image_id}, {"file_name", r["image"]}, {"width", cam.width}, {"height", cam.height},
-                                {"scene_id", s}, {"im_id", r["frame"]}});
-      for (auto a : r["coco_annotations"]) {
-        a["id"] = ann_id++;
-        a["image_id"] = image_id;
-        coco["annotations"].push_back(a);
+      if (o.coco) {
+        const int image_id = s * 10000 + r["frame"].get<int>();
+        coco["images"].push_back({{"id", image_id}, {"file_name", r["image"]}, {"width", cam.width},
+                                  {"height", cam.height}, {"scene_id", s}, {"im_id", r["frame"]}});
+        for (auto a : r["coco_annotations"]) {
+          a["id"] = ann_id++;
+          a["image_id"] = image_id;
+          coco["annotations"].push_back(a);
+        }
       }
-      (r["valid_split"].get<bool>() ? valid : train) += r["image"].get<std::string>() + "\n";
+      if (o.darknet)
+        for (const auto& im : r["darknet_images"]) (r["valid_split"].get<bool>() ? valid : train) += im.get<std::string>() + "\n";
     }
   if (o.coco) write_json(L.root / "coco" / (std::string("instances_") + kSplit + ".json"), coco);
   if (o.darknet) {
+    const fs::path dk = L.root / "darknet";
     std::string names;
     for (const auto& m : models.models) names += m.class_name + "\n";
-    write_file_atomic(L.root / "train.txt", train);
-    write_file_atomic(L.root / "valid.txt", valid);
-    write_file_atomic(L.root / "obj.names", names);
-    write_file_atomic(L.root / "obj.data", "classes = " + std::to_string(models.models.size()) +
-                                               "\ntrain = train.txt\nvalid = valid.txt\nnames = obj.names\nbackup = backup\n");
+    const cv::Rect roi = bin_roi(spec);
+    write_file_atomic(dk / "train.txt", train);
+    write_file_atomic(dk / "valid.txt", valid);
+    write_file_atomic(dk / "obj.names", names);
+    write_file_atomic(dk / "roi.txt", std::to_string(roi.x) + " " + std::to_string(roi.y) + " " +
+                                          std::to_string(roi.width) + " " + std::to_string(roi.height) + "\n");
+    write_file_atomic(dk / "obj.data", "classes = " + std::to_string(models.models.size()) +
+                                           "\ntrain = train.txt\nvalid = valid.txt\nnames = obj.names\nbackup = backup\n");
   }
 }
 
@@ -306,6 +360,22 @@ void parse_shard(const std::string& text, DatasetOptions& o) {
     throw make_error("--shard " + text, "expected i/N with 0 <= i < N", "E.g. --shard 0/4 for the first of 4 shards");
   o.shard_index = i;
   o.shard_count = n;
+}
+
+cv::Rect bin_roi(const ExperimentSpec& spec) {
+  const Isometry3 T_cam_world = experiment_T_world_cam(spec).inverse();
+  const auto& cam = spec.sensor.camera;
+  const double X = spec.bin.inner_x_mm / 2, Y = spec.bin.inner_y_mm / 2;
+  double u0 = 1e9, v0 = 1e9, u1 = -1e9, v1 = -1e9;
+  for (int k = 0; k < 8; ++k) {
+    const Eigen::Vector3d p = T_cam_world * Eigen::Vector3d(k & 1 ? X : -X, k & 2 ? Y : -Y, k & 4 ? spec.bin.wall_height_mm : 0);
+    const Eigen::Vector2d uv = cam.project(p);
+    u0 = std::min(u0, uv.x()), v0 = std::min(v0, uv.y()), u1 = std::max(u1, uv.x()), v1 = std::max(v1, uv.y());
+  }
+  constexpr int kMargin = 4;
+  const cv::Rect r(int(std::floor(u0)) - kMargin, int(std::floor(v0)) - kMargin, int(std::ceil(u1 - u0)) + 2 * kMargin + 1,
+                   int(std::ceil(v1 - v0)) + 2 * kMargin + 1);
+  return r & cv::Rect(0, 0, cam.width, cam.height);
 }
 
 EncodeParams encode_params_for(const ExperimentSpec& spec) {

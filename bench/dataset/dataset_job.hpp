@@ -7,8 +7,11 @@
 //   train_pbr/SSSSSS/{scene_camera,scene_gt,scene_gt_info}.json       BOP, per scene
 //   train_pbr/SSSSSS/{depth,ir,mask,mask_visib}/*.png                 BOP (+ ir)
 //   train_pbr/SSSSSS/scene_gt_binpick.json                            binpick ids + topmost
-//   images/SSSSSS_FFFFFF.png                                          encoded image (Eq. 1-2)
-//   labels/SSSSSS_FFFFFF.txt, train.txt, valid.txt, obj.data, obj.names   Darknet
+//   images/SSSSSS_FFFFFF.png                                          COCO: encoded image (Eq. 1-2)
+//   darknet/images/SSSSSS_FFFFFF[_tK].png                             Darknet: the encoded image
+//       cropped to the bin's working area (bin_roi, native resolution), and
+//       dataset.filter_variants depth-filtered copies (_t1, _t2, ...)
+//   darknet/{labels/*.txt, train.txt, valid.txt, obj.data, obj.names, roi.txt}
 //   coco/instances_train_pbr.json                                     COCO (RLE masks)
 //   .binpick/frames/SSSSSS_FFFFFF.json                                per-frame record
 //
@@ -49,6 +52,11 @@ struct DatasetReport {
 };
 
 DatasetReport run_dataset(const DatasetOptions& options);
+
+// The bin's working area in the image: the inner box from its floor to its
+// wall tops, projected with the camera model, 4 px margin, clipped to the
+// image. Darknet images are this crop; the detector gets it back from roi.txt.
+cv::Rect bin_roi(const ExperimentSpec& spec);
 
 // Working area of the encoder for this camera and bin: from the nearest wall
 // top to the farthest floor corner, 10 mm margin each side.

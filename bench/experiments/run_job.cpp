@@ -44,10 +44,24 @@ int scene_number(const fs::path& dir, int fallback) {
   return fallback;
 }
 
+json times_json(const StageTimes& t) {
+  return {{"encode", t.encode}, {"filter_detect", t.filter_detect}, {"back_project", t.back_project},
+          {"plane", t.plane}, {"register", t.reg}, {"total", t.total}};
+}
+
+std::string fmt(double v) {
+  char b[32];
+  std::snprintf(b, sizeof(b), "%.6f", v);
+  return b;
+}
+
+
+}  // namespace
+
 // The IR image (ch2) cropped to the ch3 foreground (the bin and its
 // contents) and enlarged 3x, with the boxes (yellow) and the model's
 // vertices at the estimated pose (green; a red label: no pose).
-cv::Mat overlay(const Frame& f, const cv::Mat& encoded, const PipelineResult& r, const std::vector<ObjectModel>& models) {
+cv::Mat pipeline_overlay(const Frame& f, const cv::Mat& encoded, const PipelineResult& r, const std::vector<ObjectModel>& models) {
   constexpr int kScale = 3;
   cv::Mat ch[3], img;
   cv::split(encoded, ch);
@@ -82,19 +96,29 @@ cv::Mat overlay(const Frame& f, const cv::Mat& encoded, const PipelineResult& r,
   return img;
 }
 
-json times_json(const StageTimes& t) {
-  return {{"encode", t.encode}, {"filter_detect", t.filter_detect}, {"back_project", t.back_project},
-          {"plane", t.plane}, {"register", t.reg}, {"total", t.total}};
+std::shared_ptr<Detector> make_detector(const std::string& name, const ExperimentModels& models,
+                                        const EncodeParams& encode, bool has_ground_truth, OracleDetector** oracle) {
+  if (name == "geometric") {
+    std::vector<RingClass> classes;
+    for (size_t i = 0; i < models.models.size(); ++i) classes.push_back(ring_class(models.models[i], int(i)));
+    return std::make_shared<GeometricDetector>(classes, encode);
+  }
+  if (name == "oracle") {
+    if (!has_ground_truth) throw make_error("--detector oracle", "needs ground truth", "Use it with --source sim:CFG");
+    auto d = std::make_shared<OracleDetector>();
+    if (oracle) *oracle = d.get();
+    return d;
+  }
+  if (name.rfind("yolo:", 0) == 0) {
+    auto y = YoloDetector::from_dir(name.substr(5));
+    if (y->class_names().size() != models.models.size())
+      throw make_error(name, "the detector has " + std::to_string(y->class_names().size()) +
+                                 " classes, the experiment " + std::to_string(models.models.size()) + " objects",
+                       "Use a detector trained for these objects");
+    return y;
+  }
+  throw make_error("--detector " + name, "unknown detector", "Use yolo:MODEL_DIR, geometric or oracle");
 }
-
-std::string fmt(double v) {
-  char b[32];
-  std::snprintf(b, sizeof(b), "%.6f", v);
-  return b;
-}
-
-
-}  // namespace
 
 RunReport run_pipeline_job(const RunOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
@@ -115,27 +139,8 @@ RunReport run_pipeline_job(const RunOptions& o) {
 
   PipelineParams pp = o.pipeline;
   pp.encode = encode_params_for(spec);
-  std::shared_ptr<Detector> detector;
   OracleDetector* oracle = nullptr;
-  if (o.detector == "geometric") {
-    std::vector<RingClass> classes;
-    for (size_t i = 0; i < models.models.size(); ++i) classes.push_back(ring_class(models.models[i], int(i)));
-    detector = std::make_shared<GeometricDetector>(classes, pp.encode);
-  } else if (o.detector == "oracle") {
-    if (!sim) throw make_error("--detector oracle", "needs ground truth", "Use it with --source sim:CFG");
-    auto d = std::make_shared<OracleDetector>();
-    oracle = d.get();
-    detector = d;
-  } else if (o.detector.rfind("yolo:", 0) == 0) {
-    auto y = YoloDetector::from_dir(o.detector.substr(5));
-    if (y->class_names().size() != models.models.size())
-      throw make_error(o.detector, "the detector has " + std::to_string(y->class_names().size()) +
-                                       " classes, the experiment " + std::to_string(models.models.size()) + " objects",
-                       "Use a detector trained for these objects");
-    detector = std::move(y);
-  } else {
-    throw make_error("--detector " + o.detector, "unknown detector", "Use yolo:MODEL_DIR, geometric or oracle");
-  }
+  const std::shared_ptr<Detector> detector = make_detector(o.detector, models, pp.encode, sim, &oracle);
   const Pipeline pipe(models.models, detector, pp);
 
   RunReport rep;
@@ -198,7 +203,7 @@ RunReport run_pipeline_job(const RunOptions& o) {
     }
     if (static_cast<int>(pngs.size()) < o.overlays) {
       std::vector<unsigned char> buf;
-      cv::imencode(".png", overlay(f, r.encoded, r, models.models), buf);
+      cv::imencode(".png", pipeline_overlay(f, r.encoded, r, models.models), buf);
       char name[64];
       std::snprintf(name, sizeof(name), "overlays/%06d_%06d.png", scene_id, im_id);
       pngs.emplace_back(name, std::move(buf));

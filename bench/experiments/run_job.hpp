@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <string>
 
+#include "bench/experiments/render_job.hpp"
 #include "pipeline/pipeline.hpp"
 
 namespace binpick {
@@ -31,6 +32,19 @@ struct RunReport {
   StageTimes time_ms;  // summed over frames
   double wall_s = 0;
 };
+
+class OracleDetector;
+
+// A detector by name: yolo:MODEL_DIR | geometric | oracle (needs ground
+// truth; *oracle is set to it so that the caller can feed it each frame).
+std::shared_ptr<Detector> make_detector(const std::string& name, const ExperimentModels& models,
+                                        const EncodeParams& encode, bool has_ground_truth, OracleDetector** oracle);
+
+// The IR image (ch2) cropped to the bin's ch3 foreground and enlarged 3x,
+// with the boxes (yellow) and the model's vertices at the estimated pose
+// (green; red label: no pose).
+cv::Mat pipeline_overlay(const Frame& f, const cv::Mat& encoded, const PipelineResult& r,
+                         const std::vector<ObjectModel>& models);
 
 // Throws binpick::Error for bad options or input; nothing is written then.
 RunReport run_pipeline_job(const RunOptions& options);

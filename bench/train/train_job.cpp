@@ -68,11 +68,16 @@ std::vector<unsigned char> loss_plot(const std::vector<std::pair<int, double>>& 
 
 }  // namespace
 
+fs::path darknet_folder(const fs::path& dataset) {
+  const fs::path d = fs::absolute(dataset);
+  return fs::is_regular_file(d / "darknet" / "obj.names") ? d / "darknet" : d;
+}
+
 TrainReport run_training(const TrainOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   // Inputs first: nothing is written before they are checked.
   if (!fs::is_directory(o.dataset)) throw make_error(o.dataset.string(), "dataset folder not found", "Check --dataset");
-  const fs::path dataset = fs::absolute(o.dataset), out = fs::absolute(o.out);
+  const fs::path dataset = darknet_folder(o.dataset), out = fs::absolute(o.out);
   const std::vector<std::string> names = lines_of(dataset / "obj.names");
   const std::vector<std::string> train = lines_of(dataset / "train.txt");
   if (names.empty() || train.empty())
@@ -83,6 +88,15 @@ TrainReport run_training(const TrainOptions& o) {
                      "Make a dataset with more scenes (dataset.valid_fraction of them go to valid.txt)");
   YoloNetSpec net = o.net;
   net.classes = static_cast<int>(names.size());
+  const bool has_roi = fs::is_regular_file(dataset / "roi.txt");
+  if (net.width <= 0 || net.height <= 0) {  // auto: the working area, rounded up to the net's stride
+    if (!has_roi)
+      throw make_error((dataset / "roi.txt").string(), "--input auto needs the working area of the dataset",
+                       "Pass --input WxH, or remake the dataset with this binpick (it writes roi.txt)");
+    const cv::Rect roi = read_roi(dataset / "roi.txt");
+    net.width = (roi.width + 31) / 32 * 32;
+    net.height = (roi.height + 31) / 32 * 32;
+  }
   const std::string cfg_text = yolo_cfg(net);  // validates the net
   {  // Labels of the training list in [0, 1]: evaluating them reads and checks them.
     struct None : Detector {
@@ -107,6 +121,7 @@ TrainReport run_training(const TrainOptions& o) {
     std::string names_text;
     for (const auto& n : names) names_text += n + "\n";
     write_file_atomic(out / (name + ".names"), names_text);
+    if (has_roi) write_file_atomic(out / "roi.txt", read_file(dataset / "roi.txt"));
     write_file_atomic(out / "train.data", "classes = " + std::to_string(net.classes) + "\ntrain = " +
                                               (dataset / "train.txt").string() + "\nvalid = " +
                                               (dataset / "valid.txt").string() + "\nnames = " +
@@ -182,7 +197,7 @@ TrainReport run_training(const TrainOptions& o) {
     fs::remove(out / "train.data");
   } catch (...) {
     fs::remove_all(out / "backup", ec);
-    for (const char* f : {"train.data", "eval.json"}) fs::remove(out / f, ec);
+    for (const char* f : {"train.data", "eval.json", "roi.txt"}) fs::remove(out / f, ec);
     for (const char* f : {"train.log", "loss.png"}) fs::remove(out / f, ec);
     for (const std::string ext : {".cfg", ".names", ".weights", ".weights.tmp"}) fs::remove(out / (name + ext), ec);
     remove_created_directories(created);

@@ -4,6 +4,7 @@
 //   OUT/NAME.cfg      the generated network (bench/train/darknet_cfg.hpp)
 //   OUT/NAME.weights  the best checkpoint by AP@0.5 on the dataset's valid.txt
 //   OUT/NAME.names    the classes
+//   OUT/roi.txt       the working area the net sees (from the dataset; YoloDetector::from_dir reads it)
 //   OUT/train.log     darknet's output, as it ran
 //   OUT/loss.png      the average loss per iteration
 //   OUT/eval.json     AP per checkpoint, the chosen one, the command
@@ -19,7 +20,7 @@ namespace binpick {
 
 struct TrainOptions {
   std::filesystem::path dataset, out;
-  YoloNetSpec net;               // classes are taken from the dataset
+  YoloNetSpec net;               // classes are taken from the dataset; width/height <= 0: auto (roi.txt)
   std::string command;           // written into eval.json
   std::string darknet = "darknet";
 };
@@ -32,6 +33,10 @@ struct TrainReport {
   double final_loss = 0;
   double wall_s = 0;
 };
+
+// The Darknet part of a binpick dataset: DIR/darknet, or DIR itself when it
+// holds obj.names (a bare Darknet split).
+std::filesystem::path darknet_folder(const std::filesystem::path& dataset);
 
 // Throws binpick::Error for a missing or empty dataset, labels outside
 // [0, 1], darknet not installed, or a darknet run that fails.

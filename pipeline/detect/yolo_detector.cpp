@@ -105,6 +105,17 @@ YoloDetector::YoloDetector(const fs::path& cfg, const fs::path& weights, std::ve
 
 YoloDetector::~YoloDetector() = default;
 
+cv::Rect read_roi(const fs::path& file) {
+  std::istringstream in(read_text(file, "working area"));
+  cv::Rect r;
+  std::string extra;
+  if (!(in >> r.x >> r.y >> r.width >> r.height) || (in >> extra) || r.x < 0 || r.y < 0 || r.width <= 0 ||
+      r.height <= 0)
+    throw make_error(file.string(), "not a working area (expected 'x y w h': integers, x, y >= 0, w, h > 0)",
+                     "Copy roi.txt from the dataset the model was trained on");
+  return r;
+}
+
 std::unique_ptr<YoloDetector> YoloDetector::from_dir(const fs::path& dir, YoloParams params) {
   if (!fs::is_directory(dir)) throw make_error(dir.string(), "detector folder not found", "Check the path");
   const fs::path names_file = one_file(dir, ".names");
@@ -112,6 +123,7 @@ std::unique_ptr<YoloDetector> YoloDetector::from_dir(const fs::path& dir, YoloPa
   std::istringstream in(read_text(names_file, "class names"));
   for (std::string line; std::getline(in, line);)
     if (!line.empty()) names.push_back(line);
+  if (params.roi.empty() && fs::is_regular_file(dir / "roi.txt")) params.roi = read_roi(dir / "roi.txt");
   return std::make_unique<YoloDetector>(one_file(dir, ".cfg"), one_file(dir, ".weights"), names, params);
 }
 

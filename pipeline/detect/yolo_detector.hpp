@@ -5,7 +5,9 @@
 // it in training: RGB = (ch3, ch2, ch1), see pipeline/encode.
 //
 // A model folder (assets/detectors/NAME) holds exactly one *.cfg, one
-// *.weights and one *.names (a class name per line, in class-id order).
+// *.weights and one *.names (a class name per line, in class-id order), and
+// optionally roi.txt ("x y w h", pixels): the part of the frame the net was
+// trained on (the bin's working area), used unless YoloParams::roi is set.
 #include <filesystem>
 #include <memory>
 #include <string>
@@ -23,6 +25,10 @@ struct YoloParams {
   cv::Rect roi;
 };
 
+// Reads roi.txt ("x y w h", integers, positive size); throws binpick::Error
+// naming the file otherwise.
+cv::Rect read_roi(const std::filesystem::path& file);
+
 class YoloDetector : public Detector {
  public:
   // Throws binpick::Error naming the files for a missing file, an unreadable
@@ -36,6 +42,7 @@ class YoloDetector : public Detector {
   std::vector<Detection> detect(const cv::Mat& encoded, const Frame& frame) override;
   std::string name() const override { return "yolo"; }
   const std::vector<std::string>& class_names() const { return names_; }
+  const cv::Rect& roi() const { return p_.roi; }
   cv::Size input_size() const { return input_; }
 
  private:

@@ -1,0 +1,591 @@
+#include "bench/experiments/bench_job.hpp"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+
+#include "bench/dataset/dataset_job.hpp"
+#include "bench/experiments/oracle_detector.hpp"
+#include "bench/experiments/run_job.hpp"
+#include "bench/metrics/pose_error.hpp"
+#include "bench/metrics/scores.hpp"
+#include "bench/report/plot.hpp"
+#include "pipeline/types/atomic_file.hpp"
+#include "pipeline/types/error.hpp"
+#include "pipeline/types/rng.hpp"
+
+namespace binpick {
+namespace fs = std::filesystem;
+using json = nlohmann::ordered_json;
+
+namespace {
+
+constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
+
+struct Pick {
+  int test = 0, pick = 0, detections = 0;
+  double t_filter_mm = 0;
+  int gt_id = -1;
+  bool topmost = false, pose_ok = false;
+  double visib_fract = 0, box_iou = 0, mask_iou = 0;
+  double te_mm = kNan, re_deg = kNan, adds_mm = kNan, mssd_mm = kNan, mspd_px = kNan;
+  bool tp = false;
+  std::string reason;  // FP reason, empty for TP
+  double frame_ms = 0;
+};
+
+struct TestResult {
+  std::vector<Pick> picks;
+  int pickable_frames = 0;  // frames with a topmost object in the bin
+  int left_in_bin = 0, objects = 0;
+  std::string stop;  // why the loop ended
+};
+
+struct ConfigRun {
+  std::string name, detector;
+  std::vector<TestResult> tests;
+  std::vector<metrics::ImageErrors> bop_images;
+  StageTimes time_ms;  // summed over frames
+  int frames = 0, detector_runs = 0;
+  std::vector<std::pair<std::string, cv::Mat>> overlays;
+  metrics::ArScores ar;
+};
+
+// Sensor noise x s: the random effects (shot, axial, amplitude, lateral).
+void scale_noise(sensor::ToFParams& p, double s) {
+  for (sensor::Effect* e : {&p.ir_shot_noise, &p.axial_noise, &p.amplitude_noise, &p.lateral_noise}) e->scale *= s;
+}
+
+metrics::DepthImage to_depth_image(const cv::Mat& depth_mm) {
+  metrics::DepthImage d{depth_mm.cols, depth_mm.rows, std::vector<float>(depth_mm.total())};
+  for (int v = 0; v < depth_mm.rows; ++v)
+    for (int u = 0; u < depth_mm.cols; ++u) d.z[size_t(v) * depth_mm.cols + u] = depth_mm.at<float>(v, u);
+  d.u0 = d.v0 = 0, d.u1 = d.width - 1, d.v1 = d.height - 1;
+  return d;
+}
+
+// IoU of the model's projected silhouette at T_cam_obj, where it is not
+// hidden behind the observed depth (15 mm, BOP's delta), with the true visible mask.
+double projected_mask_iou(const ObjectModel& m, const Isometry3& T_cam_obj, const Frame& f, const cv::Mat& mask_visib) {
+  const metrics::DepthImage est = metrics::render_depth(
+      m.mesh, T_cam_obj.linear(), T_cam_obj.translation(),
+      [&f](const Eigen::Vector3d& p) { return f.camera.project(p); }, f.camera.width, f.camera.height);
+  int inter = 0, uni = 0;
+  const cv::Rect b = cv::boundingRect(mask_visib);
+  const int u0 = std::min(b.x, est.u0), v0 = std::min(b.y, est.v0);
+  const int u1 = std::max(b.x + b.width - 1, est.u1), v1 = std::max(b.y + b.height - 1, est.v1);
+  for (int v = std::max(0, v0); v <= std::min(f.camera.height - 1, v1); ++v)
+    for (int u = std::max(0, u0); u <= std::min(f.camera.width - 1, u1); ++u) {
+      const float z = est.at(u, v), zo = f.depth_mm.at<float>(v, u);
+      const bool e = z > 0 && (zo <= 0 || z <= zo + 15);
+      const bool g = mask_visib.at<uchar>(v, u) != 0;
+      inter += e && g;
+      uni += e || g;
+    }
+  return uni ? double(inter) / uni : 0;
+}
+
+// The errors of one frame's estimates against its BOP targets.
+metrics::ImageErrors image_errors(const PipelineResult& r, const scene::FrameGroundTruth& gt, const Frame& f,
+                                  const std::vector<ObjectModel>& models,
+                                  const std::vector<std::vector<metrics::SymTransform>>& syms,
+                                  const metrics::BopThresholds& th) {
+  metrics::ImageErrors im;
+  const Eigen::Matrix3d K = f.camera.K();
+  const metrics::DepthImage test = to_depth_image(f.depth_mm);
+  // Renders through the real (distorted) camera, so that they line up with
+  // the test depth; MSPD uses K, as bop_toolkit.
+  const metrics::Projector cam = [&f](const Eigen::Vector3d& p) { return f.camera.project(p); };
+  std::vector<metrics::DepthImage> gt_render;
+  for (const auto& g : gt.objects) {
+    im.gt_obj.push_back(g.model_index + 1);
+    im.gt_target.push_back(g.visib_fract >= 0.1);
+    im.gt_diameter_mm.push_back(models[g.model_index].diameter_mm);
+    gt_render.push_back(g.visib_fract >= 0.1 ? metrics::render_depth(models[g.model_index].mesh, g.T_cam_obj.linear(),
+                                                                      g.T_cam_obj.translation(), cam, f.camera.width,
+                                                                      f.camera.height)
+                                             : metrics::DepthImage{});
+  }
+  const size_t ng = gt.objects.size(), nt = th.vsd_taus_frac.size();
+  im.vsd.assign(nt, {});
+  for (const ObjectEstimate& e : r.objects) {
+    if (!e.ok) continue;
+    const int c = e.detection.class_id;
+    const ObjectModel& m = models[c];
+    const Eigen::Matrix3d R = e.reg.T_cam_obj.linear();
+    const Eigen::Vector3d t = e.reg.T_cam_obj.translation();
+    im.est_score.push_back(e.detection.score);
+    im.est_obj.push_back(c + 1);
+    const metrics::DepthImage est = metrics::render_depth(m.mesh, R, t, cam, f.camera.width, f.camera.height);
+    std::vector<double> mssd(ng, INFINITY), mspd(ng, INFINITY);
+    std::vector<std::vector<double>> vsd(nt, std::vector<double>(ng, 1.0));
+    std::vector<double> taus;
+    for (const double k : th.vsd_taus_frac) taus.push_back(k * m.diameter_mm);
+    const metrics::Points pts = metrics::model_points(m.mesh);
+    for (size_t g = 0; g < ng; ++g) {
+      const auto& o = gt.objects[g];
+      if (!im.gt_target[g] || o.model_index != c) continue;
+      const Eigen::Matrix3d Rg = o.T_cam_obj.linear();
+      const Eigen::Vector3d tg = o.T_cam_obj.translation();
+      // MSSD >= |t - t_gt| for a model centred at its origin: far pairs
+      // match at no threshold (<= 0.5 d), so skip their costly errors.
+      if ((t - tg).norm() > m.diameter_mm) continue;
+      mssd[g] = metrics::mssd(R, t, Rg, tg, pts, syms[c]);
+      mspd[g] = metrics::mspd(R, t, Rg, tg, K, pts, syms[c]);
+      const auto v = metrics::vsd(est, gt_render[g], test, K, th.vsd_delta_mm, taus);
+      for (size_t k = 0; k < nt; ++k) vsd[k][g] = v[k];
+    }
+    im.mssd.push_back(mssd);
+    im.mspd.push_back(mspd);
+    for (size_t k = 0; k < nt; ++k) im.vsd[k].push_back(vsd[k]);
+  }
+  return im;
+}
+
+// Scores the picked detection against the ground truth (see the header).
+Pick score_pick(const ObjectEstimate& e, const scene::FrameGroundTruth& gt, const Frame& f,
+                const std::vector<ObjectModel>& models, const std::vector<std::vector<metrics::SymTransform>>& syms,
+                const BenchSpec& bs) {
+  Pick p;
+  p.pose_ok = e.ok;
+  const cv::Rect& box = e.detection.box;
+  std::vector<std::pair<int, size_t>> inside;  // visible pixels in the box, object index
+  for (size_t g = 0; g < gt.objects.size(); ++g) {
+    const auto& o = gt.objects[g];
+    if (o.px_count_visib == 0) continue;
+    const int n = cv::countNonZero(o.mask_visib(box & cv::Rect(0, 0, f.camera.width, f.camera.height)));
+    if (n > 0) inside.emplace_back(n, g);
+  }
+  std::sort(inside.begin(), inside.end(), std::greater<>());
+  if (inside.empty() || inside[0].first < 0.5 * gt.objects[inside[0].second].px_count_visib) {
+    p.reason = "no_object";
+    if (!inside.empty()) p.gt_id = gt.objects[inside[0].second].id;  // removed all the same
+    return p;
+  }
+  const auto& o = gt.objects[inside[0].second];
+  p.gt_id = o.id;
+  p.topmost = o.topmost;
+  p.visib_fract = o.visib_fract;
+  p.box_iou = box_iou(box, o.bbox_visib);
+  const bool two = inside.size() > 1 && inside[1].first >= 0.25 * inside[0].first &&
+                   inside[1].first >= 0.5 * gt.objects[inside[1].second].px_count_visib && p.box_iou < 0.5;
+  if (e.ok) {
+    const ObjectModel& m = models[o.model_index];
+    const Eigen::Matrix3d R = e.reg.T_cam_obj.linear(), Rg = o.T_cam_obj.linear();
+    const Eigen::Vector3d t = e.reg.T_cam_obj.translation(), tg = o.T_cam_obj.translation();
+    const auto& S = syms[o.model_index];
+    const metrics::Points pts = metrics::model_points(m.mesh);
+    p.te_mm = metrics::te_sym(R, t, Rg, tg, S);
+    p.re_deg = metrics::re_sym(R, Rg, S) * 180 / M_PI;
+    p.adds_mm = metrics::adds(R, t, Rg, tg, pts);
+    p.mssd_mm = metrics::mssd(R, t, Rg, tg, pts, S);
+    p.mspd_px = metrics::mspd(R, t, Rg, tg, f.camera.K(), pts, S);
+    p.mask_iou = projected_mask_iou(m, e.reg.T_cam_obj, f, o.mask_visib);
+  }
+  const bool pose_right = e.ok && p.mask_iou >= bs.mask_iou_min &&
+                          p.mssd_mm <= bs.mssd_max_frac * models[o.model_index].diameter_mm;
+  if (two) p.reason = "two_objects";
+  else if (!o.topmost) p.reason = "not_topmost";
+  else if (!e.ok) p.reason = "no_pose";
+  else if (!pose_right) p.reason = "wrong_pose";
+  p.tp = p.reason.empty();
+  return p;
+}
+
+ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::string& detector_override,
+                     double noise_scale, const PipelineParams& pipeline_params, int overlays) {
+  ExperimentSpec spec = load_experiment(config);
+  scale_noise(spec.sensor, noise_scale);
+  const ExperimentModels models = load_models(spec);
+  const int tests = o.tests > 0 ? o.tests : spec.bench.tests;
+  PipelineParams pp = pipeline_params;
+  pp.encode = encode_params_for(spec);
+  ConfigRun run;
+  run.name = spec.name;
+  run.detector = detector_override.empty() ? spec.bench.detector : detector_override;
+  OracleDetector* oracle = nullptr;
+  const auto detector = make_detector(run.detector, models, pp.encode, true, &oracle);
+  const Pipeline pipe(models.models, detector, pp);
+  std::vector<std::vector<metrics::SymTransform>> syms;
+  for (const auto& m : models.models) syms.push_back(metrics::symmetry_transforms(m.symmetries));
+  const metrics::BopThresholds th = metrics::BopThresholds::bop19(spec.sensor.camera.width);
+  const sensor::ToFSensor sensor(spec.sensor);
+  const Isometry3 T_world_cam = experiment_T_world_cam(spec);
+  scene::check_camera_sees_bin(spec.sensor.camera, T_world_cam, spec.bin);
+  int tp_overlays = 0, fp_overlays = 0;
+  for (int test = 0; test < tests; ++test) {
+    const uint64_t seed = mix_seed(spec.seed, static_cast<uint64_t>(test));
+    physics::Pile pile(spec.bin, spec.physics, models.models);
+    pile.drop(models.drop_order, seed);
+    scene::SimWorld world(pile, sensor, T_world_cam, spec.bin_ir_albedo);
+    TestResult tr;
+    tr.objects = static_cast<int>(pile.objects().size());
+    const int max_picks = spec.bench.max_picks > 0 ? spec.bench.max_picks : 2 * tr.objects;
+    for (int k = 0;; ++k) {
+      const auto in_bin = [&] {
+        int n = 0;
+        for (const auto& s : pile.objects()) n += s.in_bin;
+        return n;
+      };
+      if (in_bin() == 0) {
+        tr.stop = "bin empty";
+        break;
+      }
+      if (k >= max_picks) {
+        tr.stop = "max_picks";
+        break;
+      }
+      const scene::RenderedFrame fr = world.render(mix_seed(seed, static_cast<uint64_t>(k) + 1));
+      Frame f = fr.sensor.frame;
+      if (oracle) oracle->set_ground_truth(&fr.gt);
+      bool pickable = false;
+      for (const auto& s : pile.objects())
+        for (const auto& g : fr.gt.objects) pickable |= g.id == s.id && s.in_bin && g.topmost;
+      tr.pickable_frames += pickable;
+      const auto t0 = std::chrono::steady_clock::now();
+      const PipelineResult r = pipe.process(f);
+      const double frame_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+      ++run.frames;
+      run.detector_runs += r.filter.detector_runs;
+      for (double StageTimes::*m : {&StageTimes::encode, &StageTimes::filter_detect, &StageTimes::back_project,
+                                    &StageTimes::plane, &StageTimes::reg, &StageTimes::total})
+        run.time_ms.*m += r.times.*m;
+      run.bop_images.push_back(image_errors(r, fr.gt, f, models.models, syms, th));
+      if (r.objects.empty()) {
+        tr.stop = "nothing detected";
+        break;
+      }
+      Rng rng(mix_seed(seed, 200000 + static_cast<uint64_t>(k)));
+      const size_t chosen = std::min(r.objects.size() - 1, static_cast<size_t>(rng.uniform() * r.objects.size()));
+      Pick p = score_pick(r.objects[chosen], fr.gt, f, models.models, syms, spec.bench);
+      p.test = test + 1;
+      p.pick = k + 1;
+      p.detections = static_cast<int>(r.objects.size());
+      p.t_filter_mm = r.filter.t_mm;
+      p.frame_ms = frame_ms;
+      tr.picks.push_back(p);
+      if ((p.tp ? tp_overlays : fp_overlays) < overlays) {
+        PipelineResult one = r;
+        one.objects = {r.objects[chosen]};
+        char name[96];
+        std::snprintf(name, sizeof(name), "overlays/%s_test%d_pick%02d_%s.png", spec.name.c_str(), test + 1, k + 1,
+                      p.tp ? "TP" : ("FP_" + p.reason).c_str());
+        run.overlays.emplace_back(name, pipeline_overlay(f, r.encoded, one, models.models));
+        ++(p.tp ? tp_overlays : fp_overlays);
+      }
+      if (p.gt_id >= 0) pile.remove(p.gt_id);
+      if (o.progress)
+        std::fprintf(stderr, "bench %s: test %d/%d, pick %d, %s\n", spec.name.c_str(), test + 1, tests, k + 1,
+                     p.tp ? "TP" : ("FP " + p.reason).c_str());
+    }
+    for (const auto& s : pile.objects()) tr.left_in_bin += s.in_bin;
+    run.tests.push_back(std::move(tr));
+  }
+  run.ar = metrics::bop_ar(run.bop_images, th);
+  return run;
+}
+
+// Precision of the pooled picks with a 95 % percentile bootstrap interval (seeded).
+void precision_ci(const std::vector<const Pick*>& picks, double& lo, double& hi) {
+  lo = hi = 0;
+  if (picks.empty()) return;
+  Rng rng(0xB007);
+  std::vector<double> ps;
+  for (int b = 0; b < 2000; ++b) {
+    int tp = 0;
+    for (size_t i = 0; i < picks.size(); ++i)
+      tp += picks[std::min(picks.size() - 1, static_cast<size_t>(rng.uniform() * picks.size()))]->tp;
+    ps.push_back(100.0 * tp / picks.size());
+  }
+  std::sort(ps.begin(), ps.end());
+  lo = ps[50];
+  hi = ps[1949];
+}
+
+std::string f1(double v) {
+  if (std::isnan(v)) return "-";
+  char b[32];
+  std::snprintf(b, sizeof(b), "%.1f", v);
+  return b;
+}
+std::string f3(double v) {
+  if (std::isnan(v)) return "";
+  char b[32];
+  std::snprintf(b, sizeof(b), "%.3f", v);
+  return b;
+}
+
+double quantile(std::vector<double> v, double q) {
+  v.erase(std::remove_if(v.begin(), v.end(), [](double x) { return std::isnan(x); }), v.end());
+  if (v.empty()) return kNan;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<size_t>(q * (v.size() - 1) + 0.5))];
+}
+
+// The paper's Tables 2 and 3 (TEST 1-5, TOTAL, TP, FP, Precision %).
+const std::map<std::string, std::vector<std::array<int, 3>>> kPaper = {
+    {"hex_ring", {{30, 25, 5}, {30, 26, 4}, {30, 26, 4}, {30, 26, 4}, {30, 25, 5}}},
+    {"circular_ring", {{20, 17, 3}, {20, 18, 2}, {20, 17, 3}, {20, 17, 3}, {20, 17, 3}}}};
+
+struct Written {
+  BenchTotals totals;
+  json summary;
+  std::string report, csv;
+  std::vector<std::pair<std::string, std::vector<unsigned char>>> pngs;
+};
+
+Written summarise(const ConfigRun& run, const std::string& class_name, const BenchOptions& o) {
+  Written w;
+  BenchTotals& t = w.totals;
+  t.config = run.name;
+  std::vector<const Pick*> all;
+  std::map<std::string, int> reasons;
+  int pickable = 0;
+  for (const auto& tr : run.tests) {
+    for (const auto& p : tr.picks) {
+      all.push_back(&p);
+      t.tp += p.tp;
+      if (!p.tp) ++reasons[p.reason];
+    }
+    pickable += tr.pickable_frames;
+    t.left_in_bin += tr.left_in_bin;
+    t.objects += tr.objects;
+  }
+  t.picks = static_cast<int>(all.size());
+  t.fp = t.picks - t.tp;
+  t.precision = t.picks ? 100.0 * t.tp / t.picks : 0;
+  precision_ci(all, t.precision_lo, t.precision_hi);
+  t.recall_topmost = pickable ? 100.0 * t.tp / pickable : 0;
+  t.ar = run.ar.ar;
+
+  std::ostringstream csv;
+  csv << "config,test,pick,detections,t_filter_mm,gt_id,topmost,visib_fract,box_iou,pose_ok,mask_iou,te_mm,re_deg,"
+         "adds_mm,mssd_mm,mspd_px,result,reason\n";
+  for (const Pick* p : all)
+    csv << run.name << "," << p->test << "," << p->pick << "," << p->detections << "," << f3(p->t_filter_mm) << ","
+        << p->gt_id << "," << p->topmost << "," << f3(p->visib_fract) << "," << f3(p->box_iou) << "," << p->pose_ok
+        << "," << f3(p->mask_iou) << "," << f3(p->te_mm) << "," << f3(p->re_deg) << "," << f3(p->adds_mm) << ","
+        << f3(p->mssd_mm) << "," << f3(p->mspd_px) << "," << (p->tp ? "TP" : "FP") << "," << p->reason << "\n";
+  w.csv = csv.str();
+
+  const double n = std::max(1, run.frames);
+  std::ostringstream md;
+  md << "## " << run.name << " (" << class_name << "), detector " << run.detector << "\n\n";
+  md << "| | TOTAL | TP | FP | Precision (%) | paper TOTAL | paper TP | paper FP | paper Precision (%) |\n"
+        "|---|---|---|---|---|---|---|---|---|\n";
+  const auto paper = kPaper.count(class_name) ? kPaper.at(class_name) : std::vector<std::array<int, 3>>{};
+  int ptot = 0, ptp = 0;
+  std::vector<double> per_test;
+  for (size_t i = 0; i < run.tests.size(); ++i) {
+    int tp = 0;
+    for (const auto& p : run.tests[i].picks) tp += p.tp;
+    const int tot = static_cast<int>(run.tests[i].picks.size());
+    per_test.push_back(tot ? 100.0 * tp / tot : 0);
+    md << "| TEST " << i + 1 << " | " << tot << " | " << tp << " | " << tot - tp << " | " << f1(per_test.back())
+       << " | ";
+    if (i < paper.size()) {
+      md << paper[i][0] << " | " << paper[i][1] << " | " << paper[i][2] << " | " << f1(100.0 * paper[i][1] / paper[i][0])
+         << " |\n";
+      ptot += paper[i][0], ptp += paper[i][1];
+    } else {
+      md << " | | | |\n";
+    }
+  }
+  md << "| **all** | " << t.picks << " | " << t.tp << " | " << t.fp << " | **" << f1(t.precision) << "** ("
+     << f1(t.precision_lo) << "-" << f1(t.precision_hi) << ") | " << ptot << " | " << ptp << " | " << ptot - ptp
+     << " | " << (ptot ? f1(100.0 * ptp / ptot) : "-") << " |\n\n";
+  md << "Precision in brackets: 95 % bootstrap interval over picks (2000 resamples).\n\n";
+  md << "| what the paper lacks | value |\n|---|---|\n";
+  md << "| recall of topmost rings (TP / frames with a topmost ring in the bin) | " << f1(t.recall_topmost) << " % |\n";
+  md << "| objects left in the bin at the end | " << t.left_in_bin << " of " << t.objects << " |\n";
+  md << "| why each test ended | ";
+  for (size_t i = 0; i < run.tests.size(); ++i) md << (i ? ", " : "") << run.tests[i].stop;
+  md << " |\n";
+  md << "| FP reasons | ";
+  if (reasons.empty()) md << "none";
+  for (auto it = reasons.begin(); it != reasons.end(); ++it) md << (it == reasons.begin() ? "" : ", ") << it->first << " " << it->second;
+  md << " |\n";
+  md << "| BOP AR (all estimates of all frames vs targets with visib_fract >= 0.1) | " << f3(run.ar.ar) << " (VSD "
+     << f3(run.ar.ar_vsd) << ", MSSD " << f3(run.ar.ar_mssd) << ", MSPD " << f3(run.ar.ar_mspd) << "; "
+     << run.ar.estimates << " estimates, " << run.ar.targets << " targets) |\n";
+  md << "| detector runs per frame (depth filter) | " << f1(run.detector_runs / n) << " |\n";
+  char tm[256];
+  std::snprintf(tm, sizeof(tm), "encode %.2f, filter + detect %.2f, back-project %.2f, plane %.2f, register %.2f, total %.2f",
+                run.time_ms.encode / n, run.time_ms.filter_detect / n, run.time_ms.back_project / n,
+                run.time_ms.plane / n, run.time_ms.reg / n, run.time_ms.total / n);
+  md << "| time per frame, ms (all detections posed) | " << tm << " |\n\n";
+
+  // Pose errors of the picks with a pose (median / 90th percentile).
+  std::vector<double> te, re, adds, mssd;
+  for (const Pick* p : all)
+    if (p->pose_ok && p->gt_id >= 0 && !std::isnan(p->te_mm))
+      te.push_back(p->te_mm), re.push_back(p->re_deg), adds.push_back(p->adds_mm), mssd.push_back(p->mssd_mm);
+  md << "| pose error of the picks (" << te.size() << ") | median | 90th percentile |\n|---|---|---|\n";
+  md << "| translation (mm, up to symmetry) | " << f1(quantile(te, 0.5)) << " | " << f1(quantile(te, 0.9)) << " |\n";
+  md << "| rotation (deg, symmetry-aware) | " << f1(quantile(re, 0.5)) << " | " << f1(quantile(re, 0.9)) << " |\n";
+  md << "| ADD-S (mm) | " << f1(quantile(adds, 0.5)) << " | " << f1(quantile(adds, 0.9)) << " |\n";
+  md << "| MSSD (mm) | " << f1(quantile(mssd, 0.5)) << " | " << f1(quantile(mssd, 0.9)) << " |\n\n";
+
+  const std::string prefix = run.name + "_";
+  std::vector<std::string> labels;
+  for (size_t i = 0; i < per_test.size(); ++i) labels.push_back("TEST " + std::to_string(i + 1));
+  w.pngs.emplace_back(prefix + "precision.png",
+                      plot::bars("precision per test (%), " + run.name, labels, per_test, 100.0));
+  w.pngs.emplace_back(prefix + "errors.png",
+                      plot::histograms({{"translation (mm)", te}, {"rotation (deg)", re}, {"ADD-S (mm)", adds},
+                                        {"MSSD (mm)", mssd}}));
+  md << "![precision per test](" << prefix << "precision.png)\n![pose errors](" << prefix << "errors.png)\n\n";
+  for (const auto& [name, img] : run.overlays) {
+    md << "![" << name << "](" << name << ") ";
+    std::vector<unsigned char> buf;
+    cv::imencode(".png", img, buf);
+    w.pngs.emplace_back(name, std::move(buf));
+  }
+  md << "\n\n";
+  w.report = md.str();
+
+  json reasons_j = json::object();
+  for (const auto& [k, v] : reasons) reasons_j[k] = v;
+  w.summary = {{"config", run.name},
+               {"detector", run.detector},
+               {"picks", t.picks},
+               {"tp", t.tp},
+               {"fp", t.fp},
+               {"precision", t.precision},
+               {"precision_ci95", {t.precision_lo, t.precision_hi}},
+               {"recall_topmost", t.recall_topmost},
+               {"left_in_bin", t.left_in_bin},
+               {"objects", t.objects},
+               {"fp_reasons", reasons_j},
+               {"bop", {{"ar", run.ar.ar}, {"ar_vsd", run.ar.ar_vsd}, {"ar_mssd", run.ar.ar_mssd},
+                        {"ar_mspd", run.ar.ar_mspd}, {"targets", run.ar.targets}, {"estimates", run.ar.estimates}}},
+               {"detector_runs_per_frame", run.detector_runs / n}};
+  (void)o;
+  return w;
+}
+
+void write_all(const fs::path& out, const std::vector<std::pair<std::string, std::vector<unsigned char>>>& files) {
+  std::error_code ec;
+  const auto created = create_directories_tracked(out / "overlays");
+  try {
+    for (const auto& [name, bytes] : files) write_file_atomic(out / name, bytes);
+  } catch (...) {
+    for (const auto& f : files) fs::remove(out / f.first, ec);
+    remove_created_directories(created);
+    throw;
+  }
+}
+
+std::vector<unsigned char> bytes(const std::string& s) { return {s.begin(), s.end()}; }
+
+}  // namespace
+
+std::vector<BenchVariant> bench_variants() {
+  std::vector<BenchVariant> v;
+  v.push_back({"default", "", 1, {}});
+  BenchVariant b{"depth_only", "", 1, {}};
+  b.pipeline.channels = PipelineParams::Channels::DepthOnly;
+  v.push_back(b);
+  b = {"ir_only", "", 1, {}};
+  b.pipeline.channels = PipelineParams::Channels::IrOnly;
+  v.push_back(b);
+  b = {"no_filter", "", 1, {}};
+  b.pipeline.filter.enabled = false;
+  v.push_back(b);
+  b = {"no_plane", "", 1, {}};
+  b.pipeline.plane.enabled = false;
+  v.push_back(b);
+  v.push_back({"geometric", "geometric", 1, {}});
+  v.push_back({"oracle", "oracle", 1, {}});
+  for (const double s : {0.0, 0.5, 2.0, 4.0}) {
+    char name[32];
+    std::snprintf(name, sizeof(name), "noise_%g", s);
+    v.push_back({name, "", s, {}});
+  }
+  return v;
+}
+
+std::vector<BenchTotals> run_bench(const BenchOptions& o) {
+  if (o.configs.empty()) throw make_error("--config", "missing", "Pass at least one experiment config");
+  if (o.out.empty()) throw make_error("--out", "missing", "Pass an output folder");
+  std::error_code ec;
+  if (fs::exists(o.out, ec) && !(fs::is_directory(o.out, ec) && fs::is_empty(o.out, ec)))
+    throw make_error(o.out.string(), "output folder exists and is not empty", "Choose a new or empty --out");
+  if (!(o.noise_scale >= 0)) throw make_error("--noise-scale", "must be >= 0", "");
+  for (const auto& c : o.configs) load_experiment(c);  // every config checked before anything runs
+
+  std::vector<BenchVariant> variants;
+  if (o.sweep.empty()) {
+    variants.push_back({"", o.detector, o.noise_scale, o.pipeline});
+  } else {
+    const auto known = bench_variants();
+    std::stringstream ss(o.sweep);
+    for (std::string name; std::getline(ss, name, ',');) {
+      bool found = false;
+      for (const auto& v : known)
+        if (name == "all" || v.name == name) variants.push_back(v), found = true;
+      if (!found) {
+        std::string list;
+        for (const auto& v : known) list += " " + v.name;
+        throw make_error("--sweep " + o.sweep, "unknown variant '" + name + "'", "Use all or a comma list of:" + list);
+      }
+    }
+  }
+
+  std::vector<BenchTotals> totals;
+  std::vector<std::pair<std::string, std::vector<unsigned char>>> files;
+  std::string report = "# binpick bench: the paper's pick loop (section 4.1)\n\nRegenerate with:\n\n```\n" +
+                       o.command + "\n```\n\n";
+  std::string csv;
+  json summary = json::array();
+  std::string sweep_md = "| variant | config | detector | picks | TP | FP | precision (%) | 95 % CI | recall of topmost (%) | FP reasons |\n|---|---|---|---|---|---|---|---|---|---|\n";
+  std::vector<std::string> sweep_labels;
+  std::vector<double> sweep_values;
+  for (const auto& v : variants) {
+    for (const auto& c : o.configs) {
+      const ExperimentSpec spec = load_experiment(c);
+      const ExperimentModels models = load_models(spec);
+      const ConfigRun run = run_config(c, o, v.detector, v.noise_scale, v.pipeline, o.sweep.empty() ? o.overlays : 0);
+      Written w = summarise(run, models.models.front().class_name, o);
+      if (!v.name.empty()) w.summary["variant"] = v.name;
+      totals.push_back(w.totals);
+      summary.push_back(w.summary);
+      csv += csv.empty() ? w.csv : w.csv.substr(w.csv.find('\n') + 1);
+      if (o.sweep.empty()) {
+        report += w.report;
+        for (auto& p : w.pngs) files.push_back(std::move(p));
+      } else {
+        std::string reasons;
+        for (auto it = w.summary["fp_reasons"].begin(); it != w.summary["fp_reasons"].end(); ++it)
+          reasons += (reasons.empty() ? "" : ", ") + it.key() + " " + std::to_string(it.value().get<int>());
+        sweep_md += "| " + v.name + " | " + run.name + " | " + run.detector + " | " + std::to_string(w.totals.picks) +
+                    " | " + std::to_string(w.totals.tp) + " | " + std::to_string(w.totals.fp) + " | " +
+                    f1(w.totals.precision) + " | " + f1(w.totals.precision_lo) + "-" + f1(w.totals.precision_hi) +
+                    " | " + f1(w.totals.recall_topmost) + " | " + reasons + " |\n";
+        sweep_labels.push_back(v.name + " " + run.name.substr(run.name.find('_') + 1));
+        sweep_values.push_back(w.totals.precision);
+      }
+    }
+  }
+  if (!o.sweep.empty()) {
+    report += "## Ablations and sweeps\n\n" + sweep_md + "\n![precision per variant](sweep.png)\n";
+    files.emplace_back("sweep.md", bytes(report));
+    files.emplace_back("sweep.png", plot::bars("precision (%) per variant", sweep_labels, sweep_values, 100.0));
+  } else {
+    files.emplace_back("report.md", bytes(report));
+  }
+  files.emplace_back("per_pick.csv", bytes(csv));
+  files.emplace_back("summary.json", bytes(summary.dump(2) + "\n"));
+  write_all(o.out, files);
+  return totals;
+}
+
+}  // namespace binpick

@@ -1,0 +1,80 @@
+#pragma once
+// `binpick bench`: the paper's experiment (section 4.1) on simulated piles,
+// scored against exact ground truth.
+//
+// Per config (one object type) and test (a new pile, seed mix(seed, test)):
+//   1. render a frame;  2. run the pipeline;  3. pick one detection at
+//   random (seeded) and score it;  4. remove the ground-truth object it
+//   corresponds to and re-settle;  5. repeat until nothing is detected, the
+//   bin is empty, or max_picks.
+//
+// The pick corresponds to the object with the most visible pixels inside
+// its box. TP, as the paper defines it: the model projected at the estimated
+// pose matches the object's image (IoU of the projected visible silhouette
+// with the true visible mask >= bench.mask_iou_min) with a symmetry-aware
+// pose error within bench.mssd_max_frac x diameter (MSSD), AND the object is
+// topmost. Otherwise FP, with the first reason that applies:
+//   no_object    no object has half its visible mask inside the box
+//   two_objects  a second object shows in the box with at least a quarter
+//                of the pixels of the first, and the box is not the first's
+//                (box IoU < 0.5)
+//   not_topmost  the object is covered by another
+//   no_pose      plane fit or registration failed
+//   wrong_pose   mask IoU or MSSD out of bounds
+// On every pick the corresponding object is removed, as in the paper (a
+// person took it out by hand).
+//
+// Output in OUT/ (per config NAME/ when several):
+//   report.md        the command, Tables 2-3 in the paper's form beside the
+//                    paper's numbers, recall, objects left, errors, BOP AR,
+//                    times, 95 % bootstrap intervals, plots, overlays
+//   per_pick.csv     one row per pick
+//   summary.json     the numbers of report.md
+//   precision.png, errors.png, overlays/*.png
+// Written at the end, atomically per file; a failed run leaves nothing.
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "pipeline/pipeline.hpp"
+
+namespace binpick {
+
+struct BenchOptions {
+  std::vector<std::filesystem::path> configs;
+  std::filesystem::path out;
+  std::string detector;  // empty: each config's bench.detector
+  int tests = 0;         // 0: each config's bench.tests
+  double noise_scale = 1;  // x every noise effect of the sensor
+  PipelineParams pipeline;  // ablation switches; encode comes from the config
+  int overlays = 4;         // TP and FP overlay PNGs each
+  std::string command;      // written at the top of report.md
+  bool progress = true;
+  // Ablations and sweeps: "" or a comma list of variant names (see
+  // bench_variants()), or "all". Writes OUT/sweep.md and OUT/sweep.png.
+  std::string sweep;
+};
+
+struct BenchVariant {
+  std::string name;       // e.g. "no_filter"
+  std::string detector;   // "" = the config's
+  double noise_scale = 1;
+  PipelineParams pipeline;
+};
+// default, depth_only, ir_only, no_filter, no_plane, geometric, oracle,
+// noise_0, noise_0.5, noise_2, noise_4 (the yolo detector is the default's).
+std::vector<BenchVariant> bench_variants();
+
+struct BenchTotals {
+  std::string config;
+  int picks = 0, tp = 0, fp = 0;
+  double precision = 0, precision_lo = 0, precision_hi = 0;  // 95 % bootstrap
+  double recall_topmost = 0;
+  int left_in_bin = 0, objects = 0;
+  double ar = 0;
+};
+
+// Throws binpick::Error for bad options or input; nothing is written then.
+std::vector<BenchTotals> run_bench(const BenchOptions& options);
+
+}  // namespace binpick
