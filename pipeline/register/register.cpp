@@ -84,7 +84,7 @@ ModelCloud make_model_cloud(const ObjectModel& model, int n, uint64_t seed) {
   c.top_z_mm = static_cast<float>(mesh_bbox(m).max().z());
   {  // Top-face footprint: samples on the top face, rasterised, closed, distance-transformed.
     const auto box = mesh_bbox(m);
-    const float cell = c.footprint_cell_mm, margin = 3.0f;
+    const float cell = c.footprint_cell_mm, margin = 8.0f;  // > 2 sigma of the edge jitter
     c.footprint_origin = box.min().head<2>().cast<float>() - Eigen::Vector2f::Constant(margin);
     const int w = static_cast<int>(std::ceil((box.sizes().x() + 2 * margin) / cell));
     const int h = static_cast<int>(std::ceil((box.sizes().y() + 2 * margin) / cell));
@@ -157,7 +157,7 @@ struct Registrar::Impl {
     const cv::Mat& f = model.footprint_sdf;
     const int x = static_cast<int>((q.x() - model.footprint_origin.x()) / model.footprint_cell_mm);
     const int y = static_cast<int>((q.y() - model.footprint_origin.y()) / model.footprint_cell_mm);
-    if (x < 0 || y < 0 || x >= f.cols || y >= f.rows) return 3.0f;  // outside, beyond the margin
+    if (x < 0 || y < 0 || x >= f.cols || y >= f.rows) return 8.0f;  // outside, beyond the margin
     return f.at<float>(y, x);
   }
 
@@ -167,13 +167,19 @@ struct Registrar::Impl {
 
   // The in-plane pose (angle about the object's own z axis when the
   // symmetry is discrete, and the shift in its xy plane) that best explains
-  // the silhouette, on a coarse then a fine grid, angle first. Penalty (mean
-  // mm): selected points outside the top face's footprint, and rays to
-  // deeper points that cross the top face's plane inside it (they should
-  // have hit the object). A move M (rotation about z, shift in xy) keeps
-  // the plane z = top_z, so every point's footprint coordinates are
-  // computed once and only moved in 2D: q' = R(a)^T (q - t).
-  Isometry3 refine_in_plane(const PlaneFitResult& plane, const Isometry3& T_cam_obj, bool angle) const {
+  // the silhouette. Each selected point must lie inside the top face's
+  // footprint, and each ray to a deeper point must cross the top face's
+  // plane outside it (it would have hit the object). With the sensor's edge
+  // jitter (sigma, mm) a point at signed distance d from the edge is seen
+  // inside with probability Phi(-d / sigma): the penalty is the negative log
+  // likelihood, capped so that a few stray points cannot dominate. The
+  // angle is searched over the whole symmetry period (noisy hex rings come
+  // out of ICP up to ~30 deg off), coarse to fine, jointly with the shift.
+  // A move M (rotation about z, shift in xy) keeps the plane z = top_z, so
+  // every point's footprint coordinates are computed once and only moved in
+  // 2D: q' = R(a)^T (q - t).
+  Isometry3 refine_in_plane(const PlaneFitResult& plane, const Isometry3& T_cam_obj, bool angle,
+                            double sigma_mm) const {
     const Isometry3 T_obj_cam = T_cam_obj.inverse();
     const Eigen::Vector3d c = T_obj_cam.translation();  // the camera in the object frame
     std::vector<Eigen::Vector2d> inside, outside;       // must be inside / outside the footprint
@@ -188,12 +194,23 @@ struct Registrar::Impl {
     }
     const size_t n = inside.size() + outside.size();
     if (n == 0) return T_cam_obj;
+    // -log Phi(-d / sigma) tabulated over d in [-kD, kD] mm; "outside" uses -d.
+    constexpr double kD = 12, kStep = 0.05, kCap = 6.9;  // cap: -log(1e-3)
+    std::vector<float> nll(static_cast<size_t>(2 * kD / kStep) + 1);
+    for (size_t i = 0; i < nll.size(); ++i) {
+      const double d = -kD + i * kStep;
+      nll[i] = static_cast<float>(std::min(kCap, -std::log(0.5 * std::erfc(d / (sigma_mm * std::sqrt(2.0))))));
+    }
+    const auto cost = [&](double d) {
+      const double i = std::clamp((d + kD) / kStep, 0.0, double(nll.size() - 1));
+      return nll[static_cast<size_t>(i + 0.5)];
+    };
     const auto penalty = [&](double a, double dx, double dy) {
       const Eigen::Matrix2d Rt = Eigen::Rotation2Dd(a).toRotationMatrix().transpose();
       const Eigen::Vector2d t(dx, dy);
       double pen = 0;
-      for (const auto& q : inside) pen += std::max(0.0f, footprint_distance(Eigen::Vector2d(Rt * (q - t))));
-      for (const auto& q : outside) pen += std::max(0.0f, -footprint_distance(Eigen::Vector2d(Rt * (q - t))));
+      for (const auto& q : inside) pen += cost(footprint_distance(Eigen::Vector2d(Rt * (q - t))));
+      for (const auto& q : outside) pen += cost(-footprint_distance(Eigen::Vector2d(Rt * (q - t))));
       return pen / n;
     };
     const double base = penalty(0, 0, 0);
@@ -213,14 +230,16 @@ struct Registrar::Impl {
           }
     };
     const double deg = M_PI / 180;
-    if (angle) search(10 * deg, 1.0 * deg, 0, 1);
-    search(0, 1, 1.0, 0.5);
-    if (angle) search(0.5 * deg, 0.1 * deg, 0, 1);
-    search(0, 1, 0.2, 0.1);
-    if (angle) search(0.1 * deg, 0.05 * deg, 0, 1);
+    const double period = model.symmetry_period_rad;
+    if (angle && period > 0) search(period / 2 - 3 * deg, 3 * deg, 1.0, 1.0);  // the whole period, 3 deg
+    else search(0, 1, 1.5, 0.5);
+    if (angle) search(1.5 * deg, 0.5 * deg, 0.5, 0.25);
+    else search(0, 1, 0.5, 0.25);
+    if (angle) search(0.3 * deg, 0.1 * deg, 0.1, 0.1);
+    else search(0, 1, 0.1, 0.05);
     // Move only for a clear gain: with exact points the ICP pose is right
-    // and the penalty is flat near zero.
-    if (!(best < 0.9 * base - 1e-3)) return T_cam_obj;
+    // and the likelihood is flat near its optimum.
+    if (!(best < base - 1e-3)) return T_cam_obj;
     Isometry3 M = Isometry3::Identity();
     M.linear() = Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ()).toRotationMatrix();
     M.translation() = Eigen::Vector3d(x, y, 0);
@@ -469,7 +488,7 @@ RegisterResult Registrar::register_points(const PointCloud& scene, const PlaneFi
   if (p.refine_in_plane && best.start >= 0 && !s.model.footprint_sdf.empty() &&
       best.inlier_rmse_mm >= p.polish_below_rmse_mm) {
     const bool angle = s.model.symmetry_period_rad > 0;  // 0: continuous symmetry, the angle is free
-    const Isometry3 refined = s.refine_in_plane(plane, best.T_cam_obj, angle);
+    const Isometry3 refined = s.refine_in_plane(plane, best.T_cam_obj, angle, p.silhouette_sigma_mm);
     if (refined.matrix() != best.T_cam_obj.matrix()) {  // re-score only a moved pose (kd-tree queries)
       best.T_cam_obj = refined;
       s.score(scene, best.T_cam_obj.inverse(), p.max_correspondence_mm, best.fitness, best.inlier_rmse_mm);

@@ -54,14 +54,21 @@ struct RegisterParams {
   int polish_iterations = 10;
   double polish_below_rmse_mm = 0.5;
   // After ICP: search the in-plane pose, the angle about the object's axis
-  // (+-10 deg; only for a discrete symmetry such as the hex ring's) and the
-  // shift in its plane (+-1.2 mm), that best explains the silhouette:
-  // selected points inside the top face's footprint, and the rays of the
-  // deeper region points (PlaneFitResult::beyond) outside it. The top face
-  // alone does not constrain these, and its edges are a few noisy pixels.
+  // (over the whole symmetry period; only for a discrete symmetry such as
+  // the hex ring's) and the shift in its plane (+-1.6 mm), that best
+  // explains the silhouette: selected points inside the top face's
+  // footprint, and the rays of the deeper region points
+  // (PlaneFitResult::beyond) outside it, each scored by its likelihood under
+  // the sensor's edge jitter. The top face alone does not constrain these,
+  // and its edges are a few noisy pixels.
   // Applied when the inlier RMSE is at least polish_below_rmse_mm (noisy
   // points; on near-exact points ICP is finer than the pixel silhouette).
   bool refine_in_plane = true;
+  // Edge jitter of the silhouette (mm). Kinect v2 lateral noise is 1.6 px, ~3 mm
+  // at 0.7 m; mixed pixels widen it. Oracle pick loop, hex ring, 60 picks: TP
+  // 50 / 52 / 53 / 53 at sigma 2 / 3 / 4.5 / 6 (43 % of 30 picks without the
+  // likelihood and the whole-period search).
+  double silhouette_sigma_mm = 4.5;
 };
 
 struct RegisterResult {
