@@ -181,8 +181,28 @@ TEST(Dataset, FieldNamesAndTypesAreBopToolkits) {
   for (const char* k : {"id", "image_id", "category_id", "bbox", "area", "iscrowd", "segmentation"})
     EXPECT_TRUE(a.contains(k)) << k;
   EXPECT_TRUE(a["segmentation"]["counts"].is_string());
+  // Darknet: the working-area crop and its depth-filtered variants, whose
+  // labels are a subset of the unfiltered image's (the filter only hides).
+  const cv::Rect roi = bin_roi(load_experiment(small_config()));
+  EXPECT_EQ(read_file(out / "darknet/roi.txt"), std::to_string(roi.x) + " " + std::to_string(roi.y) + " " +
+                                                    std::to_string(roi.width) + " " + std::to_string(roi.height) + "\n");
+  const cv::Mat crop = cv::imread((out / "darknet/images/000000_000000.png").string());
+  EXPECT_EQ(crop.size(), roi.size());
+  const auto lines = [](const fs::path& p) {
+    std::ifstream in(p);
+    std::vector<std::string> v;
+    for (std::string l; std::getline(in, l);) v.push_back(l);
+    return v;
+  };
+  for (const char* variant : {"_t1", "_t2"}) {
+    const auto base = lines(out / "darknet/labels/000000_000000.txt");
+    for (const auto& l : lines(out / ("darknet/labels/000000_000000" + std::string(variant) + ".txt")))
+      EXPECT_NE(std::find(base.begin(), base.end(), l), base.end()) << variant << ": " << l;
+  }
+  EXPECT_NE((read_file(out / "darknet/train.txt") + read_file(out / "darknet/valid.txt")).find("images/000000_000000_t2.png"),
+            std::string::npos);
   // Darknet labels: class cx cy w h, normalized.
-  std::ifstream labels(out / "labels/000000_000000.txt");
+  std::ifstream labels(out / "darknet/labels/000000_000000.txt");
   int cls;
   double cx, cy, w, h;
   int n = 0;
@@ -205,7 +225,7 @@ TEST(Dataset, ResumeAfterAnInterruptionIsByteIdentical) {
   // record (written last) and the cross-scene files, plus a stray temp file.
   fs::remove(cut / ".binpick/frames/000001_000001.json");
   fs::remove(cut / "coco/instances_train_pbr.json");
-  fs::remove(cut / "train.txt");
+  fs::remove(cut / "darknet/train.txt");
   std::ofstream(cut / "train_pbr/000001/.scene_gt.json.999.tmp") << "half";
   DatasetOptions again = options(cut, 2, 2);
   EXPECT_THROW(run_dataset(again), Error);  // refuses to overwrite without --resume

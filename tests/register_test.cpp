@@ -173,6 +173,7 @@ TEST_P(NoisyRegistrationAccuracy, WithinOneMillimetreAndOneDegree) {
     const Registrar reg(make_model_cloud(rig.model(), 150000, 5));
     RegisterParams params;
     params.method = GetParam().method;
+    params.silhouette_sigma_mm = 0;  // this sensor has no lateral noise: sharp edges
     for (uint64_t seed = 1; seed <= 3; ++seed) {
       const View v = rig.view(ring_pose(-15, 10, 8 * double(seed), 23 * double(seed)), seed);
       const PlaneFitResult plane = fit_plane_and_select(v.points, PlaneFitParams{});

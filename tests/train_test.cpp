@@ -44,7 +44,7 @@ fs::path tiny_dataset() {
   o.bop = o.coco = false;
   o.progress = false;
   run_dataset(o);
-  fs::copy_file(ds / "train.txt", ds / "valid.txt", fs::copy_options::overwrite_existing);
+  fs::copy_file(ds / "darknet/train.txt", ds / "darknet/valid.txt", fs::copy_options::overwrite_existing);
   return ds;
 }
 
@@ -63,6 +63,7 @@ TrainOptions tiny_options(const fs::path& dataset, const fs::path& out) {
   o.out = out;
   o.net.iterations = 2;
   o.net.batch = 2;
+  o.net.width = o.net.height = 0;  // auto: the dataset's working area
   o.command = "binpick train (test)";
   return o;
 }
@@ -87,6 +88,10 @@ TEST(Train, TinyRunClosesTheLoop) {
   // The model folder loads as the pipeline's detector.
   const auto det = YoloDetector::from_dir(out);
   EXPECT_EQ(det->class_names(), std::vector<std::string>{"hex_ring"});
+  // ... fed the crop it was trained on, at the working area rounded up to 32.
+  const cv::Rect roi = read_roi(tiny_dataset() / "darknet/roi.txt");
+  EXPECT_EQ(det->roi(), roi);
+  EXPECT_EQ(det->input_size(), cv::Size((roi.width + 31) / 32 * 32, (roi.height + 31) / 32 * 32));
 }
 
 TEST(Train, BadInputIsAClearErrorAndWritesNothing) {
@@ -101,7 +106,7 @@ TEST(Train, BadInputIsAClearErrorAndWritesNothing) {
   // A label outside [0, 1].
   const fs::path broken = temp("broken");
   fs::copy(ds, broken, fs::copy_options::recursive);
-  const fs::path label = *fs::directory_iterator(broken / "labels");
+  const fs::path label = *fs::directory_iterator(broken / "darknet/labels");
   std::ofstream(label) << "0 0.5 1.7 0.1 0.1\n";
   const std::string m = error_of(tiny_options(broken, out));
   EXPECT_NE(m.find(label.filename().string() + ":1"), std::string::npos) << m;

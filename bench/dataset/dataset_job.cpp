@@ -12,6 +12,7 @@
 
 #include "bench/dataset/coco_rle.hpp"
 #include "bench/experiments/render_job.hpp"
+#include "pipeline/register/register.hpp"
 #include "pipeline/types/atomic_file.hpp"
 #include "pipeline/types/error.hpp"
 #include "pipeline/types/rng.hpp"
@@ -376,6 +377,10 @@ cv::Rect bin_roi(const ExperimentSpec& spec) {
   const cv::Rect r(int(std::floor(u0)) - kMargin, int(std::floor(v0)) - kMargin, int(std::ceil(u1 - u0)) + 2 * kMargin + 1,
                    int(std::ceil(v1 - v0)) + 2 * kMargin + 1);
   return r & cv::Rect(0, 0, cam.width, cam.height);
+}
+
+double silhouette_sigma_for(const ExperimentSpec& spec) {
+  return RegisterParams{}.silhouette_sigma_mm * spec.sensor.lateral_noise.factor();
 }
 
 EncodeParams encode_params_for(const ExperimentSpec& spec) {

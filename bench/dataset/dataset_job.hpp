@@ -58,6 +58,10 @@ DatasetReport run_dataset(const DatasetOptions& options);
 // image. Darknet images are this crop; the detector gets it back from roi.txt.
 cv::Rect bin_roi(const ExperimentSpec& spec);
 
+// Registration's silhouette edge jitter for this sensor: RegisterParams'
+// Kinect v2 default x the profile's lateral noise factor (0 when it is off).
+double silhouette_sigma_for(const ExperimentSpec& spec);
+
 // Working area of the encoder for this camera and bin: from the nearest wall
 // top to the farthest floor corner, 10 mm margin each side.
 EncodeParams encode_params_for(const ExperimentSpec& spec);

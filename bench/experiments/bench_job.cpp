@@ -30,17 +30,7 @@ namespace {
 
 constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
 
-struct Pick {
-  int test = 0, pick = 0, detections = 0;
-  double t_filter_mm = 0;
-  int gt_id = -1;
-  bool topmost = false, pose_ok = false;
-  double visib_fract = 0, box_iou = 0, mask_iou = 0;
-  double te_mm = kNan, re_deg = kNan, adds_mm = kNan, mssd_mm = kNan, mspd_px = kNan;
-  bool tp = false;
-  std::string reason;  // FP reason, empty for TP
-  double frame_ms = 0;
-};
+using Pick = PickScore;
 
 struct TestResult {
   std::vector<Pick> picks;
@@ -151,7 +141,7 @@ metrics::ImageErrors image_errors(const PipelineResult& r, const scene::FrameGro
 }
 
 // Scores the picked detection against the ground truth (see the header).
-Pick score_pick(const ObjectEstimate& e, const scene::FrameGroundTruth& gt, const Frame& f,
+Pick score_pick_with(const ObjectEstimate& e, const scene::FrameGroundTruth& gt, const Frame& f,
                 const std::vector<ObjectModel>& models, const std::vector<std::vector<metrics::SymTransform>>& syms,
                 const BenchSpec& bs) {
   Pick p;
@@ -165,11 +155,22 @@ Pick score_pick(const ObjectEstimate& e, const scene::FrameGroundTruth& gt, cons
     if (n > 0) inside.emplace_back(n, g);
   }
   std::sort(inside.begin(), inside.end(), std::greater<>());
-  if (inside.empty() || inside[0].first < 0.5 * gt.objects[inside[0].second].px_count_visib) {
+  // The pick is the object it boxes: of those with at least half their
+  // visible mask in the box, the best box IoU.
+  int chosen = -1;
+  double chosen_iou = -1;
+  for (size_t k = 0; k < inside.size(); ++k) {
+    const auto& c = gt.objects[inside[k].second];
+    const double iou = box_iou(box, c.bbox_visib);
+    if (inside[k].first >= 0.5 * c.px_count_visib && iou > chosen_iou) chosen = int(k), chosen_iou = iou;
+  }
+  if (chosen < 0) {
     p.reason = "no_object";
     if (!inside.empty()) p.gt_id = gt.objects[inside[0].second].id;  // removed all the same
     return p;
   }
+  std::swap(inside[0], inside[chosen]);
+  if (inside.size() > 2) std::sort(inside.begin() + 1, inside.end(), std::greater<>());
   const auto& o = gt.objects[inside[0].second];
   p.gt_id = o.id;
   p.topmost = o.topmost;
@@ -208,6 +209,7 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
   const int tests = o.tests > 0 ? o.tests : spec.bench.tests;
   PipelineParams pp = pipeline_params;
   pp.encode = encode_params_for(spec);
+  pp.reg.silhouette_sigma_mm = silhouette_sigma_for(spec);
   ConfigRun run;
   run.name = spec.name;
   run.detector = detector_override.empty() ? spec.bench.detector : detector_override;
@@ -265,7 +267,7 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
       }
       Rng rng(mix_seed(seed, 200000 + static_cast<uint64_t>(k)));
       const size_t chosen = std::min(r.objects.size() - 1, static_cast<size_t>(rng.uniform() * r.objects.size()));
-      Pick p = score_pick(r.objects[chosen], fr.gt, f, models.models, syms, spec.bench);
+      Pick p = score_pick_with(r.objects[chosen], fr.gt, f, models.models, syms, spec.bench);
       p.test = test + 1;
       p.pick = k + 1;
       p.detections = static_cast<int>(r.objects.size());
@@ -487,6 +489,13 @@ void write_all(const fs::path& out, const std::vector<std::pair<std::string, std
 std::vector<unsigned char> bytes(const std::string& s) { return {s.begin(), s.end()}; }
 
 }  // namespace
+
+PickScore score_pick(const ObjectEstimate& e, const scene::FrameGroundTruth& gt, const Frame& f,
+                     const std::vector<ObjectModel>& models, const BenchSpec& bench) {
+  std::vector<std::vector<metrics::SymTransform>> syms;
+  for (const auto& m : models) syms.push_back(metrics::symmetry_transforms(m.symmetries));
+  return score_pick_with(e, gt, f, models, syms, bench);
+}
 
 std::vector<BenchVariant> bench_variants() {
   std::vector<BenchVariant> v;

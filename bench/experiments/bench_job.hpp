@@ -8,8 +8,9 @@
 //   corresponds to and re-settle;  5. repeat until nothing is detected, the
 //   bin is empty, or max_picks.
 //
-// The pick corresponds to the object with the most visible pixels inside
-// its box. TP, as the paper defines it: the model projected at the estimated
+// The pick corresponds to the object it boxes: of the objects with at least
+// half their visible mask inside the box, the one whose visible box it
+// overlaps best (IoU). TP, as the paper defines it: the model projected at the estimated
 // pose matches the object's image (IoU of the projected visible silhouette
 // with the true visible mask >= bench.mask_iou_min) with a symmetry-aware
 // pose error within bench.mssd_max_frac x diameter (MSSD), AND the object is
@@ -32,13 +33,33 @@
 //   summary.json     the numbers of report.md
 //   precision.png, errors.png, overlays/*.png
 // Written at the end, atomically per file; a failed run leaves nothing.
+#include <cmath>
 #include <filesystem>
 #include <string>
 #include <vector>
 
+#include "bench/config/experiment.hpp"
 #include "pipeline/pipeline.hpp"
+#include "sim/scene/ground_truth.hpp"
 
 namespace binpick {
+
+// One scored pick (a row of per_pick.csv). Errors are NaN without a pose.
+struct PickScore {
+  int test = 0, pick = 0, detections = 0;
+  double t_filter_mm = 0;
+  int gt_id = -1;  // the object the pick corresponds to (removed from the pile), -1: none
+  bool topmost = false, pose_ok = false;
+  double visib_fract = 0, box_iou = 0, mask_iou = 0;
+  double te_mm = NAN, re_deg = NAN, adds_mm = NAN, mssd_mm = NAN, mspd_px = NAN;
+  bool tp = false;
+  std::string reason;  // FP reason (see above), empty for TP
+  double frame_ms = 0;
+};
+
+// Scores one picked estimate against the frame's ground truth, as the pick loop does.
+PickScore score_pick(const ObjectEstimate& estimate, const scene::FrameGroundTruth& gt, const Frame& frame,
+                     const std::vector<ObjectModel>& models, const BenchSpec& bench);
 
 struct BenchOptions {
   std::vector<std::filesystem::path> configs;

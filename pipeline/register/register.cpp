@@ -196,10 +196,14 @@ struct Registrar::Impl {
     if (n == 0) return T_cam_obj;
     // -log Phi(-d / sigma) tabulated over d in [-kD, kD] mm; "outside" uses -d.
     constexpr double kD = 12, kStep = 0.05, kCap = 6.9;  // cap: -log(1e-3)
-    std::vector<float> nll(static_cast<size_t>(2 * kD / kStep) + 1);
+    // sigma > 0: the capped negative log likelihood; sigma <= 0 (sharp
+    // edges): the hinge, mean mm on the wrong side of the edge.
+    const bool likelihood = sigma_mm > 0;
+    std::vector<float> nll(likelihood ? static_cast<size_t>(2 * kD / kStep) + 1 : 1);
     for (size_t i = 0; i < nll.size(); ++i) {
       const double d = -kD + i * kStep;
-      nll[i] = static_cast<float>(std::min(kCap, -std::log(0.5 * std::erfc(d / (sigma_mm * std::sqrt(2.0))))));
+      nll[i] = likelihood ? static_cast<float>(std::min(kCap, -std::log(0.5 * std::erfc(d / (sigma_mm * std::sqrt(2.0))))))
+                                : 0.f;
     }
     const auto cost = [&](double d) {
       const double i = std::clamp((d + kD) / kStep, 0.0, double(nll.size() - 1));
@@ -209,8 +213,14 @@ struct Registrar::Impl {
       const Eigen::Matrix2d Rt = Eigen::Rotation2Dd(a).toRotationMatrix().transpose();
       const Eigen::Vector2d t(dx, dy);
       double pen = 0;
-      for (const auto& q : inside) pen += cost(footprint_distance(Eigen::Vector2d(Rt * (q - t))));
-      for (const auto& q : outside) pen += cost(-footprint_distance(Eigen::Vector2d(Rt * (q - t))));
+      for (const auto& q : inside) {
+        const float d = footprint_distance(Eigen::Vector2d(Rt * (q - t)));
+        pen += likelihood ? cost(d) : std::max(0.0f, d);
+      }
+      for (const auto& q : outside) {
+        const float d = -footprint_distance(Eigen::Vector2d(Rt * (q - t)));
+        pen += likelihood ? cost(d) : std::max(0.0f, d);
+      }
       return pen / n;
     };
     const double base = penalty(0, 0, 0);
@@ -231,15 +241,26 @@ struct Registrar::Impl {
     };
     const double deg = M_PI / 180;
     const double period = model.symmetry_period_rad;
-    if (angle && period > 0) search(period / 2 - 3 * deg, 3 * deg, 1.0, 1.0);  // the whole period, 3 deg
-    else search(0, 1, 1.5, 0.5);
-    if (angle) search(1.5 * deg, 0.5 * deg, 0.5, 0.25);
-    else search(0, 1, 0.5, 0.25);
-    if (angle) search(0.3 * deg, 0.1 * deg, 0.1, 0.1);
-    else search(0, 1, 0.1, 0.05);
-    // Move only for a clear gain: with exact points the ICP pose is right
-    // and the likelihood is flat near its optimum.
-    if (!(best < base - 1e-3)) return T_cam_obj;
+    if (likelihood) {
+      if (angle && period > 0) search(period / 2 - 3 * deg, 3 * deg, 1.0, 1.0);  // the whole period, 3 deg
+      else search(0, 1, 1.5, 0.5);
+      if (angle) search(1.5 * deg, 0.5 * deg, 0.5, 0.25);
+      else search(0, 1, 0.5, 0.25);
+      if (angle) search(0.3 * deg, 0.1 * deg, 0.1, 0.1);
+      else search(0, 1, 0.1, 0.05);
+      // Move only for a clear gain.
+      if (!(best < base - 1e-3)) return T_cam_obj;
+    } else {
+      // Sharp edges: the hinge is zero wherever the silhouette allows the
+      // pose, so search near the ICP pose (+-10 deg) and keep it unless the
+      // gain is clear.
+      if (angle) search(10 * deg, 1.0 * deg, 0, 1);
+      search(0, 1, 1.0, 0.5);
+      if (angle) search(0.5 * deg, 0.1 * deg, 0, 1);
+      search(0, 1, 0.2, 0.1);
+      if (angle) search(0.1 * deg, 0.05 * deg, 0, 1);
+      if (!(best < 0.9 * base - 1e-3)) return T_cam_obj;
+    }
     Isometry3 M = Isometry3::Identity();
     M.linear() = Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ()).toRotationMatrix();
     M.translation() = Eigen::Vector3d(x, y, 0);

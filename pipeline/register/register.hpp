@@ -66,8 +66,10 @@ struct RegisterParams {
   bool refine_in_plane = true;
   // Edge jitter of the silhouette (mm). Kinect v2 lateral noise is 1.6 px, ~3 mm
   // at 0.7 m; mixed pixels widen it. Oracle pick loop, hex ring, 60 picks: TP
-  // 50 / 52 / 53 / 53 at sigma 2 / 3 / 4.5 / 6 (43 % of 30 picks without the
-  // likelihood and the whole-period search).
+  // 50 / 52 / 53 / 53 at sigma 2 / 3 / 4.5 / 6 (26 of 60 with the hinge's
+  // +-10 deg window). sigma <= 0: a sensor without lateral noise (sharp,
+  // pixel-quantised edges): the hinge within +-10 deg of the ICP pose, which
+  // is finer there (a lone noisy ring within 1 deg; the likelihood 1.1-2.2 deg).
   double silhouette_sigma_mm = 4.5;
 };
 

@@ -1,0 +1,194 @@
+// `binpick bench` (bench/experiments/bench_job): the paper's pick loop and
+// its TP / FP scoring against known answers.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "bench/experiments/bench_job.hpp"
+#include "bench/experiments/render_job.hpp"
+#include "pipeline/types/atomic_file.hpp"
+#include "pipeline/types/error.hpp"
+
+using namespace binpick;
+namespace fs = std::filesystem;
+
+namespace {
+
+fs::path temp(const std::string& name) {
+  const fs::path d = fs::temp_directory_path() / ("binpick_bench_" + std::to_string(::getpid()) + "_" + name);
+  fs::remove_all(d);
+  return d;
+}
+
+// A small pile of `count` rings of `model` with the committed Kinect v2 profile.
+fs::path pile_config(const std::string& model, int count, int seed, const std::string& extra = "") {
+  const fs::path cfg = temp("cfg_" + model + std::to_string(count) + "_" + std::to_string(seed)) / "pile.yaml";
+  fs::create_directories(cfg.parent_path());
+  std::ofstream(cfg) << "name: small_" << model << "\nseed: " << seed << "\nobjects:\n  - model: " << BINPICK_SOURCE_DIR
+                     << "/assets/objects/" << model << "\n    count: " << count << "\nsensor: " << BINPICK_SOURCE_DIR
+                     << "/assets/sensors/kinect_v2.yaml\nencode:\n  ir_threshold: 14000\n"
+                     << extra;
+  return cfg;
+}
+
+BenchOptions oracle_options(const fs::path& cfg, const fs::path& out) {
+  BenchOptions o;
+  o.configs = {cfg};
+  o.out = out;
+  o.detector = "oracle";
+  o.tests = 1;
+  o.progress = false;
+  o.command = "bench_test";
+  return o;
+}
+
+std::string error_of(const BenchOptions& o) {
+  try {
+    run_bench(o);
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+struct Rendered {
+  ExperimentSpec spec;
+  ExperimentModels models;
+  RenderResult r;
+};
+
+Rendered render_pile(const fs::path& cfg, uint64_t seed) {
+  Rendered x{load_experiment(cfg), {}, {}};
+  x.models = load_models(x.spec);
+  x.r = run_render(x.spec, x.models, seed);
+  return x;
+}
+
+ObjectEstimate true_pose_estimate(const scene::ObjectGroundTruth& g) {
+  ObjectEstimate e;
+  e.ok = true;
+  e.detection = {g.bbox_visib, g.model_index, 1.0f};
+  e.reg.T_cam_obj = g.T_cam_obj;
+  return e;
+}
+
+}  // namespace
+
+// Seed 4: six rings lying in the bin. (Seed 3 leans one steeply against a
+// wall, which the pipeline gets wrong even with oracle boxes: the report
+// of the full benchmark counts such picks.)
+TEST(PickLoop, OracleOnASeededPileIsAllTruePositives) {
+  const fs::path out = temp("oracle");
+  const auto totals = run_bench(oracle_options(pile_config("circular_ring", 6, 4), out));
+  ASSERT_EQ(totals.size(), 1u);
+  EXPECT_EQ(totals[0].picks, 6);  // every ring picked once
+  EXPECT_EQ(totals[0].tp, 6);
+  EXPECT_EQ(totals[0].fp, 0);
+  EXPECT_DOUBLE_EQ(totals[0].precision, 100.0);
+  EXPECT_EQ(totals[0].left_in_bin, 0);
+  if (totals[0].fp) ADD_FAILURE() << read_file(out / "per_pick.csv");
+  for (const char* f : {"report.md", "per_pick.csv", "summary.json", "small_circular_ring_precision.png",
+                        "small_circular_ring_errors.png"})
+    EXPECT_TRUE(fs::is_regular_file(out / f)) << f;
+  const std::string report = read_file(out / "report.md");
+  EXPECT_NE(report.find("bench_test"), std::string::npos);  // the command on top
+  EXPECT_NE(report.find("| TEST 1 | 6 | 6 | 0 | 100.0 |"), std::string::npos) << report;
+  fs::remove_all(out);
+}
+
+TEST(PickLoop, IdenticalSeedsGiveIdenticalOutput) {
+  const fs::path cfg = pile_config("hex_ring", 5, 8), a = temp("same_a"), b = temp("same_b");
+  run_bench(oracle_options(cfg, a));
+  run_bench(oracle_options(cfg, b));
+  EXPECT_EQ(read_file(a / "per_pick.csv"), read_file(b / "per_pick.csv"));
+  EXPECT_EQ(read_file(a / "summary.json"), read_file(b / "summary.json"));
+  fs::remove_all(a);
+  fs::remove_all(b);
+}
+
+TEST(PickScore, WrongPoseIsFalsePositiveButASymmetricTurnIsNot) {
+  const Rendered x = render_pile(pile_config("hex_ring", 6, 5), 5);
+  const auto& gt = x.r.frame.gt;
+  const Frame& f = x.r.frame.sensor.frame;
+  int checked = 0;
+  for (const auto& g : gt.objects) {
+    if (!g.topmost || g.visib_fract < 0.9) continue;
+    ObjectEstimate e = true_pose_estimate(g);
+    PickScore s = score_pick(e, gt, f, x.models.models, x.spec.bench);
+    EXPECT_TRUE(s.tp) << "object " << g.id << ": " << s.reason;
+    EXPECT_EQ(s.gt_id, g.id);
+    EXPECT_NEAR(s.mssd_mm, 0, 1e-6);
+    EXPECT_GT(s.mask_iou, 0.8);
+    // 20 degrees about the ring's axis: MSSD 2 r sin(10 deg) = 9 mm > 0.1 d = 5.2 mm.
+    const Isometry3 T_true = e.reg.T_cam_obj;
+    Isometry3 turn = Isometry3::Identity();
+    turn.linear() = Eigen::AngleAxisd(20 * M_PI / 180, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    e.reg.T_cam_obj = T_true * turn;
+    s = score_pick(e, gt, f, x.models.models, x.spec.bench);
+    EXPECT_FALSE(s.tp);
+    EXPECT_EQ(s.reason, "wrong_pose");
+    // 60 degrees: the hex ring's symmetry, the same pose.
+    turn.linear() = Eigen::AngleAxisd(60 * M_PI / 180, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    e.reg.T_cam_obj = T_true * turn;
+    s = score_pick(e, gt, f, x.models.models, x.spec.bench);
+    EXPECT_TRUE(s.tp) << s.reason;
+    // No pose at all.
+    e.ok = false;
+    EXPECT_EQ(score_pick(e, gt, f, x.models.models, x.spec.bench).reason, "no_pose");
+    ++checked;
+  }
+  EXPECT_GT(checked, 0);
+  // A box on the bare floor, far from every ring: no object.
+  ObjectEstimate floor;
+  floor.ok = true;
+  floor.detection = {cv::Rect(0, 0, 12, 12), 0, 1.0f};
+  EXPECT_EQ(score_pick(floor, gt, f, x.models.models, x.spec.bench).reason, "no_object");
+}
+
+TEST(PickScore, APickThatIsNotTopmostIsFalsePositive) {
+  int covered = 0, not_topmost = 0;
+  for (uint64_t seed : {1u, 2u, 3u}) {
+    const Rendered x = render_pile(pile_config("hex_ring", 14, int(seed)), seed);
+    for (const auto& g : x.r.frame.gt.objects) {
+      if (g.topmost || g.visib_fract < 0.3) continue;
+      // Its true pose, yet it is covered: never TP.
+      const PickScore s = score_pick(true_pose_estimate(g), x.r.frame.gt, x.r.frame.sensor.frame, x.models.models,
+                                     x.spec.bench);
+      EXPECT_FALSE(s.tp);
+      EXPECT_TRUE(s.reason == "not_topmost" || s.reason == "two_objects") << s.reason << " object " << g.id;
+      ++covered;
+      not_topmost += s.reason == "not_topmost";
+    }
+  }
+  EXPECT_GT(covered, 0);
+  EXPECT_GT(not_topmost, 0);
+}
+
+TEST(PickLoop, BadInputIsAClearErrorAndWritesNothing) {
+  const fs::path cfg = pile_config("hex_ring", 3, 1), out = temp("bad");
+  BenchOptions o = oracle_options(cfg, out);
+  o.configs = {temp("none") / "missing.yaml"};
+  EXPECT_NE(error_of(o).find("missing.yaml"), std::string::npos);
+  EXPECT_FALSE(fs::exists(out));
+  o = oracle_options(cfg, out);
+  o.sweep = "no_such_variant";
+  EXPECT_NE(error_of(o).find("no_such_variant"), std::string::npos);
+  EXPECT_FALSE(fs::exists(out));
+  o = oracle_options(cfg, out);
+  o.detector = "yolo:" + temp("no_model").string();
+  EXPECT_NE(error_of(o).find("detector folder not found"), std::string::npos);
+  EXPECT_FALSE(fs::exists(out));
+  fs::create_directories(out);
+  std::ofstream(out / "keep.txt") << "x";
+  EXPECT_NE(error_of(oracle_options(cfg, out)).find("not empty"), std::string::npos);
+  EXPECT_EQ(read_file(out / "keep.txt"), "x");
+  // A typo in the bench section names the file and the key.
+  const fs::path typo = pile_config("hex_ring", 3, 2, "bench:\n  testz: 3\n");
+  const std::string m = error_of(oracle_options(typo, temp("typo")));
+  EXPECT_NE(m.find("pile.yaml"), std::string::npos) << m;
+  EXPECT_NE(m.find("bench.testz"), std::string::npos) << m;
+  fs::remove_all(out);
+}
