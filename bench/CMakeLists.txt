@@ -37,9 +37,13 @@ target_link_libraries(binpick_run PUBLIC binpick_dataset binpick_pipeline PRIVAT
 add_library(binpick_bench_job experiments/bench_job.cpp)
 target_link_libraries(binpick_bench_job PUBLIC binpick_run binpick_metrics PRIVATE nlohmann_json::nlohmann_json)
 
+# bench/eval: `binpick eval` (BOP scores of a results CSV on a BOP dataset).
+add_library(binpick_eval eval/eval_job.cpp)
+target_link_libraries(binpick_eval PUBLIC binpick_metrics PRIVATE binpick_dataset nlohmann_json::nlohmann_json)
+
 add_library(binpick_bench INTERFACE)
 target_link_libraries(binpick_bench INTERFACE binpick_experiments binpick_dataset binpick_sources binpick_run binpick_train
-                      binpick_bench_job binpick_metrics)
+                      binpick_bench_job binpick_metrics binpick_eval)
 
 # The CLI: CLI11 is seen only by this file (compile cost, TOOLCHAIN.md).
 add_executable(binpick cli/main.cpp)

@@ -6,7 +6,11 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <sstream>
 
+#include "bench/dataset/bop_reader.hpp"
+#include "bench/dataset/dataset_job.hpp"
+#include "bench/eval/eval_job.hpp"
 #include "bench/experiments/bench_job.hpp"
 #include "bench/experiments/render_job.hpp"
 #include "pipeline/types/atomic_file.hpp"
@@ -191,4 +195,51 @@ TEST(PickLoop, BadInputIsAClearErrorAndWritesNothing) {
   EXPECT_NE(m.find("pile.yaml"), std::string::npos) << m;
   EXPECT_NE(m.find("bench.testz"), std::string::npos) << m;
   fs::remove_all(out);
+}
+
+// binpick eval on a BOP dataset: the true poses of every target score AR 1,
+// the same poses 8 mm off score less, a bad row is named by file:line.
+TEST(Eval, TruePosesScoreOneAndShiftedPosesLess) {
+  const fs::path ds = temp("eval_ds"), cfg = pile_config("hex_ring", 6, 2);
+  DatasetOptions d;
+  d.config = cfg;
+  d.out = ds;
+  d.scenes = 1;
+  d.frames_per_scene = 2;
+  d.coco = d.darknet = false;
+  d.progress = false;
+  run_dataset(d);
+  const auto csv = [&](double shift_mm) {
+    std::string s = "scene_id,im_id,obj_id,score,R,t,time\n";
+    for (int im = 0; im < 2; ++im)
+      for (const auto& g : read_bop_frame(ds / "train_pbr/000000", im).objects) {
+        if (g.visib_fract < 0.1) continue;
+        std::ostringstream row;
+        row << "0," << im << ",1,1.0,";
+        for (int k = 0; k < 9; ++k) row << (k ? " " : "") << g.R_cam_obj(k / 3, k % 3);
+        row << ",";
+        for (int k = 0; k < 3; ++k) row << (k ? " " : "") << g.t_cam_obj_mm(k) + (k == 0 ? shift_mm : 0);
+        s += row.str() + ",0.1\n";
+      }
+    return s;
+  };
+  const fs::path est = temp("eval_est.csv");
+  std::ofstream(est) << csv(0);
+  const metrics::ArScores exact = run_eval({ds, est, temp("eval_out")});
+  EXPECT_GT(exact.targets, 0);
+  EXPECT_NEAR(exact.ar, 1.0, 1e-9);
+
+  std::ofstream(est) << csv(8);
+  const metrics::ArScores off = run_eval({ds, est, temp("eval_out2")});
+  EXPECT_LT(off.ar, 0.8);
+  EXPECT_GT(off.ar, 0.0);
+  std::ofstream(est) << "scene_id,im_id,obj_id,score,R,t,time\n0,0,1,1.0,1 0 0,0 0 600,0.1\n";
+  try {
+    run_eval({ds, est, temp("eval_out3")});
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("eval_est.csv:2"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(temp("eval_out3")));
+  fs::remove_all(ds);
 }

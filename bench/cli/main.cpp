@@ -11,6 +11,7 @@
 #include "bench/dataset/dataset_job.hpp"
 #include "bench/experiments/render_job.hpp"
 #include "bench/experiments/run_job.hpp"
+#include "bench/eval/eval_job.hpp"
 #include "bench/experiments/bench_job.hpp"
 #include "bench/train/train_job.hpp"
 #include "bench/experiments/scene_job.hpp"
@@ -192,6 +193,12 @@ int main(int argc, char** argv) {
   bn->add_option("--channels", b_channels, "Ablation of the encoding: all, depth or ir")->capture_default_str();
   bn->add_flag("--no-progress", [&](int64_t) { bopt.progress = false; }, "No progress lines");
 
+  auto* ev = app.add_subcommand("eval", "BOP scores (AR_VSD, AR_MSSD, AR_MSPD) of a BOP results CSV on a BOP dataset");
+  EvalOptions eopt;
+  ev->add_option("--dataset", eopt.dataset, "BOP dataset folder (models/ and train_pbr/)")->required();
+  ev->add_option("--estimates", eopt.estimates, "BOP results CSV, e.g. binpick run's estimates.csv")->required();
+  ev->add_option("--out", eopt.out, "Output folder (new or empty)")->required();
+
   auto* tr = app.add_subcommand("train", "Train the YOLO detector with darknet on a binpick Darknet dataset");
   TrainOptions topt;
   std::string input = "auto";
@@ -221,6 +228,12 @@ int main(int argc, char** argv) {
                   r.detector_runs / n, r.time_ms.encode / n, r.time_ms.filter_detect / n, r.time_ms.back_project / n,
                   r.time_ms.plane / n, r.time_ms.reg / n, r.time_ms.total / n);
       std::printf("  wrote estimates.csv (BOP), detections.jsonl, frames.jsonl and overlays/\n");
+      return 0;
+    }
+    if (ev->parsed()) {
+      const metrics::ArScores s = run_eval(eopt);
+      std::printf("eval %s: AR %.3f (VSD %.3f, MSSD %.3f, MSPD %.3f), %d estimates, %d targets\n", eopt.out.c_str(),
+                  s.ar, s.ar_vsd, s.ar_mssd, s.ar_mspd, s.estimates, s.targets);
       return 0;
     }
     if (bn->parsed()) {

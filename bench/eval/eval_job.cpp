@@ -1,0 +1,204 @@
+#include "bench/eval/eval_job.hpp"
+
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "bench/dataset/bop_reader.hpp"
+#include "bench/metrics/pose_error.hpp"
+#include "pipeline/model/mesh.hpp"
+#include "pipeline/types/atomic_file.hpp"
+#include "pipeline/types/error.hpp"
+
+namespace binpick {
+namespace fs = std::filesystem;
+using json = nlohmann::ordered_json;
+
+namespace {
+
+struct BopModel {
+  Mesh mesh;
+  double diameter_mm = 0;
+  std::vector<metrics::SymTransform> syms;
+};
+
+std::map<int, BopModel> load_bop_models(const fs::path& dir) {
+  const fs::path info_file = dir / "models_info.json";
+  json info;
+  try {
+    info = json::parse(read_file(info_file));
+  } catch (const json::exception& e) {
+    throw make_error(info_file.string(), std::string("malformed JSON: ") + e.what(), "Regenerate the dataset's models");
+  }
+  std::map<int, BopModel> out;
+  for (auto it = info.begin(); it != info.end(); ++it) {
+    const int id = std::stoi(it.key());
+    char name[32];
+    std::snprintf(name, sizeof(name), "obj_%06d.ply", id);
+    BopModel m;
+    m.mesh = load_mesh(dir / name);
+    m.diameter_mm = it.value().at("diameter").get<double>();
+    Symmetries s;
+    for (const auto& d : it.value().value("symmetries_discrete", json::array())) {
+      Eigen::Matrix4d T;
+      for (int k = 0; k < 16; ++k) T(k / 4, k % 4) = d.at(k).get<double>();
+      s.discrete.push_back(T);
+    }
+    for (const auto& c : it.value().value("symmetries_continuous", json::array())) {
+      ContinuousSymmetry cs;
+      for (int k = 0; k < 3; ++k) cs.axis[k] = c.at("axis").at(k), cs.offset_mm[k] = c.at("offset").at(k);
+      s.continuous.push_back(cs);
+    }
+    m.syms = metrics::symmetry_transforms(s);
+    out[id] = std::move(m);
+  }
+  return out;
+}
+
+struct Estimate {
+  int obj_id = 0;
+  double score = 0;
+  Eigen::Matrix3d R;
+  Eigen::Vector3d t;
+};
+
+// (scene_id, im_id) -> estimates; errors name file:line.
+std::map<std::pair<int, int>, std::vector<Estimate>> read_estimates(const fs::path& file) {
+  std::ifstream in(file);
+  if (!in) throw make_error(file.string(), "cannot read the estimates", "Pass a BOP results CSV (binpick run writes one)");
+  std::map<std::pair<int, int>, std::vector<Estimate>> out;
+  std::string line;
+  int n = 0;
+  while (std::getline(in, line)) {
+    ++n;
+    if (line.empty() || (n == 1 && line.rfind("scene_id", 0) == 0)) continue;
+    std::vector<std::string> f;
+    std::stringstream ss(line);
+    for (std::string c; std::getline(ss, c, ',');) f.push_back(c);
+    Estimate e;
+    int scene = 0, im = 0;
+    bool ok = f.size() >= 6;
+    try {
+      if (ok) {
+        scene = std::stoi(f[0]), im = std::stoi(f[1]), e.obj_id = std::stoi(f[2]), e.score = std::stod(f[3]);
+        std::istringstream r(f[4]), t(f[5]);
+        for (int k = 0; k < 9; ++k) ok = ok && static_cast<bool>(r >> e.R(k / 3, k % 3));
+        for (int k = 0; k < 3; ++k) ok = ok && static_cast<bool>(t >> e.t(k));
+      }
+    } catch (const std::exception&) {
+      ok = false;
+    }
+    if (!ok)
+      throw make_error(file.string() + ":" + std::to_string(n),
+                       "not a BOP results row (scene_id,im_id,obj_id,score,R (9 values),t (3 values),time)",
+                       "Fix or remove the row");
+    out[{scene, im}].push_back(e);
+  }
+  return out;
+}
+
+fs::path scene_folder(const fs::path& dataset, int scene) {
+  char id[16];
+  std::snprintf(id, sizeof(id), "%06d", scene);
+  for (const fs::path& p : {dataset / "train_pbr" / id, dataset / id})
+    if (fs::is_regular_file(p / "scene_gt.json")) return p;
+  if (dataset.filename() == id && fs::is_regular_file(dataset / "scene_gt.json")) return dataset;
+  throw make_error((dataset / "train_pbr" / id).string(), "no BOP scene " + std::string(id) + " in the dataset",
+                   "Check --dataset and the scene ids of the estimates");
+}
+
+}  // namespace
+
+metrics::ArScores run_eval(const EvalOptions& o) {
+  if (o.out.empty()) throw make_error("--out", "missing", "Pass an output folder");
+  std::error_code ec;
+  if (fs::exists(o.out, ec) && !(fs::is_directory(o.out, ec) && fs::is_empty(o.out, ec)))
+    throw make_error(o.out.string(), "output folder exists and is not empty", "Choose a new or empty --out");
+  if (!fs::is_directory(o.dataset)) throw make_error(o.dataset.string(), "dataset folder not found", "Check --dataset");
+  const auto models = load_bop_models(o.dataset / "models");
+  const auto estimates = read_estimates(o.estimates);
+  metrics::BopThresholds th = metrics::BopThresholds::bop19(640);
+  std::vector<metrics::ImageErrors> images;
+  std::string csv = "scene_id,im_id,obj_id,score,gt_index,te_mm,re_deg,adds_mm,mssd_mm,mspd_px\n";
+  for (const auto& [key, ests] : estimates) {
+    const BopFrame f = read_bop_frame(scene_folder(o.dataset, key.first), key.second);
+    th = metrics::BopThresholds::bop19(f.depth_mm.cols);
+    metrics::DepthImage test{f.depth_mm.cols, f.depth_mm.rows, std::vector<float>(f.depth_mm.total())};
+    for (int v = 0; v < f.depth_mm.rows; ++v)
+      for (int u = 0; u < f.depth_mm.cols; ++u) test.z[size_t(v) * test.width + u] = f.depth_mm.at<float>(v, u);
+    test.u1 = test.width - 1, test.v1 = test.height - 1;
+    metrics::ImageErrors im;
+    std::vector<metrics::DepthImage> gt_render;
+    for (const auto& g : f.objects) {
+      if (!models.count(g.obj_id))
+        throw make_error((o.dataset / "models").string(), "no model for obj_id " + std::to_string(g.obj_id),
+                         "Use the dataset's own models folder");
+      im.gt_obj.push_back(g.obj_id);
+      im.gt_target.push_back(g.visib_fract >= 0.1);
+      im.gt_diameter_mm.push_back(models.at(g.obj_id).diameter_mm);
+      gt_render.push_back(metrics::render_depth(models.at(g.obj_id).mesh, g.R_cam_obj, g.t_cam_obj_mm, f.K, test.width,
+                                                test.height));
+    }
+    im.vsd.assign(th.vsd_taus_frac.size(), {});
+    for (const Estimate& e : ests) {
+      if (!models.count(e.obj_id))
+        throw make_error(o.estimates.string(), "estimate of obj_id " + std::to_string(e.obj_id) + ", not in the dataset",
+                         "Check the obj_id column");
+      const BopModel& m = models.at(e.obj_id);
+      const metrics::Points pts = metrics::model_points(m.mesh);
+      const metrics::DepthImage est = metrics::render_depth(m.mesh, e.R, e.t, f.K, test.width, test.height);
+      std::vector<double> mssd(f.objects.size(), INFINITY), mspd(f.objects.size(), INFINITY);
+      std::vector<std::vector<double>> vsd(th.vsd_taus_frac.size(), std::vector<double>(f.objects.size(), 1.0));
+      std::vector<double> taus;
+      for (double k : th.vsd_taus_frac) taus.push_back(k * m.diameter_mm);
+      int best = -1;
+      for (size_t g = 0; g < f.objects.size(); ++g) {
+        const auto& gt = f.objects[g];
+        if (gt.obj_id != e.obj_id || (e.t - gt.t_cam_obj_mm).norm() > 2 * m.diameter_mm) continue;
+        mssd[g] = metrics::mssd(e.R, e.t, gt.R_cam_obj, gt.t_cam_obj_mm, pts, m.syms);
+        mspd[g] = metrics::mspd(e.R, e.t, gt.R_cam_obj, gt.t_cam_obj_mm, f.K, pts, m.syms);
+        const auto v = metrics::vsd(est, gt_render[g], test, f.K, th.vsd_delta_mm, taus);
+        for (size_t k = 0; k < v.size(); ++k) vsd[k][g] = v[k];
+        if (best < 0 || mssd[g] < mssd[best]) best = static_cast<int>(g);
+      }
+      char row[256];
+      if (best >= 0) {
+        const auto& gt = f.objects[best];
+        std::snprintf(row, sizeof(row), "%d,%d,%d,%.6f,%d,%.3f,%.3f,%.3f,%.3f,%.3f\n", key.first, key.second, e.obj_id,
+                      e.score, best, metrics::te_sym(e.R, e.t, gt.R_cam_obj, gt.t_cam_obj_mm, m.syms),
+                      metrics::re_sym(e.R, gt.R_cam_obj, m.syms) * 180 / M_PI,
+                      metrics::adds(e.R, e.t, gt.R_cam_obj, gt.t_cam_obj_mm, pts), mssd[best], mspd[best]);
+      } else {
+        std::snprintf(row, sizeof(row), "%d,%d,%d,%.6f,-1,,,,,\n", key.first, key.second, e.obj_id, e.score);
+      }
+      csv += row;
+      im.est_score.push_back(e.score);
+      im.est_obj.push_back(e.obj_id);
+      im.mssd.push_back(mssd);
+      im.mspd.push_back(mspd);
+      for (size_t k = 0; k < vsd.size(); ++k) im.vsd[k].push_back(vsd[k]);
+    }
+    images.push_back(std::move(im));
+  }
+  const metrics::ArScores s = metrics::bop_ar(images, th);
+  const json scores = {{"ar", s.ar}, {"ar_vsd", s.ar_vsd}, {"ar_mssd", s.ar_mssd}, {"ar_mspd", s.ar_mspd},
+                       {"targets_in_scored_images", s.targets}, {"estimates", s.estimates},
+                       {"images", images.size()},
+                       {"note", "targets: instances with visib_fract >= 0.1 in the images that have estimates; "
+                                "BOP 2019 thresholds (VSD delta 15 mm, taus and MSSD 0.05-0.5 x diameter, "
+                                "MSPD 5-50 px x width/640)"}};
+  const auto created = create_directories_tracked(o.out);
+  try {
+    write_file_atomic(o.out / "scores.json", scores.dump(2) + "\n");
+    write_file_atomic(o.out / "errors.csv", csv);
+  } catch (...) {
+    fs::remove(o.out / "scores.json", ec);
+    remove_created_directories(created);
+    throw;
+  }
+  return s;
+}
+
+}  // namespace binpick
