@@ -7,9 +7,11 @@
 
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 
 #include "bench/dataset/dataset_job.hpp"
+#include "bench/train/evaluate.hpp"
 #include "bench/train/train_job.hpp"
 #include "pipeline/detect/yolo_detector.hpp"
 #include "pipeline/types/atomic_file.hpp"
@@ -68,6 +70,10 @@ TrainOptions tiny_options(const fs::path& dataset, const fs::path& out) {
   return o;
 }
 
+// AP@0.5 of the shipped models on the held-out set below, measured when they
+// were shipped (assets/detectors/README.md).
+constexpr double kRecordedHexAp = 0.171, kRecordedCircularAp = 0.506;
+
 }  // namespace
 
 TEST(Train, TinyRunClosesTheLoop) {
@@ -116,4 +122,45 @@ TEST(Train, BadInputIsAClearErrorAndWritesNothing) {
   no_darknet.darknet = "binpick-no-such-darknet";
   EXPECT_NE(error_of(no_darknet).find("not installed"), std::string::npos);
   EXPECT_FALSE(fs::exists(out));
+}
+
+// The shipped models (assets/detectors) on a fixed held-out set: their
+// training config with another seed (9001), one pile x 4 frames x 3 images
+// (unfiltered + 2 depth-filtered variants). AP@0.5 through the pipeline's
+// YoloDetector must not fall below what was recorded when they were shipped.
+TEST(ShippedDetectors, LoadAndReachTheirRecordedAp) {
+  const std::map<std::string, double> recorded = {{"hex_ring", kRecordedHexAp}, {"circular_ring", kRecordedCircularAp}};
+  for (const auto& [ring, ap_recorded] : recorded) {
+    const fs::path src = fs::path(BINPICK_SOURCE_DIR) / "assets/detectors" / ("train_" + ring + ".yaml");
+    std::string yaml = read_file(src);
+    const auto replace = [&](const std::string& from, const std::string& to) {
+      const size_t at = yaml.find(from);
+      ASSERT_NE(at, std::string::npos) << from;
+      yaml.replace(at, from.size(), to);
+    };
+    replace("seed: ", "seed: 9001\n#");
+    replace("model: ../objects/", "model: " + std::string(BINPICK_SOURCE_DIR) + "/assets/objects/");
+    const fs::path cfg = temp("held_out_" + ring) / "cfg.yaml", ds = temp("held_out_ds_" + ring);
+    fs::create_directories(cfg.parent_path());
+    std::ofstream(cfg) << yaml;
+    DatasetOptions o;
+    o.config = cfg;
+    o.out = ds;
+    o.scenes = 1;
+    o.frames_per_scene = 4;
+    o.bop = o.coco = false;
+    o.progress = false;
+    run_dataset(o);
+    std::ofstream(ds / "darknet/all.txt") << read_file(ds / "darknet/train.txt") << read_file(ds / "darknet/valid.txt");
+    const fs::path model = fs::path(BINPICK_SOURCE_DIR) / "assets/detectors" / ring;
+    YoloParams yp;
+    yp.score_threshold = 0.005f;  // AP needs the low scores too; the images are already the crop (no roi)
+    YoloDetector det(model / (ring + ".cfg"), model / (ring + ".weights"), {ring}, yp);
+    const DetectionEval ev = evaluate_detector(det, ds / "darknet", "all.txt", 1);
+    EXPECT_EQ(ev.images, 12);
+    EXPECT_GE(ev.ap, ap_recorded - 0.02) << ring;
+    std::printf("%s: AP@0.5 %.3f on %d images (%d boxes), recorded %.3f\n", ring.c_str(), ev.ap, ev.images,
+                ev.ground_truth, ap_recorded);
+    fs::remove_all(ds);
+  }
 }

@@ -23,3 +23,9 @@ encode:
   # 0.3 at 690 mm), a ring's top face about 23400 (albedo 0.55), so this
   # threshold removes the bin and keeps ring faces tilted up to ~50 degrees.
   ir_threshold: 14000
+bench:
+  # The paper's experiment (4.1): 5 piles, each picked until nothing is detected.
+  tests: 5
+  detector: yolo:../detectors/circular_ring   # binpick's shipped model (assets/detectors/README.md)
+  mask_iou_min: 0.5    # TP: the projected model matches the object's visible mask
+  mssd_max_frac: 0.1   # ... and MSSD <= 0.1 x diameter (symmetry-aware)
