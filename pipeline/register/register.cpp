@@ -175,6 +175,7 @@ struct Registrar::Impl {
   // likelihood, capped so that a few stray points cannot dominate. The
   // angle is searched over the whole symmetry period (noisy hex rings come
   // out of ICP up to ~30 deg off), coarse to fine, jointly with the shift.
+  // sigma <= 0 (a sensor without edge jitter): the hinge near the ICP pose.
   // A move M (rotation about z, shift in xy) keeps the plane z = top_z, so
   // every point's footprint coordinates are computed once and only moved in
   // 2D: q' = R(a)^T (q - t).
