@@ -243,12 +243,12 @@ struct Registrar::Impl {
     const double deg = M_PI / 180;
     const double period = model.symmetry_period_rad;
     if (likelihood) {
-      if (angle && period > 0) search(period / 2 - 3 * deg, 3 * deg, 1.0, 1.0);  // the whole period, 3 deg
+      if (angle && period > 0) search(period / 2 - 3 * deg, 3 * deg, 0, 1);  // the whole period, 3 deg
       else search(0, 1, 1.5, 0.5);
-      if (angle) search(1.5 * deg, 0.5 * deg, 0.5, 0.25);
+      if (angle) search(1.5 * deg, 0.5 * deg, 0.5, 0.5);
       else search(0, 1, 0.5, 0.25);
-      if (angle) search(0.3 * deg, 0.1 * deg, 0.1, 0.1);
-      else search(0, 1, 0.1, 0.05);
+      if (angle) search(0.3 * deg, 0.1 * deg, 0.25, 0.25);
+      search(0, 1, 0.1, 0.05);
       // Move only for a clear gain.
       if (!(best < base - 1e-3)) return T_cam_obj;
     } else {
