@@ -28,6 +28,18 @@ fs::path temp(const std::string& name) {
   return d;
 }
 
+// A Darknet-only dataset of an experiment config.
+void make_darknet_set(const fs::path& cfg, const fs::path& out, int scenes, int frames) {
+  DatasetOptions o;
+  o.config = cfg;
+  o.out = out;
+  o.scenes = scenes;
+  o.frames_per_scene = frames;
+  o.bop = o.coco = false;
+  o.progress = false;
+  run_dataset(o);
+}
+
 // A 4-image Darknet dataset of a small hex pile; valid.txt = train.txt so
 // that the split is never empty.
 fs::path tiny_dataset() {
@@ -38,14 +50,7 @@ fs::path tiny_dataset() {
   fs::create_directories(cfg.parent_path());
   std::ofstream(cfg) << "objects:\n  - model: " << BINPICK_SOURCE_DIR << "/assets/objects/hex_ring\n    count: 6\n"
                      << "encode:\n  ir_threshold: 14000\n";
-  DatasetOptions o;
-  o.config = cfg;
-  o.out = ds;
-  o.scenes = 2;
-  o.frames_per_scene = 2;
-  o.bop = o.coco = false;
-  o.progress = false;
-  run_dataset(o);
+  make_darknet_set(cfg, ds, 2, 2);
   fs::copy_file(ds / "darknet/train.txt", ds / "darknet/valid.txt", fs::copy_options::overwrite_existing);
   return ds;
 }
@@ -143,14 +148,7 @@ TEST(ShippedDetectors, LoadAndReachTheirRecordedAp) {
     const fs::path cfg = temp("held_out_" + ring) / "cfg.yaml", ds = temp("held_out_ds_" + ring);
     fs::create_directories(cfg.parent_path());
     std::ofstream(cfg) << yaml;
-    DatasetOptions o;
-    o.config = cfg;
-    o.out = ds;
-    o.scenes = 1;
-    o.frames_per_scene = 4;
-    o.bop = o.coco = false;
-    o.progress = false;
-    run_dataset(o);
+    make_darknet_set(cfg, ds, 1, 4);
     std::ofstream(ds / "darknet/all.txt") << read_file(ds / "darknet/train.txt") << read_file(ds / "darknet/valid.txt");
     const fs::path model = fs::path(BINPICK_SOURCE_DIR) / "assets/detectors" / ring;
     YoloParams yp;
