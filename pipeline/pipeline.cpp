@@ -1,6 +1,8 @@
 #include "pipeline/pipeline.hpp"
 
 #include <chrono>
+#include <cmath>
+#include <limits>
 
 #include "pipeline/types/error.hpp"
 
@@ -30,6 +32,19 @@ cv::Mat detector_view(const cv::Mat& encoded, PipelineParams::Channels c) {
 
 }  // namespace
 
+void fill_filter_guess(FilterParams& p, const std::vector<const ModelCloud*>& models) {
+  double smallest = std::numeric_limits<double>::infinity(), narrowest = smallest, largest = 0;
+  for (const ModelCloud* m : models) {
+    smallest = std::min(smallest, top_face_area_mm2(*m));
+    narrowest = std::min(narrowest, top_face_width_mm(*m));
+    largest = std::max(largest, top_face_diagonal_mm(*m));
+  }
+  if (models.empty()) smallest = narrowest = 0;
+  if (p.guess_area_mm2 < 0) p.guess_area_mm2 = 0.7 * smallest;
+  if (p.guess_extent_mm < 0) p.guess_extent_mm = 1.25 * largest;
+  if (p.guess_min_extent_mm < 0) p.guess_min_extent_mm = 0.5 * narrowest;
+}
+
 Pipeline::Pipeline(std::vector<ObjectModel> models, std::shared_ptr<Detector> detector, PipelineParams params)
     : models_(std::move(models)), detector_(std::move(detector)), p_(params) {
   if (models_.empty()) throw make_error("pipeline", "no object models", "Pass the models the detector was trained on");
@@ -38,6 +53,9 @@ Pipeline::Pipeline(std::vector<ObjectModel> models, std::shared_ptr<Detector> de
     throw make_error("pipeline", "encode depth_max_mm must be greater than depth_min_mm", "Fix the encode parameters");
   for (const ObjectModel& m : models_)
     registrars_.push_back(std::make_unique<Registrar>(make_model_cloud(m, p_.model_points)));
+  std::vector<const ModelCloud*> clouds;
+  for (const auto& r : registrars_) clouds.push_back(&r->model());
+  fill_filter_guess(p_.filter, clouds);
 }
 
 Pipeline::~Pipeline() = default;

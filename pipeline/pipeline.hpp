@@ -49,6 +49,15 @@ struct PipelineResult {
   StageTimes times;
 };
 
+// The depth filter's first guess from the models (what the Pipeline does
+// with FilterParams' negative defaults): 0.7 of the smallest top face
+// revealed in a region no larger than 1.25 x the largest footprint diagonal
+// and at least half the narrowest footprint wide (0.7: with the oracle on
+// the paper's piles and each region qualifying once, 0.5 / 0.7 / 1.0 gave
+// 21.6x / 32.4x / 30.7x fewer runs for the hex ring and 11.3x / 14.1x /
+// 12.9x for the round one).
+void fill_filter_guess(FilterParams& p, const std::vector<const ModelCloud*>& models);
+
 class Pipeline {
  public:
   // models[i] is the object of detector class i. Throws binpick::Error for

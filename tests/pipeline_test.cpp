@@ -72,17 +72,28 @@ bool same(const std::vector<Detection>& a, const std::vector<Detection>& b) {
 
 const char* kConfigs[] = {"paper_hex.yaml", "paper_circular.yaml"};
 
+// What the Pipeline sets (fill_filter_guess).
+void set_guess(const Experiment& e, FilterParams& p) {
+  std::vector<ModelCloud> clouds;
+  for (const ObjectModel& m : e.models.models) clouds.push_back(make_model_cloud(m, 20000));
+  std::vector<const ModelCloud*> ptrs;
+  for (const auto& c : clouds) ptrs.push_back(&c);
+  fill_filter_guess(p, ptrs);
+}
+
 struct BothSearches {
   FilterResult naive, fast;
 };
 // The paper's loop and the fast search on one frame, same detector.
-BothSearches both_searches(const Experiment& e, const SimFrame& f, Detector& det) {
+BothSearches both_searches(const Experiment& e, const SimFrame& f, Detector& det, bool guess = true) {
   const cv::Mat encoded = encode_frame(f.frame.depth_mm, f.frame.ir, e.enc);
   FilterParams p;
   p.search = FilterParams::Search::Naive;
   BothSearches b;
   b.naive = filtered_detect(encoded, f.frame, e.enc, det, p);
   p.search = FilterParams::Search::Fast;
+  if (guess) set_guess(e, p);
+  else p.guess_area_mm2 = 0;  // coarse levels
   b.fast = filtered_detect(encoded, f.frame, e.enc, det, p);
   return b;
 }
@@ -90,27 +101,30 @@ BothSearches both_searches(const Experiment& e, const SimFrame& f, Detector& det
 }  // namespace
 
 // The search is exact for a detector whose detections, once found, persist
-// within a coarse step; the oracle is such a detector (its reveal count only
-// grows with t). Fast must then equal naive exactly.
+// within the bracket it bisects; the oracle is such a detector (its reveal
+// count only grows with t). Fast must then equal naive exactly, both from
+// the guesses (the Pipeline's default) and from coarse levels.
 TEST(DepthFilter, FastSearchEqualsNaiveWithFarFewerDetectorRuns) {
-  for (const char* cfg : kConfigs) {
-    const Experiment& e = experiment(cfg);
-    OracleDetector det;
-    int naive_runs = 0, fast_runs = 0;
-    for (const SimFrame& f : e.frames) {
-      det.set_ground_truth(&f.gt);
-      const auto [naive, fast] = both_searches(e, f, det);
-      ASSERT_TRUE(naive.found) << cfg;
-      EXPECT_EQ(fast.t_mm, naive.t_mm) << cfg;
-      EXPECT_TRUE(same(fast.detections, naive.detections)) << cfg;
-      EXPECT_EQ(cv::norm(fast.filtered, naive.filtered, cv::NORM_INF), 0.0);
-      naive_runs += naive.detector_runs;
-      fast_runs += fast.detector_runs;
+  for (const char* cfg : kConfigs)
+    for (const bool guess : {true, false}) {
+      const Experiment& e = experiment(cfg);
+      OracleDetector det;
+      int naive_runs = 0, fast_runs = 0;
+      for (const SimFrame& f : e.frames) {
+        det.set_ground_truth(&f.gt);
+        const auto [naive, fast] = both_searches(e, f, det, guess);
+        ASSERT_TRUE(naive.found) << cfg;
+        EXPECT_EQ(fast.t_mm, naive.t_mm) << cfg << " guess " << guess;
+        EXPECT_TRUE(same(fast.detections, naive.detections)) << cfg << " guess " << guess;
+        EXPECT_EQ(cv::norm(fast.filtered, naive.filtered, cv::NORM_INF), 0.0);
+        naive_runs += naive.detector_runs;
+        fast_runs += fast.detector_runs;
+      }
+      std::printf("%s, oracle, %s: detector runs naive %d, fast %d (%.1fx fewer)\n", cfg,
+                  guess ? "guesses" : "coarse levels", naive_runs, fast_runs, double(naive_runs) / fast_runs);
+      // Measured at this commit: guesses 34.3x (hex) / 13.3x (round), coarse 11.2x / 8.0x.
+      EXPECT_LT(fast_runs * (guess ? 10 : 5), naive_runs) << cfg;
     }
-    std::printf("%s, oracle: detector runs naive %d, fast %d (%.1fx fewer)\n", cfg, naive_runs, fast_runs,
-                double(naive_runs) / fast_runs);
-    EXPECT_LT(fast_runs * 5, naive_runs);
-  }
 }
 
 // The filter at t keeps exactly the ch3 pixels with valid depth <= t.

@@ -4,8 +4,10 @@
 //   BM_Pose/<method>/<ring>    one object's registration, PCL ICP vs fast;
 //                              counters: median translation error (mm) and
 //                              axis error (deg) against the truth
-//   BM_DepthFilter/<search>    the filter loop around the geometric detector:
-//                              detector runs per frame, time per frame
+//   BM_DepthFilter/<search>/<ring>/<detector>  the filter loop around the
+//                              geometric, oracle or shipped YOLO detector:
+//                              detector runs and time per frame, and on how
+//                              many frames fast equals naive
 //   BM_YoloForward/<w>/<h>     one YOLO run of binpick's network (OpenCV DNN)
 //   BM_FrameToPose/<ring>      encode -> filter -> detect -> one pose, with
 //                              the geometric detector
@@ -106,24 +108,53 @@ void BM_Pose(benchmark::State& state) {
   state.counters["axis_err_deg_median"] = median(axis_err);
 }
 
+// The detector of BM_DepthFilter: 0 geometric, 1 oracle, 2 the shipped YOLO model.
+std::unique_ptr<Detector> filter_detector(const Data& d, int which, const std::string& cfg) {
+  if (which == 1) return std::make_unique<OracleDetector>();
+  if (which == 2)
+    return YoloDetector::from_dir(std::filesystem::path(BINPICK_SOURCE_DIR) / "assets/detectors" /
+                                  (cfg == kCfg[0] ? "hex_ring" : "circular_ring"));
+  std::vector<RingClass> c;
+  for (size_t k = 0; k < d.models.models.size(); ++k) c.push_back(ring_class(d.models.models[k], int(k)));
+  return std::make_unique<GeometricDetector>(c, d.enc);
+}
+
 void BM_DepthFilter(benchmark::State& state) {
-  const Data& d = data(kCfg[state.range(1)]);
-  GeometricDetector det([&] {
-    std::vector<RingClass> c;
-    for (size_t k = 0; k < d.models.models.size(); ++k) c.push_back(ring_class(d.models.models[k], int(k)));
-    return c;
-  }(), d.enc);
+  const std::string cfg = kCfg[state.range(1)];
+  const Data& d = data(cfg);
+  const std::unique_ptr<Detector> det = filter_detector(d, static_cast<int>(state.range(2)), cfg);
+  auto* oracle = dynamic_cast<OracleDetector*>(det.get());
   FilterParams fp;
   fp.search = static_cast<FilterParams::Search>(state.range(0));
+  std::vector<const ModelCloud*> clouds;
+  for (const auto& r : d.registrars) clouds.push_back(&r->model());
+  fill_filter_guess(fp, clouds);  // what the Pipeline does
+  // Untimed: does the fast search give the naive loop's detections?
+  int agree = 0;
+  if (fp.search == FilterParams::Search::Fast)
+    for (const auto& [f, gt] : d.frames) {
+      if (oracle) oracle->set_ground_truth(&gt);
+      const cv::Mat encoded = encode_frame(f.depth_mm, f.ir, d.enc);
+      FilterParams naive = fp;
+      naive.search = FilterParams::Search::Naive;
+      const FilterResult a = filtered_detect(encoded, f, d.enc, *det, naive), b = filtered_detect(encoded, f, d.enc, *det, fp);
+      bool same = a.t_mm == b.t_mm && a.detections.size() == b.detections.size();
+      for (size_t i = 0; same && i < a.detections.size(); ++i)
+        same = a.detections[i].box == b.detections[i].box && a.detections[i].score == b.detections[i].score;
+      agree += same;
+    }
   size_t i = 0;
   double runs = 0;
   for (auto _ : state) {
-    const Frame& f = d.frames[i++ % d.frames.size()].first;
+    const auto& [f, gt] = d.frames[i++ % d.frames.size()];
+    if (oracle) oracle->set_ground_truth(&gt);
     const cv::Mat encoded = encode_frame(f.depth_mm, f.ir, d.enc);
-    const FilterResult r = filtered_detect(encoded, f, d.enc, det, fp);
+    const FilterResult r = filtered_detect(encoded, f, d.enc, *det, fp);
     runs += r.detector_runs;
   }
   state.counters["detector_runs_per_frame"] = runs / state.iterations();
+  if (fp.search == FilterParams::Search::Fast) state.counters["frames_equal_to_naive"] = agree;
+  state.counters["frames"] = static_cast<double>(d.frames.size());
 }
 
 void BM_FrameToPose(benchmark::State& state) {
@@ -173,8 +204,8 @@ void BM_YoloForward(benchmark::State& state) {
 
 // Args: {method: 0 PclIcp, 1 PclIcpNormals, 2 Fast} x {0 hex, 1 circular}
 BENCHMARK(BM_Pose)->ArgsProduct({{0, 1, 2}, {0, 1}})->ArgNames({"method", "ring"})->Unit(benchmark::kMillisecond);
-// Args: {search: 0 Naive, 1 Fast} x ring
-BENCHMARK(BM_DepthFilter)->ArgsProduct({{0, 1}, {0, 1}})->ArgNames({"search", "ring"})->Iterations(12)->Unit(benchmark::kMillisecond);  // each frame twice
+// Args: {search: 0 Naive, 1 Fast} x ring x {detector: 0 geometric, 1 oracle, 2 shipped YOLO}
+BENCHMARK(BM_DepthFilter)->ArgsProduct({{0, 1}, {0, 1}, {0, 1, 2}})->ArgNames({"search", "ring", "detector"})->Iterations(12)->Unit(benchmark::kMillisecond)->UseRealTime();  // each frame twice
 BENCHMARK(BM_YoloForward)->Args({224, 192})->Args({416, 352})->ArgNames({"w", "h"})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_FrameToPose)->Arg(0)->Arg(1)->ArgNames({"ring"})->Iterations(30)->Unit(benchmark::kMillisecond)->UseRealTime();
 

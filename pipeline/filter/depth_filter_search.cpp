@@ -1,5 +1,6 @@
 #include "pipeline/filter/depth_filter_search.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 
@@ -50,25 +51,97 @@ class LevelRunner {
   std::map<int, std::pair<std::vector<Detection>, cv::Mat>> cache_;
 };
 
-// Levels whose filtered image differs from the level before: level 0, and
-// every k where some ch3 pixel's depth d first satisfies d <= t_k (the same
-// comparison as depth_filter).
-std::vector<int> changing_levels(const cv::Mat& encoded, const cv::Mat& depth, const LevelRunner& L, int levels) {
-  std::vector<char> changes(levels, 0);
-  changes[0] = 1;
+// The level of every ch3 pixel with valid depth: the first k with d <= t_k
+// (the same comparison as depth_filter); `levels` when it never shows.
+int pixel_level(float d, const LevelRunner& L, int levels) {
+  int k = std::max(0, static_cast<int>(std::ceil((d - L.t(0)) / (L.t(1) - L.t(0)))));
+  while (k > 0 && d <= L.t(k - 1)) --k;
+  while (k < levels && d > L.t(k)) ++k;
+  return k;
+}
+
+struct LevelPlan {
+  std::vector<int> changing;  // levels whose filtered image differs from the level before (level 0 included)
+  // Levels at which a revealed region first looks like an object (a region
+  // qualifies once; the bin's rim breaks into such pieces before it closes).
+  std::vector<int> guesses;
+};
+
+// Union-find over pixels, revealed level by level (4-neighbours). Each
+// region keeps its size and bounding box, so that a region of object size
+// can be told from the bin's rim and walls (which also pass the IR
+// threshold, but are long).
+struct Regions {
+  std::vector<int32_t> parent, size;
+  std::vector<cv::Vec4i> box;      // u0, v0, u1, v1
+  std::vector<int32_t> qualified;  // the region's size when it last looked like an object (0: never)
+  explicit Regions(size_t n) : parent(n, -1), size(n, 0), box(n), qualified(n, 0) {}
+  int32_t root(int32_t i) {
+    while (parent[i] != i) i = parent[i] = parent[parent[i]];
+    return i;
+  }
+  int32_t reveal(int32_t i, int u, int v) {
+    parent[i] = i;
+    size[i] = 1;
+    box[i] = {u, v, u, v};
+    return i;
+  }
+  int32_t join(int32_t a, int32_t b) {  // returns the root of a's region
+    a = root(a);
+    if (parent[b] < 0) return a;  // not revealed yet
+    b = root(b);
+    if (a == b) return a;
+    if (size[a] < size[b]) std::swap(a, b);
+    parent[b] = a;
+    size[a] += size[b];
+    qualified[a] = std::max(qualified[a], qualified[b]);
+    box[a] = {std::min(box[a][0], box[b][0]), std::min(box[a][1], box[b][1]), std::max(box[a][2], box[b][2]),
+              std::max(box[a][3], box[b][3])};
+    return a;
+  }
+};
+
+LevelPlan plan_levels(const cv::Mat& encoded, const Frame& frame, const LevelRunner& L, int levels,
+                      const FilterParams& p) {
+  const cv::Mat& depth = frame.depth_mm;
+  std::vector<std::vector<int32_t>> at(levels);  // pixels first revealed at each level
   for (int v = 0; v < encoded.rows; ++v)
     for (int u = 0; u < encoded.cols; ++u) {
       const float d = depth.at<float>(v, u);
       if (!(d > 0) || encoded.at<cv::Vec3b>(v, u)[2] == 0) continue;
-      int k = std::max(0, static_cast<int>(std::ceil((d - L.t(0)) / (L.t(1) - L.t(0)))));
-      while (k > 0 && d <= L.t(k - 1)) --k;
-      while (k < levels && d > L.t(k)) ++k;
-      if (k < levels) changes[k] = 1;
+      const int k = pixel_level(d, L, levels);
+      if (k < levels) at[k].push_back(v * encoded.cols + u);
     }
-  std::vector<int> out;
+  LevelPlan plan;
   for (int k = 0; k < levels; ++k)
-    if (changes[k]) out.push_back(k);
-  return out;
+    if (k == 0 || !at[k].empty()) plan.changing.push_back(k);
+  if (!(p.guess_area_mm2 > 0)) return plan;
+  Regions reg(static_cast<size_t>(encoded.rows) * encoded.cols);
+  // A region qualifies again once it has grown by kRegrow: more of an object shows.
+  constexpr double kRegrow = 1.5;
+  const int W = encoded.cols, H = encoded.rows;
+  const double f2 = frame.camera.fx * frame.camera.fy, f = std::sqrt(f2);
+  for (int k = 0; k < levels; ++k) {
+    const double min_px = p.guess_area_mm2 * f2 / (L.t(k) * L.t(k));
+    const double max_extent_px = p.guess_extent_mm > 0 ? p.guess_extent_mm * f / L.t(k) : 1e9;
+    const double min_extent_px = p.guess_min_extent_mm * f / L.t(k);
+    for (const int32_t i : at[k]) {
+      const int u = i % W, v = i / W;
+      int32_t r = reg.reveal(i, u, v);
+      // Neighbours within 2 px: ch3 of a noisy ring is speckled.
+      for (int dv = -2; dv <= 2; ++dv)
+        for (int du = -2; du <= 2; ++du)
+          if ((du || dv) && u + du >= 0 && u + du < W && v + dv >= 0 && v + dv < H) r = reg.join(r, i + dv * W + du);
+      const cv::Vec4i& b = reg.box[r];
+      const int w = b[2] - b[0] + 1, h = b[3] - b[1] + 1;
+      if (reg.size[r] >= std::max(min_px, kRegrow * reg.qualified[r]) && std::max(w, h) <= max_extent_px &&
+          std::min(w, h) >= min_extent_px) {
+        reg.qualified[r] = reg.size[r];
+        if (plan.guesses.empty() || plan.guesses.back() != k) plan.guesses.push_back(k);
+      }
+    }
+  }
+  return plan;
 }
 
 }  // namespace
@@ -98,22 +171,75 @@ FilterResult filtered_detect(const cv::Mat& encoded, const Frame& frame, const E
     return L.result(-1, levels);
   }
 
-  const std::vector<int> cand = changing_levels(encoded, frame.depth_mm, L, levels);
+  const LevelPlan plan = plan_levels(encoded, frame, L, levels, p);
+  const std::vector<int>& cand = plan.changing;
   const auto found = [&](size_t i) { return !L.run(cand[i]).empty(); };
+  // The first candidate with detections in (lo, hi], given found(hi) and,
+  // unless lo < 0, !found(lo).
+  const auto bisect = [&](long lo, long hi) {
+    while (hi - lo > 1) {
+      const long mid = lo + (hi - lo) / 2;
+      (found(static_cast<size_t>(mid)) ? hi : lo) = mid;
+    }
+    return L.result(cand[static_cast<size_t>(hi)], levels);
+  };
+  if (!plan.guesses.empty()) {
+    // Probe the guesses in order: each one without detections raises the
+    // lower bound; the first with detections is bisected down to it.
+    const long n = static_cast<long>(cand.size());
+    const auto index = [&](int level) { return std::lower_bound(cand.begin(), cand.end(), level) - cand.begin(); };
+    long lo = -1;  // last candidate known to give no detections (-1: none yet)
+    FilterResult r;
+    bool done = false;
+    for (const int level : plan.guesses) {
+      const long g = index(level);
+      if (!found(static_cast<size_t>(g))) {
+        lo = g;
+        continue;
+      }
+      if (lo >= 0) {
+        r = bisect(lo, g);
+      } else {  // the first guess found objects: gallop down to bracket the first level
+        long hi = g, step = 1;
+        while (hi - step >= 0 && found(static_cast<size_t>(hi - step))) {
+          hi -= step;
+          step *= 2;
+        }
+        r = hi - step < 0 ? (found(0) ? L.result(cand[0], levels) : bisect(0, hi)) : bisect(hi - step, hi);
+      }
+      done = true;
+      break;
+    }
+    if (!done) {  // gallop up from the last guess
+      long step = 1;
+      while (true) {
+        const long hi = std::min(n - 1, lo + step);
+        if (hi <= lo) {
+          r = L.result(-1, levels);
+          break;
+        }
+        if (found(static_cast<size_t>(hi))) {
+          r = bisect(lo, hi);
+          break;
+        }
+        lo = hi;
+        step *= 2;
+      }
+    }
+    r.detector_runs = L.runs;
+    r.guess_t_mm = L.t(plan.guesses.front());
+    return r;
+  }
   if (found(0)) return L.result(cand[0], levels);
-  size_t lo = 0;  // last candidate known to give no detections
-  while (lo + 1 < cand.size()) {
-    size_t hi = lo + 1;
-    while (hi + 1 < cand.size() && L.t(cand[hi]) < L.t(cand[lo]) + p.coarse_mm) ++hi;
-    if (!found(hi)) {
+  long lo = 0;  // last candidate known to give no detections
+  while (lo + 1 < static_cast<long>(cand.size())) {
+    long hi = lo + 1;
+    while (hi + 1 < static_cast<long>(cand.size()) && L.t(cand[hi]) < L.t(cand[lo]) + p.coarse_mm) ++hi;
+    if (!found(static_cast<size_t>(hi))) {
       lo = hi;
       continue;
     }
-    while (hi - lo > 1) {  // first level with detections in (lo, hi]
-      const size_t mid = (lo + hi) / 2;
-      (found(mid) ? hi : lo) = mid;
-    }
-    return L.result(cand[hi], levels);
+    return bisect(lo, hi);
   }
   return L.result(-1, levels);
 }

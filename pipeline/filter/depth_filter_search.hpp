@@ -9,13 +9,24 @@
 //   Fast   1. levels whose filtered image equals the previous level's (no
 //             ch3 pixel has its depth in between) are skipped: the detector
 //             is deterministic, so they cannot change the answer;
-//          2. the remaining levels are visited coarse_mm apart until one has
-//             detections;
-//          3. the first such level is then found by bisection between the
-//             last empty coarse level and it, and its detections returned.
-//   Step 3 assumes that within one coarse step, once objects are found they
-//   stay found (revealing more of the top layer does not hide it). The test
-//   suite checks Fast == Naive on seeded synthetic frames.
+//          2. guesses: the levels at which a connected region of revealed
+//             ch3 pixels (neighbours within 2 px: noisy ch3 is speckled)
+//             first looks like an object: it covers guess_area_mm2 and fits
+//             between guess_min_extent_mm and guess_extent_mm (the bin's
+//             rim is thin or long; fill_filter_guess sets these from the
+//             models). Each region qualifies once;
+//          3. the guesses are probed in order: each one without detections
+//             raises the lower bound, and the first with detections is
+//             bisected down to it. A first guess that already finds objects
+//             gallops down (1, 2, 4, ... levels); no guess with detections,
+//             gallops up from the last one.
+//          Without a guess (guess_area_mm2 <= 0) it visits levels coarse_mm
+//          apart from the first one, then bisects.
+//   Steps 2-3 assume that once objects are found they stay found within the
+//   bracket (revealing more of the top layer does not hide it): true for the
+//   oracle detector, whose reveal count only grows with t. The test suite
+//   checks Fast == Naive on seeded synthetic frames; the benchmark counts
+//   how often a trained or geometric detector agrees.
 #include <vector>
 
 #include "pipeline/detect/detector.hpp"
@@ -27,7 +38,18 @@ struct FilterParams {
   bool enabled = true;       // off (ablation): one detector run on the unfiltered image
   enum class Search { Naive, Fast } search = Search::Fast;
   double step_mm = 1.0;      // the paper's increment of t
-  double coarse_mm = 8.0;    // Fast: spacing of the coarse levels
+  double coarse_mm = 8.0;    // Fast without a guess: spacing of the coarse levels
+  // Fast: the revealed area (mm^2, on a plane facing the camera at the
+  // level's depth) of the first guess. < 0: the Pipeline sets 0.7 of the
+  // smallest model's top face (fill_filter_guess); 0: no guess (coarse levels).
+  double guess_area_mm2 = -1;
+  // ... in a region no wider or taller than this (mm at the level's depth;
+  // the bin's rim and walls are longer). < 0: the Pipeline sets 1.25 x the
+  // largest model's footprint diagonal; 0: no limit.
+  double guess_extent_mm = -1;
+  // ... and at least this wide and tall (the rim is thin). < 0: the Pipeline
+  // sets half the smallest model's footprint width.
+  double guess_min_extent_mm = -1;
 };
 
 struct FilterResult {
@@ -36,6 +58,7 @@ struct FilterResult {
   double t_mm = 0;                    // that level (Depth_max + step when none)
   int detector_runs = 0;
   int levels = 0;                     // levels between Depth_min and Depth_max
+  double guess_t_mm = 0;              // Fast: the first guess (0 = none)
   cv::Mat filtered;                   // the encoded image at t (what the detector saw)
 };
 

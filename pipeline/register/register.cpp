@@ -113,6 +113,23 @@ ModelCloud make_model_cloud(const ObjectModel& model, int n, uint64_t seed) {
   return c;
 }
 
+double top_face_area_mm2(const ModelCloud& c) {
+  if (c.footprint_sdf.empty()) return 0;
+  return cv::countNonZero(c.footprint_sdf < 0) * double(c.footprint_cell_mm) * c.footprint_cell_mm;
+}
+
+double top_face_diagonal_mm(const ModelCloud& c) {
+  if (c.footprint_sdf.empty()) return 0;
+  const cv::Rect b = cv::boundingRect(c.footprint_sdf < 0);
+  return std::hypot(b.width, b.height) * c.footprint_cell_mm;
+}
+
+double top_face_width_mm(const ModelCloud& c) {
+  if (c.footprint_sdf.empty()) return 0;
+  const cv::Rect b = cv::boundingRect(c.footprint_sdf < 0);
+  return std::min(b.width, b.height) * c.footprint_cell_mm;
+}
+
 struct Registrar::Impl {
   ModelCloud model;
   CloudAdaptor adaptor;

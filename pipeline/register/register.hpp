@@ -36,6 +36,11 @@ struct ModelCloud {
 // Dense by default: with sparse samples, point-to-plane is biased near edges
 // (150k samples: 0.02 mm / 0.03 deg from exact points; 20k: 0.24 deg).
 ModelCloud make_model_cloud(const ObjectModel& model, int n_points = 150000, uint64_t seed = 1);
+// Area of the top face's footprint (mm^2), and the diagonal and the
+// smaller side of its bounding box (mm).
+double top_face_area_mm2(const ModelCloud& model);
+double top_face_diagonal_mm(const ModelCloud& model);
+double top_face_width_mm(const ModelCloud& model);
 
 enum class RegisterMethod { PclIcp, PclIcpNormals, Fast };
 
