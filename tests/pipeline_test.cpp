@@ -127,6 +127,69 @@ TEST(DepthFilter, FastSearchEqualsNaiveWithFarFewerDetectorRuns) {
     }
 }
 
+namespace {
+// Finds one object once at least `need` ch3 pixels show inside `area`.
+struct RevealDetector : Detector {
+  cv::Rect area;
+  int need = 0;
+  std::vector<Detection> detect(const cv::Mat& img, const Frame&) override {
+    int shown = 0;
+    for (int v = area.y; v < area.br().y; ++v)
+      for (int u = area.x; u < area.br().x; ++u) shown += img.at<cv::Vec3b>(v, u)[2] > 0;
+    if (shown < need) return {};
+    return {Detection{area, 0, 1.0f}};
+  }
+  std::string name() const override { return "reveal"; }
+};
+}  // namespace
+
+// Known answer for the guesses: a thin strip (the rim) at 600 mm, and a disc
+// whose depth rises 1 mm per pixel row from 650 mm. The strip never looks
+// like an object; the disc does once its region covers guess_area_mm2.
+// The detector fires once 300 disc pixels show (661 mm); fast finds the
+// naive loop's level in a handful of runs.
+TEST(DepthFilter, GuessesStartWhereARegionLooksLikeAnObject) {
+  Frame f;
+  f.depth_mm = cv::Mat(120, 160, CV_32F, cv::Scalar(750));
+  cv::Mat encoded(120, 160, CV_8UC3, cv::Scalar(0, 0, 0));
+  for (int u = 5; u < 155; ++u)
+    for (int v = 5; v < 8; ++v) {  // 150 x 3 px strip
+      f.depth_mm.at<float>(v, u) = 600;
+      encoded.at<cv::Vec3b>(v, u) = cv::Vec3b(1, 1, 255);
+    }
+  const cv::Point c(80, 60);
+  const int R = 20;
+  for (int v = c.y - R; v <= c.y + R; ++v)
+    for (int u = c.x - R; u <= c.x + R; ++u)
+      if ((u - c.x) * (u - c.x) + (v - c.y) * (v - c.y) <= R * R) {
+        f.depth_mm.at<float>(v, u) = static_cast<float>(650 + (v - (c.y - R)));  // 650 .. 690
+        encoded.at<cv::Vec3b>(v, u) = cv::Vec3b(1, 1, 255);
+      }
+  EncodeParams enc;
+  enc.depth_min_mm = 590;
+  enc.depth_max_mm = 720;
+  RevealDetector det;
+  det.area = cv::Rect(c.x - R, c.y - R, 2 * R + 1, 2 * R + 1);
+  det.need = 300;  // rows 0-10 of the disc (650-660 mm) hold 300-ish pixels
+  FilterParams p;
+  p.search = FilterParams::Search::Naive;
+  const FilterResult naive = filtered_detect(encoded, f, enc, det, p);
+  ASSERT_TRUE(naive.found);
+  // Guess: 200 px at 650-ish mm in a region 10-60 px in both directions.
+  const double mm_per_px = 655.0 / f.camera.fx;
+  p.search = FilterParams::Search::Fast;
+  p.guess_area_mm2 = 200 * mm_per_px * mm_per_px;
+  p.guess_min_extent_mm = 10 * mm_per_px;
+  p.guess_extent_mm = 60 * mm_per_px;
+  const FilterResult fast = filtered_detect(encoded, f, enc, det, p);
+  EXPECT_EQ(fast.t_mm, naive.t_mm);
+  EXPECT_GT(fast.guess_t_mm, 650);  // not the strip at 600
+  EXPECT_LT(fast.guess_t_mm, naive.t_mm);
+  EXPECT_LE(fast.detector_runs, 4);  // 3 at this commit (659 empty, 661 hit, 660 empty)
+  std::printf("naive t %.0f mm in %d runs; fast: first guess %.0f mm, %d runs\n", naive.t_mm, naive.detector_runs,
+              fast.guess_t_mm, fast.detector_runs);
+}
+
 // The filter at t keeps exactly the ch3 pixels with valid depth <= t.
 TEST(DepthFilter, LevelKeepsExactlyThePixelsAtOrAboveT) {
   const Experiment& e = experiment("paper_hex.yaml");
