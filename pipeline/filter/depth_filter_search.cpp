@@ -62,12 +62,13 @@ int pixel_level(float d, const LevelRunner& L, int levels) {
 
 struct LevelPlan {
   std::vector<int> changing;  // levels whose filtered image differs from the level before (level 0 included)
-  // Levels at which a revealed region first looks like an object (a region
-  // qualifies once; the bin's rim breaks into such pieces before it closes).
+  // Levels at which a revealed region looks like an object: first, and again
+  // each time it has grown 1.5x (the bin's rim breaks into such pieces
+  // before it closes, so one guess is not enough).
   std::vector<int> guesses;
 };
 
-// Union-find over pixels, revealed level by level (4-neighbours). Each
+// Union-find over pixels, revealed level by level. Each
 // region keeps its size and bounding box, so that a region of object size
 // can be told from the bin's rim and walls (which also pass the IR
 // threshold, but are long).

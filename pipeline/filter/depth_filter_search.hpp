@@ -14,7 +14,7 @@
 //             first looks like an object: it covers guess_area_mm2 and fits
 //             between guess_min_extent_mm and guess_extent_mm (the bin's
 //             rim is thin or long; fill_filter_guess sets these from the
-//             models). Each region qualifies once;
+//             models). A region qualifies again each time it grows 1.5x;
 //          3. the guesses are probed in order: each one without detections
 //             raises the lower bound, and the first with detections is
 //             bisected down to it. A first guess that already finds objects
