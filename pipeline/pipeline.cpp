@@ -80,23 +80,53 @@ PipelineResult Pipeline::detect(const Frame& frame) const {
   return r;
 }
 
+// The box of the model projected at T_cam_obj, grown by margin px and
+// clipped to the image (empty when the model is behind the camera).
+cv::Rect model_box(const ObjectModel& m, const CameraModel& cam, const Isometry3& T_cam_obj, int margin) {
+  double u0 = 1e9, v0 = 1e9, u1 = -1e9, v1 = -1e9;
+  for (const auto& x : m.mesh.vertices) {
+    const Eigen::Vector3d p = T_cam_obj * x;
+    if (!(p.z() > 1)) return {};
+    const Eigen::Vector2d uv = cam.project(p);
+    u0 = std::min(u0, uv.x());
+    v0 = std::min(v0, uv.y());
+    u1 = std::max(u1, uv.x());
+    v1 = std::max(v1, uv.y());
+  }
+  const cv::Rect b(cv::Point(static_cast<int>(std::floor(u0)) - margin, static_cast<int>(std::floor(v0)) - margin),
+                   cv::Point(static_cast<int>(std::ceil(u1)) + margin + 1, static_cast<int>(std::ceil(v1)) + margin + 1));
+  return b & cv::Rect(0, 0, cam.width, cam.height);
+}
+
 ObjectEstimate Pipeline::estimate(const Frame& frame, const Detection& det, StageTimes* add_to) const {
   ObjectEstimate e;
   e.detection = det;
-  // 3.1 Back-project the box (undistorted by the camera model).
-  auto t = std::chrono::steady_clock::now();
-  const PointCloud region = back_project(frame.depth_mm, frame.camera, det.box);
-  e.region_points = static_cast<int>(region.size());
-  e.times.back_project = ms_since(t);
-  // 3.1 Plane fit + shift: the top face and what lies within delta of it.
-  t = std::chrono::steady_clock::now();
-  e.plane = fit_plane_and_select(region, p_.plane);
-  e.times.plane = ms_since(t);
-  // 3.2 Register against the model of the detected class.
-  t = std::chrono::steady_clock::now();
-  e.reg = registrars_[det.class_id]->register_points(e.plane.selected, e.plane, p_.reg);
-  e.times.reg = ms_since(t);
-  e.ok = e.plane.ok && e.reg.converged;
+  cv::Rect box = det.box;
+  for (int pass = 0; pass <= std::max(0, p_.rebox_passes); ++pass) {
+    if (pass > 0) {
+      // 3.1 again, around the pose just found: a detector's box can be off
+      // the object, and the silhouette refinement then misses part of the
+      // top face's edge. The model's box at that pose covers all of it.
+      if (!e.ok) break;
+      const cv::Rect b = model_box(models_[det.class_id], frame.camera, e.reg.T_cam_obj, p_.rebox_margin_px);
+      if (b.area() == 0 || b == box) break;
+      box = b;
+    }
+    // 3.1 Back-project the box (undistorted by the camera model).
+    auto t = std::chrono::steady_clock::now();
+    const PointCloud region = back_project(frame.depth_mm, frame.camera, box);
+    e.region_points = static_cast<int>(region.size());
+    e.times.back_project += ms_since(t);
+    // 3.1 Plane fit + shift: the top face and what lies within delta of it.
+    t = std::chrono::steady_clock::now();
+    e.plane = fit_plane_and_select(region, p_.plane);
+    e.times.plane += ms_since(t);
+    // 3.2 Register against the model of the detected class.
+    t = std::chrono::steady_clock::now();
+    e.reg = registrars_[det.class_id]->register_points(e.plane.selected, e.plane, p_.reg);
+    e.times.reg += ms_since(t);
+    e.ok = e.plane.ok && e.reg.converged;
+  }
   e.times.total = e.times.back_project + e.times.plane + e.times.reg;
   if (add_to) {
     add_to->back_project += e.times.back_project;

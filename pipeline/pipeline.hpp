@@ -27,6 +27,16 @@ struct PipelineParams {
   PlaneFitParams plane;
   RegisterParams reg;
   int model_points = 150000;  // samples of each model's point cloud
+  // Passes of 3.1-3.2 again from the box of the model at the pose just found
+  // (grown by rebox_margin_px; negative shrinks it), instead of the
+  // detector's box, until the box stops changing. 0: off. A YOLO box is
+  // often off the ring; the plane fit and the silhouette then see part of
+  // the top face and a neighbour. Paper hex benchmark with one YOLO model
+  // (TP of 149 picks): no reboxing 43; 1 pass at margin +3 / 0 / -1 / -2 /
+  // -3 / -4 / -6: 34 / 54 / 66 / 67 / 66 / 50 / 21; 2 passes 77; 4 passes 79.
+  // Oracle boxes: 126 -> 128 of 149 (1 pass).
+  int rebox_passes = 4;
+  int rebox_margin_px = -2;
 };
 
 struct StageTimes {  // milliseconds

@@ -13,6 +13,7 @@
 
 #include "bench/dataset/dataset_job.hpp"
 #include "bench/experiments/oracle_detector.hpp"
+#include "bench/metrics/pose_error.hpp"
 #include "bench/experiments/sim_source.hpp"
 #include "bench/train/darknet_cfg.hpp"
 #include "bench/train/evaluate.hpp"
@@ -281,6 +282,44 @@ TEST(Pipeline, OracleDetectionsGivePosesNearTheTruth) {
     std::printf("%s, oracle + pipeline: %d/%d poses within 3 mm and 3 deg (axis)\n", cfg, good, n);
     EXPECT_GE(good, 0.8 * n);
   }
+}
+
+// A detector's box can be off the object: then the plane fit and the
+// silhouette see only part of the top face, plus a neighbour. Reboxing
+// (3.1-3.2 again from the model's box at the first pose) recovers the pose:
+// oracle boxes shifted by a quarter of their size, TP-grade poses (MSSD <=
+// 0.1 x diameter) with and without it.
+TEST(Pipeline, ReboxingRecoversPosesFromShiftedBoxes) {
+  const Experiment& e = experiment("paper_hex.yaml");
+  const ObjectModel& m = e.models.models[0];
+  const auto syms = metrics::symmetry_transforms(m.symmetries);
+  auto oracle = std::make_shared<OracleDetector>();
+  int good[2] = {0, 0}, n = 0;
+  for (const int passes : {0, PipelineParams{}.rebox_passes}) {
+    PipelineParams pp;
+    pp.encode = e.enc;
+    pp.rebox_passes = passes;
+    const Pipeline pipe(e.models.models, oracle, pp);
+    for (const SimFrame& f : e.frames) {
+      oracle->set_ground_truth(&f.gt);
+      for (const Detection& d : pipe.detect(f.frame).filter.detections) {
+        const scene::ObjectGroundTruth* gt = nullptr;
+        for (const auto& g : f.gt.objects)
+          if (g.bbox_visib == d.box) gt = &g;
+        ASSERT_NE(gt, nullptr);
+        Detection shifted = d;
+        shifted.box = (d.box + cv::Point(d.box.width / 4, d.box.height / 4)) & cv::Rect(0, 0, 512, 424);
+        const ObjectEstimate o = pipe.estimate(f.frame, shifted);
+        const double err = metrics::mssd(o.reg.T_cam_obj.linear(), o.reg.T_cam_obj.translation(), gt->T_cam_obj.linear(),
+                                gt->T_cam_obj.translation(), m.mesh.vertices, syms);
+        good[passes > 0] += o.ok && err <= 0.1 * m.diameter_mm;
+        n += passes == 0;
+      }
+    }
+  }
+  std::printf("shifted oracle boxes, hex ring: %d / %d TP-grade poses without reboxing, %d with\n", good[0], n, good[1]);
+  EXPECT_GT(good[1], good[0]);
+  EXPECT_GE(good[1], 0.8 * n);  // at this commit: 2 / 10 without, 9 / 10 with (4 passes)
 }
 
 TEST(Pipeline, BadInputGivesAClearErrorOrANotConvergedResult) {
