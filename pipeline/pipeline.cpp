@@ -102,8 +102,10 @@ ObjectEstimate Pipeline::estimate(const Frame& frame, const Detection& det, Stag
   ObjectEstimate e;
   e.detection = det;
   cv::Rect box = det.box;
+  ObjectEstimate last_ok;  // a rebox pass that fails falls back to the pass before
   for (int pass = 0; pass <= std::max(0, p_.rebox_passes); ++pass) {
     if (pass > 0) {
+      last_ok = e;
       // 3.1 again, around the pose just found: a detector's box can be off
       // the object, and the silhouette refinement then misses part of the
       // top face's edge. The model's box at that pose covers all of it.
@@ -126,6 +128,12 @@ ObjectEstimate Pipeline::estimate(const Frame& frame, const Detection& det, Stag
     e.reg = registrars_[det.class_id]->register_points(e.plane.selected, e.plane, p_.reg);
     e.times.reg += ms_since(t);
     e.ok = e.plane.ok && e.reg.converged;
+    if (pass > 0 && !e.ok) {
+      const StageTimes spent = e.times;
+      e = last_ok;
+      e.times = spent;
+      break;
+    }
   }
   e.times.total = e.times.back_project + e.times.plane + e.times.reg;
   if (add_to) {
