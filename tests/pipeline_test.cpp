@@ -364,6 +364,7 @@ YoloNetSpec tiny_net(int classes, int filters) {
   n.width = n.height = 64;
   n.classes = classes;
   n.filters = {filters};
+  n.pools = 1;
   n.anchors = {10, 10, 20, 20, 30, 30};
   return n;
 }

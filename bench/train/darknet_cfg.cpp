@@ -24,7 +24,7 @@ std::vector<Conv> convs(const YoloNetSpec& s) {
     c.push_back({in, f, 3, true});
     in = f;
   }
-  c.push_back({in, in, 3, true});  // one more 3x3 at stride 32 before the head
+  c.push_back({in, in, 3, true});  // one more 3x3 at the output stride before the head
   c.push_back({in, static_cast<int>(s.anchors.size() / 2) * (5 + s.classes), 1, false});
   return c;
 }
@@ -32,6 +32,8 @@ std::vector<Conv> convs(const YoloNetSpec& s) {
 }  // namespace
 
 std::string yolo_cfg(const YoloNetSpec& s) {
+  if (s.pools < 0 || s.pools > static_cast<int>(s.filters.size()))
+    throw make_error("yolo cfg", "pools must be between 0 and the number of backbone convs", "");
   if (s.width % 32 || s.height % 32 || s.width <= 0 || s.height <= 0)
     throw make_error("yolo cfg", "width and height must be positive multiples of 32", "Use e.g. 224 x 192");
   if (s.iterations < 1 || s.batch < 1) throw make_error("yolo cfg", "iterations and batch must be >= 1", "");
@@ -45,8 +47,8 @@ std::string yolo_cfg(const YoloNetSpec& s) {
     << std::max(1, s.iterations * 8 / 10) << "," << std::max(1, s.iterations * 9 / 10) << "\nscales=.1,.1\n\n";
   const std::vector<Conv> c = convs(s);
   for (size_t i = 0; i + 2 < c.size(); ++i) {
-    o << "[convolutional]\nbatch_normalize=1\nfilters=" << c[i].out << "\nsize=3\nstride=1\npad=1\nactivation=leaky\n\n"
-      << "[maxpool]\nsize=2\nstride=2\n\n";
+    o << "[convolutional]\nbatch_normalize=1\nfilters=" << c[i].out << "\nsize=3\nstride=1\npad=1\nactivation=leaky\n\n";
+    if (static_cast<int>(i) < s.pools) o << "[maxpool]\nsize=2\nstride=2\n\n";
   }
   o << "[convolutional]\nbatch_normalize=1\nfilters=" << c[c.size() - 2].out
     << "\nsize=3\nstride=1\npad=1\nactivation=leaky\n\n"

@@ -14,7 +14,12 @@ namespace binpick {
 struct YoloNetSpec {
   int width = 224, height = 192;  // multiples of 32: the working area at ~native resolution
   int classes = 1;
-  std::vector<int> filters = {16, 32, 64, 128, 256};  // one 3x3 conv + max pool per entry (stride 32)
+  std::vector<int> filters = {16, 32, 64, 128, 256};  // one 3x3 conv per entry
+  // 2x2 max pools after the first `pools` convs: output stride 2^pools. At
+  // stride 32 a cell is wider than a ring (20-35 px), so two rings often
+  // share a cell and anchor and darknet's [yolo] layer keeps only one of
+  // them: 14 % of the hex training labels (1764 of 12619); at 16, 2 % (246).
+  int pools = 4;
   // Anchors (w, h in net input pixels) for the one [yolo] scale: rings of
   // about 20-40 px, upright or tilted.
   std::vector<int> anchors = {18, 18, 26, 26, 36, 36};
