@@ -45,7 +45,11 @@ target_link_libraries(binpick_detect PUBLIC binpick_types binpick_model binpick_
 add_library(binpick_filter filter/depth_filter_search.cpp)
 target_link_libraries(binpick_filter PUBLIC binpick_encode binpick_detect)
 
+# pipeline/verify: does a pose explain the depth image, is its object free on top?
+add_library(binpick_verify verify/verify.cpp)
+target_link_libraries(binpick_verify PUBLIC binpick_register PRIVATE opencv_imgproc)
+
 # The pipeline, section by section (Pipeline::process).
 add_library(binpick_pipeline pipeline.cpp)
 target_link_libraries(binpick_pipeline PUBLIC binpick_filter binpick_detect binpick_geometry binpick_register
-                      binpick_sources)
+                      binpick_verify binpick_sources)

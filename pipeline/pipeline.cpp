@@ -125,7 +125,9 @@ ObjectEstimate Pipeline::estimate(const Frame& frame, const Detection& det, Stag
     e.times.plane += ms_since(t);
     // 3.2 Register against the model of the detected class.
     t = std::chrono::steady_clock::now();
-    e.reg = registrars_[det.class_id]->register_points(e.plane.selected, e.plane, p_.reg);
+    // Passes after the first start from the pose before: its sector is known.
+    e.reg = registrars_[det.class_id]->register_points(e.plane.selected, e.plane, p_.reg,
+                                                       pass > 0 ? &last_ok.reg.T_cam_obj : nullptr);
     e.times.reg += ms_since(t);
     e.ok = e.plane.ok && e.reg.converged;
     if (pass > 0 && !e.ok) {
@@ -135,19 +137,67 @@ ObjectEstimate Pipeline::estimate(const Frame& frame, const Detection& det, Stag
       break;
     }
   }
-  e.times.total = e.times.back_project + e.times.plane + e.times.reg;
+  // Verify the pose against the depth image and the detector's box.
+  if (e.ok && p_.verify.enabled) {
+    const auto t = std::chrono::steady_clock::now();
+    const cv::Rect mb = model_box(models_[det.class_id], frame.camera, e.reg.T_cam_obj, 0);
+    e.verify = verify_pose(frame.depth_mm, frame.camera, registrars_[det.class_id]->model(), e.reg.T_cam_obj, det.box,
+                           mb, p_.verify);
+    e.times.verify += ms_since(t);
+  }
+  e.times.total = e.times.back_project + e.times.plane + e.times.reg + e.times.verify;
   if (add_to) {
     add_to->back_project += e.times.back_project;
     add_to->plane += e.times.plane;
     add_to->reg += e.times.reg;
+    add_to->verify += e.times.verify;
     add_to->total += e.times.total;
   }
   return e;
 }
 
+namespace {
+bool any_verified(const std::vector<ObjectEstimate>& objects) {
+  for (const auto& e : objects)
+    if (e.verify.checked && e.verify.pass) return true;
+  return false;
+}
+}  // namespace
+
 PipelineResult Pipeline::process(const Frame& frame) const {
   PipelineResult r = detect(frame);
   for (const Detection& d : r.filter.detections) r.objects.push_back(estimate(frame, d, &r.times));
+  // binpick: no pose verifies (each detection is off its ring, or of a ring
+  // under another): raise t a little further and pose what appears there.
+  if (!p_.verify.enabled || !p_.filter.enabled || !r.filter.found) return r;
+  const cv::Mat seen = detector_view(r.encoded, p_.channels);
+  for (const double dt : p_.verify.deeper_mm) {
+    if (any_verified(r.objects)) break;
+    const double t = r.filter.t_mm + dt;
+    if (t > p_.encode.depth_max_mm) break;
+    const auto t0 = std::chrono::steady_clock::now();
+    cv::Mat img = seen.clone();
+    depth_filter(img, frame.depth_mm, t);
+    const std::vector<Detection> dets = detector_->detect(img, frame);
+    ++r.deeper_runs;
+    r.deeper_t_mm = t;
+    const double ms = ms_since(t0);
+    r.times.filter_detect += ms;
+    r.times.total += ms;
+    // New detections by score, until one verifies (only the pick needs a pose).
+    std::vector<Detection> fresh;
+    for (const Detection& d : dets) {
+      if (d.class_id < 0 || d.class_id >= static_cast<int>(models_.size())) continue;
+      bool seen_before = false;  // the same ring as a detection already posed
+      for (const auto& e : r.objects) seen_before |= box_iou(e.detection.box, d.box) >= 0.5;
+      if (!seen_before) fresh.push_back(d);
+    }
+    std::stable_sort(fresh.begin(), fresh.end(), [](const Detection& a, const Detection& b) { return a.score > b.score; });
+    for (const Detection& d : fresh) {
+      r.objects.push_back(estimate(frame, d, &r.times));
+      if (any_verified(r.objects)) break;
+    }
+  }
   return r;
 }
 

@@ -5,6 +5,7 @@
 //   2.3 detect      YOLO / geometric / any Detector            (pipeline/detect)
 //   3.1 back-project the box, fit the top plane, shift, select (pipeline/geometry)
 //   3.2 register    ICP against the CAD model's point cloud     (pipeline/register)
+//   +   verify      the pose explains the depth, nothing lies on it (pipeline/verify; not in the paper)
 // It runs on any Frame: simulated, recorded (FileSource) or live.
 #include <memory>
 #include <vector>
@@ -15,6 +16,7 @@
 #include "pipeline/geometry/geometry.hpp"
 #include "pipeline/model/object_model.hpp"
 #include "pipeline/register/register.hpp"
+#include "pipeline/verify/verify.hpp"
 
 namespace binpick {
 
@@ -37,10 +39,13 @@ struct PipelineParams {
   // Oracle boxes: 126 -> 128 of 149 (1 pass).
   int rebox_passes = 4;
   int rebox_margin_px = -2;
+  // After 3.2: check each pose against the depth image (pipeline/verify).
+  // A pick loop picks among verified objects first.
+  VerifyParams verify;
 };
 
 struct StageTimes {  // milliseconds
-  double encode = 0, filter_detect = 0, back_project = 0, plane = 0, reg = 0, total = 0;
+  double encode = 0, filter_detect = 0, back_project = 0, plane = 0, reg = 0, verify = 0, total = 0;
 };
 
 struct ObjectEstimate {
@@ -49,13 +54,16 @@ struct ObjectEstimate {
   PlaneFitResult plane;
   RegisterResult reg;
   bool ok = false;         // a pose was found (plane fit and registration converged)
+  VerifyResult verify;     // checked when ok and verification is on
   StageTimes times;        // back_project, plane, reg of this object
 };
 
 struct PipelineResult {
   cv::Mat encoded;  // before the depth filter
   FilterResult filter;
-  std::vector<ObjectEstimate> objects;  // one per detection, same order
+  std::vector<ObjectEstimate> objects;  // one per detection, same order (then those found deeper)
+  int deeper_runs = 0;                  // detector runs past the first level (verification found no pose)
+  double deeper_t_mm = 0;               // the last such level (0: none)
   StageTimes times;
 };
 

@@ -260,7 +260,8 @@ TEST(Pipeline, OracleDetectionsGivePosesNearTheTruth) {
       oracle->set_ground_truth(&f.gt);
       const PipelineResult r = pipe.process(f.frame);
       ASSERT_TRUE(r.filter.found);
-      ASSERT_EQ(r.objects.size(), r.filter.detections.size());
+      // One estimate per detection, then any found deeper (pipeline/verify).
+      ASSERT_GE(r.objects.size(), r.filter.detections.size());
       EXPECT_GT(r.times.total, 0);
       for (const ObjectEstimate& o : r.objects) {
         // The ground-truth object behind this oracle box.

@@ -4,7 +4,9 @@
 
 #include <cmath>
 
+#include "pipeline/pipeline.hpp"
 #include "pipeline/register/register.hpp"
+#include "pipeline/verify/verify.hpp"
 #include "pipeline/types/rng.hpp"
 #include "sim/scene/world.hpp"
 
@@ -40,11 +42,16 @@ class RingRig {
 
   const ObjectModel& model() const { return models_[0]; }
 
-  View view(const Isometry3& T_world_obj, uint64_t seed) {
+  // Rings at the given poses (no physics), rendered.
+  scene::RenderedFrame render(const std::vector<Isometry3>& T_world_objs, uint64_t seed) {
     for (const auto& o : pile_.objects()) pile_.remove(o.id);
-    pile_.place(0, T_world_obj);
+    for (const Isometry3& T : T_world_objs) pile_.place(0, T);
     scene::SimWorld world(pile_, sensor_, T_world_cam_, 0.3);
-    const scene::RenderedFrame f = world.render(seed);
+    return world.render(seed);
+  }
+
+  View view(const Isometry3& T_world_obj, uint64_t seed) {
+    const scene::RenderedFrame f = render({T_world_obj}, seed);
     View v;
     v.T_cam_obj = f.gt.objects.at(0).T_cam_obj;
     v.points = back_project(f.sensor.frame.depth_mm, sensor_.params().camera, f.gt.objects[0].bbox_visib);
@@ -223,3 +230,112 @@ INSTANTIATE_TEST_SUITE_P(Paths, Registration,
                                            PathCase{"PclIcpNormals", RegisterMethod::PclIcpNormals},
                                            PathCase{"Fast", RegisterMethod::Fast}),
                          [](const auto& info) { return std::string(info.param.name); });
+
+// Pose verification (pipeline/verify) with known answers, exact sensor.
+namespace {
+
+Isometry3 moved(Isometry3 T, const Eigen::Vector3d& by) {
+  T.translation() += by;
+  return T;
+}
+
+}  // namespace
+
+TEST(Verify, TrueCoveredAndFloatingPoses) {
+  RingRig rig(kHex, sensor::ToFParams::exact());
+  const ModelCloud cloud = make_model_cloud(rig.model(), 150000, 5);
+  // Ring 0 flat at z = 30 mm; ring 1 lies on its right half, 5 mm higher.
+  const Isometry3 T0 = ring_pose(0, 0, 0, 0), T1 = moved(ring_pose(25, 0, 0, 0), {0, 0, 5});
+  const scene::RenderedFrame f = rig.render({T0, T1}, 1);
+  const CameraModel& cam = f.sensor.frame.camera;
+  const auto& g0 = f.gt.objects.at(0);
+  const auto& g1 = f.gt.objects.at(1);
+  ASSERT_FALSE(g0.topmost);
+  ASSERT_TRUE(g1.topmost);
+  const VerifyParams vp;
+  // The top ring at its true pose: nothing in front of it, all of it explained.
+  const VerifyResult top = verify_pose(f.sensor.frame.depth_mm, cam, cloud, g1.T_cam_obj, g1.bbox_obj, g1.bbox_obj, vp);
+  EXPECT_TRUE(top.pass) << top.reason;
+  EXPECT_EQ(top.occluded_frac, 0.0);
+  EXPECT_GT(top.support_frac, 0.95);
+  EXPECT_EQ(top.box_iou, 1.0);
+  // The ring under it, at its true pose: the top ring is in front of part of it.
+  const VerifyResult under = verify_pose(f.sensor.frame.depth_mm, cam, cloud, g0.T_cam_obj, g0.bbox_obj, g0.bbox_obj, vp);
+  EXPECT_FALSE(under.pass);
+  EXPECT_EQ(under.reason, "occluded");
+  // ... about the hidden fraction of its mask (interior pixels only, so not exactly).
+  const double hidden = 1.0 - double(g0.px_count_visib) / g0.px_count_all;
+  EXPECT_GT(hidden, 0.1);
+  EXPECT_NEAR(under.occluded_frac, hidden, 0.05);
+  // The top ring 8 mm nearer the camera than it is: the model floats in
+  // front of every measurement (occlusion needs the measurement in front).
+  const Isometry3 T_near = moved(g1.T_cam_obj, -8.0 * g1.T_cam_obj.translation().normalized());
+  const VerifyResult floating = verify_pose(f.sensor.frame.depth_mm, cam, cloud, T_near, g1.bbox_obj, g1.bbox_obj, vp);
+  EXPECT_FALSE(floating.pass);
+  EXPECT_EQ(floating.reason, "support");
+  EXPECT_LT(floating.support_frac, 0.05);
+  // A detection box twice the ring's size does not match the model's box.
+  const cv::Rect& b = g1.bbox_obj;
+  const cv::Rect big(b.x - b.width / 2, b.y - b.height / 2, 2 * b.width, 2 * b.height);
+  const VerifyResult box = verify_pose(f.sensor.frame.depth_mm, cam, cloud, g1.T_cam_obj, big, b, vp);
+  EXPECT_EQ(box.reason, "box");
+  EXPECT_LT(box.box_iou, 0.3);
+}
+
+namespace {
+
+// A detector that sees the lower ring only once the filter reveals most of
+// it, and before that boxes the whole scene (a box no pose can explain).
+class LateDetector : public Detector {
+ public:
+  LateDetector(cv::Rect ring, cv::Rect scene) : ring_(ring), scene_(scene) {}
+  std::vector<Detection> detect(const cv::Mat& encoded, const Frame&) override {
+    cv::Mat ch[3];
+    cv::split(encoded, ch);
+    const int revealed = cv::countNonZero(ch[2]);
+    if (revealed == 0) return {};
+    std::vector<Detection> d = {{scene_, 0, 0.9f}};
+    if (cv::countNonZero(ch[2](ring_)) >= 0.5 * ring_.area() * 0.3) d.push_back({ring_, 0, 0.8f});
+    return d;
+  }
+  std::string name() const override { return "late"; }
+
+ private:
+  cv::Rect ring_, scene_;
+};
+
+}  // namespace
+
+// No pose of the first level verifies: the filter goes on and the lower
+// ring, revealed deeper, is posed and verified.
+TEST(Verify, PipelineGoesDeeperWhenNothingVerifies) {
+  RingRig rig(kHex, sensor::ToFParams::exact());
+  // Ring 1 is 6 mm lower than ring 0, apart from it.
+  const scene::RenderedFrame f =
+      rig.render({ring_pose(-40, 0, 0, 0), moved(ring_pose(40, 0, 0, 10), {0, 0, -6})}, 1);
+  const auto& g0 = f.gt.objects.at(0);
+  const auto& g1 = f.gt.objects.at(1);
+  PipelineParams pp;
+  pp.encode.depth_min_mm = g0.T_cam_obj.translation().z() - 40;
+  pp.encode.depth_max_mm = g0.T_cam_obj.translation().z() + 60;
+  pp.encode.ir_threshold = 14000;  // the bin (albedo 0.3) is background
+  const cv::Rect scene_box = g0.bbox_obj | g1.bbox_obj;
+  const Pipeline pipe({rig.model()}, std::make_shared<LateDetector>(g1.bbox_obj, scene_box), pp);
+  const PipelineResult r = pipe.process(f.sensor.frame);
+  ASSERT_TRUE(r.filter.found);
+  ASSERT_EQ(r.filter.detections.size(), 1u);  // the scene box, at ring 0's top
+  EXPECT_FALSE(r.objects.at(0).verify.pass);
+  EXPECT_GE(r.deeper_runs, 1);
+  ASSERT_EQ(r.objects.size(), 2u);
+  const ObjectEstimate& e = r.objects[1];
+  EXPECT_EQ(e.detection.box, g1.bbox_obj);
+  EXPECT_TRUE(e.ok && e.verify.pass) << e.verify.reason;
+  EXPECT_LT((e.reg.T_cam_obj.translation() - g1.T_cam_obj.translation()).norm(), 0.5);
+  // Off: the first level's estimate only.
+  pp.verify.enabled = false;
+  const Pipeline off({rig.model()}, std::make_shared<LateDetector>(g1.bbox_obj, scene_box), pp);
+  const PipelineResult r_off = off.process(f.sensor.frame);
+  EXPECT_EQ(r_off.objects.size(), 1u);
+  EXPECT_FALSE(r_off.objects[0].verify.checked);
+  EXPECT_EQ(r_off.deeper_runs, 0);
+}

@@ -89,7 +89,7 @@ int render_frame(const fs::path& config, std::optional<uint64_t> seed, const fs:
 
 // The ablation flags shared by run and bench.
 void apply_ablations(PipelineParams& p, const std::string& search, const std::string& method,
-                     const std::string& channels, bool no_filter, bool no_plane) {
+                     const std::string& channels, bool no_filter, bool no_plane, bool no_verify) {
   const std::map<std::string, FilterParams::Search> searches = {{"fast", FilterParams::Search::Fast},
                         {"naive", FilterParams::Search::Naive}};
   const std::map<std::string, RegisterMethod> methods = {{"fast", RegisterMethod::Fast},
@@ -104,6 +104,7 @@ void apply_ablations(PipelineParams& p, const std::string& search, const std::st
   p.filter.search = searches.at(search);
   p.filter.enabled = !no_filter;
   p.plane.enabled = !no_plane;
+  p.verify.enabled = !no_verify;
   p.reg.method = methods.at(method);
   p.channels = chans.at(channels);
 }
@@ -160,7 +161,7 @@ int main(int argc, char** argv) {
   auto* run = app.add_subcommand("run", "Run the paper's pipeline on recorded or simulated frames");
   RunOptions ropt;
   std::string search = "fast", method = "fast", channels = "all";
-  bool no_filter = false, no_plane = false;
+  bool no_filter = false, no_plane = false, no_verify = false;
   run->add_option("--source", ropt.source, "file:DIR (BOP scene or dataset folder) or sim:CONFIG.yaml")->required();
   run->add_option("--detector", ropt.detector, "yolo:MODEL_DIR, geometric or oracle (sim only)")->capture_default_str();
   run->add_option("--config", ropt.config, "Experiment YAML for file sources (objects, working area)");
@@ -171,24 +172,26 @@ int main(int argc, char** argv) {
   run->add_option("--search", search, "Depth filter search: fast or naive (the paper's loop)")->capture_default_str();
   run->add_flag("--no-filter", no_filter, "Ablation: one detector run on the unfiltered image");
   run->add_flag("--no-plane", no_plane, "Ablation: no plane fit + shift, all box points to ICP");
+  run->add_flag("--no-verify", no_verify, "Ablation: no pose verification against the depth image");
   run->add_option("--register", method, "fast, pcl (point-to-point, the paper's) or pcl-normals")->capture_default_str();
   run->add_option("--channels", channels, "Ablation of the encoding: all, depth or ir")->capture_default_str();
 
   auto* bn = app.add_subcommand("bench", "The paper's pick loop on simulated piles, scored (Tables 2-3, BOP, ablations)");
   BenchOptions bopt;
   std::string b_search = "fast", b_method = "fast", b_channels = "all";
-  bool b_no_filter = false, b_no_plane = false;
+  bool b_no_filter = false, b_no_plane = false, b_no_verify = false;
   bn->add_option("--config", bopt.configs, "Experiment YAML, once per object type (its bench: section)")->required();
   bn->add_option("--out", bopt.out, "Output folder (new or empty), e.g. results/paper_reproduction")->required();
   bn->add_option("--detector", bopt.detector, "yolo:MODEL_DIR, geometric or oracle (default: each config's)");
   bn->add_option("--tests", bopt.tests, "Piles per config (default: each config's bench.tests)");
   bn->add_option("--noise-scale", bopt.noise_scale, "x every sensor noise effect")->capture_default_str();
   bn->add_option("--sweep", bopt.sweep, "Ablations: all, or a comma list of default, depth_only, ir_only, "
-                                        "no_filter, no_plane, geometric, oracle, noise_0, noise_0.5, noise_2, noise_4");
+                                        "no_filter, no_plane, no_verify, geometric, oracle, noise_0, noise_0.5, noise_2, noise_4");
   bn->add_option("--overlays", bopt.overlays, "TP and FP overlay PNGs each")->capture_default_str();
   bn->add_option("--search", b_search, "Depth filter search: fast or naive")->capture_default_str();
   bn->add_flag("--no-filter", b_no_filter, "Ablation: no depth filter");
   bn->add_flag("--no-plane", b_no_plane, "Ablation: no plane fit + shift");
+  bn->add_flag("--no-verify", b_no_verify, "Ablation: no pose verification (pick among all detections)");
   bn->add_option("--register", b_method, "fast, pcl or pcl-normals")->capture_default_str();
   bn->add_option("--channels", b_channels, "Ablation of the encoding: all, depth or ir")->capture_default_str();
   bn->add_flag("--no-progress", [&](int64_t) { bopt.progress = false; }, "No progress lines");
@@ -218,15 +221,15 @@ int main(int argc, char** argv) {
     if (sc->parsed()) return scene_cmd(scene_args.config, scene_args.seed, scene_args.out);
     if (rd->parsed()) return render_frame(render_args.config, render_args.seed, render_args.out);
     if (run->parsed()) {
-      apply_ablations(ropt.pipeline, search, method, channels, no_filter, no_plane);
+      apply_ablations(ropt.pipeline, search, method, channels, no_filter, no_plane, no_verify);
       const RunReport r = run_pipeline_job(ropt);
       const double n = std::max(1, r.frames);
       std::printf("run %s: %d frames, %d detections, %d poses (converged), %.1f s\n", ropt.out.c_str(), r.frames,
                   r.detections, r.poses_ok, r.wall_s);
       std::printf("  per frame: %.1f detector runs; ms: encode %.2f, filter + detect %.2f, back-project %.2f, "
-                  "plane %.2f, register %.2f, total %.2f\n",
+                  "plane %.2f, register %.2f, verify %.2f, total %.2f\n",
                   r.detector_runs / n, r.time_ms.encode / n, r.time_ms.filter_detect / n, r.time_ms.back_project / n,
-                  r.time_ms.plane / n, r.time_ms.reg / n, r.time_ms.total / n);
+                  r.time_ms.plane / n, r.time_ms.reg / n, r.time_ms.verify / n, r.time_ms.total / n);
       std::printf("  wrote estimates.csv (BOP), detections.jsonl, frames.jsonl and overlays/\n");
       return 0;
     }
@@ -237,7 +240,7 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (bn->parsed()) {
-      apply_ablations(bopt.pipeline, b_search, b_method, b_channels, b_no_filter, b_no_plane);
+      apply_ablations(bopt.pipeline, b_search, b_method, b_channels, b_no_filter, b_no_plane, b_no_verify);
       bopt.command = command_line(argc, argv);
       for (const BenchTotals& t : run_bench(bopt))
         std::printf("bench %s: %d picks, TP %d, FP %d, precision %.1f %% (95 %% CI %.1f-%.1f), recall of topmost "

@@ -186,6 +186,8 @@ Pick score_pick_with(const ObjectEstimate& e, const scene::FrameGroundTruth& gt,
     const metrics::Points pts = metrics::model_points(m.mesh);
     p.te_mm = metrics::te_sym(R, t, Rg, tg, S);
     p.re_deg = metrics::re_sym(R, Rg, S) * 180 / M_PI;
+    // The tilt part of the error: the angle between the rings' axes (z), up to the flip.
+    p.axis_deg = std::acos(std::min(1.0, std::abs(R.col(2).dot(Rg.col(2))))) * 180 / M_PI;
     p.adds_mm = metrics::adds(R, t, Rg, tg, pts);
     p.mssd_mm = metrics::mssd(R, t, Rg, tg, pts, S);
     p.mspd_px = metrics::mspd(R, t, Rg, tg, f.camera.K(), pts, S);
@@ -256,18 +258,30 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
       const PipelineResult r = pipe.process(f);
       const double frame_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
       ++run.frames;
-      run.detector_runs += r.filter.detector_runs;
+      run.detector_runs += r.filter.detector_runs + r.deeper_runs;
       for (double StageTimes::*m : {&StageTimes::encode, &StageTimes::filter_detect, &StageTimes::back_project,
-                                    &StageTimes::plane, &StageTimes::reg, &StageTimes::total})
+                                    &StageTimes::plane, &StageTimes::reg, &StageTimes::verify, &StageTimes::total})
         run.time_ms.*m += r.times.*m;
       run.bop_images.push_back(image_errors(r, fr.gt, f, models.models, syms, th));
       if (r.objects.empty()) {
         tr.stop = "nothing detected";
         break;
       }
+      // One detected object at random (seeded): among the verified ones
+      // when there are any (pipeline/verify), else among all.
+      std::vector<size_t> pool;
+      for (size_t j = 0; j < r.objects.size(); ++j)
+        if (r.objects[j].verify.checked && r.objects[j].verify.pass) pool.push_back(j);
+      if (pool.empty())
+        for (size_t j = 0; j < r.objects.size(); ++j) pool.push_back(j);
       Rng rng(mix_seed(seed, 200000 + static_cast<uint64_t>(k)));
-      const size_t chosen = std::min(r.objects.size() - 1, static_cast<size_t>(rng.uniform() * r.objects.size()));
+      const size_t chosen = pool[std::min(pool.size() - 1, static_cast<size_t>(rng.uniform() * pool.size()))];
       Pick p = score_pick_with(r.objects[chosen], fr.gt, f, models.models, syms, spec.bench);
+      p.verified = r.objects[chosen].verify.checked && r.objects[chosen].verify.pass;
+      p.verify_reason = r.objects[chosen].verify.reason;
+      p.occluded_frac = r.objects[chosen].verify.occluded_frac;
+      p.support_frac = r.objects[chosen].verify.support_frac;
+      p.det_model_box_iou = r.objects[chosen].verify.box_iou;
       p.test = test + 1;
       p.pick = k + 1;
       p.detections = static_cast<int>(r.objects.size());
@@ -370,12 +384,14 @@ Written summarise(const ConfigRun& run, const std::string& class_name, const Ben
 
   std::ostringstream csv;
   csv << "config,test,pick,detections,t_filter_mm,gt_id,topmost,visib_fract,box_iou,pose_ok,mask_iou,te_mm,re_deg,"
-         "adds_mm,mssd_mm,mspd_px,result,reason\n";
+         "adds_mm,mssd_mm,mspd_px,result,reason,verified,verify_reason,occluded_frac,support_frac,det_model_box_iou,axis_deg\n";
   for (const Pick* p : all)
     csv << run.name << "," << p->test << "," << p->pick << "," << p->detections << "," << f3(p->t_filter_mm) << ","
         << p->gt_id << "," << p->topmost << "," << f3(p->visib_fract) << "," << f3(p->box_iou) << "," << p->pose_ok
         << "," << f3(p->mask_iou) << "," << f3(p->te_mm) << "," << f3(p->re_deg) << "," << f3(p->adds_mm) << ","
-        << f3(p->mssd_mm) << "," << f3(p->mspd_px) << "," << (p->tp ? "TP" : "FP") << "," << p->reason << "\n";
+        << f3(p->mssd_mm) << "," << f3(p->mspd_px) << "," << (p->tp ? "TP" : "FP") << "," << p->reason << ","
+        << p->verified << "," << p->verify_reason << "," << f3(p->occluded_frac) << "," << f3(p->support_frac) << ","
+        << f3(p->det_model_box_iou) << "," << f3(p->axis_deg) << "\n";
   w.csv = csv.str();
 
   const double n = std::max(1, run.frames);
@@ -420,9 +436,10 @@ Written summarise(const ConfigRun& run, const std::string& class_name, const Ben
      << run.ar.estimates << " estimates, " << run.ar.targets << " targets) |\n";
   md << "| detector runs per frame (depth filter) | " << f1(run.detector_runs / n) << " |\n";
   char tm[256];
-  std::snprintf(tm, sizeof(tm), "encode %.2f, filter + detect %.2f, back-project %.2f, plane %.2f, register %.2f, total %.2f",
+  std::snprintf(tm, sizeof(tm),
+                "encode %.2f, filter + detect %.2f, back-project %.2f, plane %.2f, register %.2f, verify %.2f, total %.2f",
                 run.time_ms.encode / n, run.time_ms.filter_detect / n, run.time_ms.back_project / n,
-                run.time_ms.plane / n, run.time_ms.reg / n, run.time_ms.total / n);
+                run.time_ms.plane / n, run.time_ms.reg / n, run.time_ms.verify / n, run.time_ms.total / n);
   md << "| time per frame, ms (all detections posed) | " << tm << " |\n\n";
 
   // Pose errors of the picks with a pose (median / 90th percentile).
@@ -511,6 +528,9 @@ std::vector<BenchVariant> bench_variants() {
   v.push_back(b);
   b = {"no_plane", "", 1, {}};
   b.pipeline.plane.enabled = false;
+  v.push_back(b);
+  b = {"no_verify", "", 1, {}};
+  b.pipeline.verify.enabled = false;
   v.push_back(b);
   v.push_back({"geometric", "geometric", 1, {}});
   v.push_back({"oracle", "oracle", 1, {}});

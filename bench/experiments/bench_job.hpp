@@ -51,10 +51,14 @@ struct PickScore {
   int gt_id = -1;  // the object the pick corresponds to (removed from the pile), -1: none
   bool topmost = false, pose_ok = false;
   double visib_fract = 0, box_iou = 0, mask_iou = 0;
-  double te_mm = NAN, re_deg = NAN, adds_mm = NAN, mssd_mm = NAN, mspd_px = NAN;
+  double te_mm = NAN, re_deg = NAN, axis_deg = NAN, adds_mm = NAN, mssd_mm = NAN, mspd_px = NAN;
   bool tp = false;
   std::string reason;  // FP reason (see above), empty for TP
   double frame_ms = 0;
+  // The pipeline's verification of the picked pose (pipeline/verify).
+  bool verified = false;
+  std::string verify_reason;
+  double occluded_frac = NAN, support_frac = NAN, det_model_box_iou = NAN;
 };
 
 // Scores one picked estimate against the frame's ground truth, as the pick loop does.

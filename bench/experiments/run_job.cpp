@@ -46,7 +46,7 @@ int scene_number(const fs::path& dir, int fallback) {
 
 json times_json(const StageTimes& t) {
   return {{"encode", t.encode}, {"filter_detect", t.filter_detect}, {"back_project", t.back_project},
-          {"plane", t.plane}, {"register", t.reg}, {"total", t.total}};
+          {"plane", t.plane}, {"register", t.reg}, {"verify", t.verify}, {"total", t.total}};
 }
 
 std::string fmt(double v) {
@@ -153,12 +153,13 @@ RunReport run_pipeline_job(const RunOptions& o) {
     const PipelineResult r = pipe.process(f);
     const double image_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - ti).count();
     ++rep.frames;
-    rep.detector_runs += r.filter.detector_runs;
+    rep.detector_runs += r.filter.detector_runs + r.deeper_runs;
     rep.time_ms.encode += r.times.encode;
     rep.time_ms.filter_detect += r.times.filter_detect;
     rep.time_ms.back_project += r.times.back_project;
     rep.time_ms.plane += r.times.plane;
     rep.time_ms.reg += r.times.reg;
+    rep.time_ms.verify += r.times.verify;
     rep.time_ms.total += r.times.total;
     frames += json({{"scene_id", scene_id}, {"im_id", im_id}, {"source", f.source_id},
                     {"found", r.filter.found}, {"t_mm", r.filter.t_mm}, {"detector_runs", r.filter.detector_runs},
@@ -186,6 +187,9 @@ RunReport run_pipeline_job(const RunOptions& o) {
                 {"register", {{"fitness", e.reg.fitness}, {"inlier_rmse_mm", e.reg.inlier_rmse_mm},
                               {"iterations", e.reg.iterations}, {"converged", e.reg.converged},
                               {"start", e.reg.start}}},
+                {"verify", {{"checked", e.verify.checked}, {"pass", e.verify.pass}, {"reason", e.verify.reason},
+                            {"box_iou", e.verify.box_iou}, {"occluded_frac", e.verify.occluded_frac},
+                            {"support_frac", e.verify.support_frac}, {"model_px", e.verify.model_px}}},
                 {"t_mm", {t.x(), t.y(), t.z()}}, {"time_ms", times_json(e.times)}};
       if (gt) {  // the ground truth this box covers best
         const scene::ObjectGroundTruth* best = nullptr;

@@ -471,15 +471,19 @@ Registrar::~Registrar() = default;
 const ModelCloud& Registrar::model() const { return impl_->model; }
 
 RegisterResult Registrar::register_points(const PointCloud& scene, const PlaneFitResult& plane,
-                                          const RegisterParams& p) const {
+                                          const RegisterParams& p, const Isometry3* near) const {
   RegisterResult best;
   if (scene.size() < 6 || !plane.ok) return best;  // not converged: nothing to align
   const Impl& s = *impl_;
   // Object axes from the plane: z towards the camera (against the normal).
   const Eigen::Vector3d z = -plane.normal.cast<double>().normalized();
-  const Eigen::Vector3d x0 = (std::abs(z.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY()).cross(z).normalized();
+  Eigen::Vector3d x0 = (std::abs(z.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY()).cross(z).normalized();
+  if (near) {  // the given pose's x axis, in the plane
+    const Eigen::Vector3d xn = near->linear().col(0) - near->linear().col(0).dot(z) * z;
+    if (xn.norm() > 1e-6) x0 = xn.normalized();
+  }
   const Eigen::Vector3d centre = plane.centroid.cast<double>() + plane.normal.cast<double>() * s.model.top_z_mm;
-  const int starts = s.model.symmetry_period_rad > 0 ? std::max(1, p.in_plane_starts) : 1;
+  const int starts = s.model.symmetry_period_rad > 0 && !near ? std::max(1, p.in_plane_starts) : 1;
   double best_score = std::numeric_limits<double>::infinity();
   for (int k = 0; k < starts; ++k) {
     const double yaw = s.model.symmetry_period_rad * k / starts;

@@ -93,8 +93,10 @@ class Registrar {
   ~Registrar();
   // Initial poses from the plane: axis = -normal (towards the camera), centre
   // = inlier centroid moved top_z deeper along the normal.
+  // With `near`, one start only: its in-plane angle on the plane's axis
+  // (e.g. the pose of a previous pass, whose sector is already resolved).
   RegisterResult register_points(const PointCloud& scene_points, const PlaneFitResult& plane,
-                                 const RegisterParams& params) const;
+                                 const RegisterParams& params, const Isometry3* near = nullptr) const;
   const ModelCloud& model() const;
 
  private:

@@ -1,0 +1,74 @@
+#include "pipeline/verify/verify.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <opencv2/imgproc.hpp>
+
+#include "pipeline/detect/detector.hpp"
+
+namespace binpick {
+namespace {
+
+// About 20 points per pixel for a ring at 0.7 m: no pinholes in its faces.
+constexpr size_t kMaxPoints = 30000;
+
+}  // namespace
+
+cv::Mat model_depth(const ModelCloud& model, const CameraModel& cam, const Isometry3& T_cam_obj, const cv::Rect& box) {
+  cv::Mat z(box.size(), CV_32F, cv::Scalar(0));
+  if (box.area() == 0) return z;
+  const size_t step = std::max<size_t>(1, model.points.size() / kMaxPoints);
+  const Eigen::Matrix3d R = T_cam_obj.linear();
+  const Eigen::Vector3d t = T_cam_obj.translation();
+  for (size_t i = 0; i < model.points.size(); i += step) {
+    const Eigen::Vector3d p = R * model.points[i].cast<double>() + t;
+    if (!(p.z() > 1)) continue;
+    const Eigen::Vector2d uv = cam.project(p);
+    const int u = static_cast<int>(std::floor(uv.x())) - box.x, v = static_cast<int>(std::floor(uv.y())) - box.y;
+    if (u < 0 || v < 0 || u >= box.width || v >= box.height) continue;
+    float& d = z.at<float>(v, u);
+    if (d == 0 || p.z() < d) d = static_cast<float>(p.z());
+  }
+  return z;
+}
+
+VerifyResult verify_pose(const cv::Mat& depth_mm, const CameraModel& cam, const ModelCloud& model,
+                         const Isometry3& T_cam_obj, const cv::Rect& detection_box, const cv::Rect& model_box,
+                         const VerifyParams& p) {
+  VerifyResult r;
+  r.checked = true;
+  r.box_iou = box_iou(detection_box, model_box);
+  const cv::Rect box = model_box & cv::Rect(0, 0, depth_mm.cols, depth_mm.rows);
+  const cv::Mat z = model_depth(model, cam, T_cam_obj, box);
+  // Interior pixels only: at the projection's edge a pixel may see the
+  // neighbour beside the object, and a small pose error moves the edge.
+  // The 3x3 nearest depth of the interior fills any pinhole between model
+  // points (which would show the far face) and errs towards "not occluded".
+  cv::Mat mask = z > 0, interior, nearest;
+  cv::erode(mask, interior, cv::Mat::ones(3, 3, CV_8U), cv::Point(-1, -1), 1, cv::BORDER_CONSTANT, 0);
+  cv::Mat far = z.clone();
+  far.setTo(1e9f, ~mask);
+  cv::erode(far, nearest, cv::Mat::ones(3, 3, CV_8U));  // erosion = 3x3 minimum
+  int occluded = 0, supported = 0;
+  for (int v = 0; v < box.height; ++v)
+    for (int u = 0; u < box.width; ++u) {
+      if (!interior.at<uint8_t>(v, u)) continue;
+      const float d = depth_mm.at<float>(box.y + v, box.x + u);
+      if (!(d > 0)) continue;
+      const float zm = nearest.at<float>(v, u);
+      ++r.model_px;
+      occluded += d < zm - p.occluder_mm;
+      supported += std::abs(d - zm) <= p.support_mm;
+    }
+  if (r.model_px > 0) {
+    r.occluded_frac = double(occluded) / r.model_px;
+    r.support_frac = double(supported) / r.model_px;
+  }
+  if (r.box_iou < p.min_box_iou) r.reason = "box";
+  else if (r.model_px == 0 || r.occluded_frac > p.max_occluded_frac) r.reason = "occluded";
+  else if (r.support_frac < p.min_support_frac) r.reason = "support";
+  r.pass = r.reason.empty();
+  return r;
+}
+
+}  // namespace binpick

@@ -1,0 +1,53 @@
+#pragma once
+// Pose verification (binpick's addition after section 3.2; the paper has
+// none): does the pose found for a detection explain the depth image, and
+// is the object at that pose free on top? The model is drawn at the pose
+// into a depth buffer (from its point cloud) and compared with the measured
+// depth pixel by pixel:
+//   occluded  the measurement is in front of the model's surface: something
+//             lies on the object (it is not topmost) or the pose is inside
+//             another object;
+//   support   the measurement agrees with the model's surface;
+// and the model's box at the pose is compared with the detector's box (a
+// pose on a neighbour of the boxed ring, after reboxing, does not explain
+// the detection). A pick loop picks verified objects first.
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+#include "pipeline/register/register.hpp"
+#include "pipeline/types/camera.hpp"
+
+namespace binpick {
+
+struct VerifyParams {
+  bool enabled = true;
+  double min_box_iou = 0.5;         // detector box vs the model's box at the pose
+  double occluder_mm = 4.0;         // a measurement this much nearer than the model occludes it
+  double max_occluded_frac = 0.05;  // of the model's interior pixels with valid depth
+  double support_mm = 4.0;          // |measured - model| within this: the pixel is explained
+  double min_support_frac = 0.5;
+  // When no pose of the first level verifies, the filter goes on: t rises
+  // by each of these (mm past the level found) in turn, and the new
+  // detections there are posed and verified, until one passes.
+  std::vector<double> deeper_mm = {3, 6, 10};
+};
+
+struct VerifyResult {
+  bool checked = false;  // false: verification off or no pose
+  bool pass = true;
+  std::string reason;    // "box", "occluded", "support" (the first that failed); empty when passed
+  double box_iou = 0;
+  double occluded_frac = 0, support_frac = 0;
+  int model_px = 0;      // interior pixels of the model's projection with valid measured depth
+};
+
+// The model's depth (mm, camera Z; 0 where it does not project) at T_cam_obj
+// inside `box`, from its point cloud (nearest point per pixel).
+cv::Mat model_depth(const ModelCloud& model, const CameraModel& cam, const Isometry3& T_cam_obj, const cv::Rect& box);
+
+VerifyResult verify_pose(const cv::Mat& depth_mm, const CameraModel& cam, const ModelCloud& model,
+                         const Isometry3& T_cam_obj, const cv::Rect& detection_box, const cv::Rect& model_box,
+                         const VerifyParams& p);
+
+}  // namespace binpick
