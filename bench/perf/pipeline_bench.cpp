@@ -181,6 +181,7 @@ void BM_YoloForward(benchmark::State& state) {
   YoloNetSpec spec;
   spec.width = static_cast<int>(state.range(0));
   spec.height = static_cast<int>(state.range(1));
+  spec.pools = static_cast<int>(state.range(2));  // 4: output stride 16 (shipped), 5: stride 32
   const std::filesystem::path dir = std::filesystem::temp_directory_path() / "binpick_perf_yolo";
   std::filesystem::create_directories(dir);
   { std::ofstream(dir / "net.cfg") << yolo_cfg(spec); }
@@ -206,7 +207,7 @@ void BM_YoloForward(benchmark::State& state) {
 BENCHMARK(BM_Pose)->ArgsProduct({{0, 1, 2}, {0, 1}})->ArgNames({"method", "ring"})->Unit(benchmark::kMillisecond);
 // Args: {search: 0 Naive, 1 Fast} x ring x {detector: 0 geometric, 1 oracle, 2 shipped YOLO}
 BENCHMARK(BM_DepthFilter)->ArgsProduct({{0, 1}, {0, 1}, {0, 1, 2}})->ArgNames({"search", "ring", "detector"})->Iterations(12)->Unit(benchmark::kMillisecond)->UseRealTime();  // each frame twice
-BENCHMARK(BM_YoloForward)->Args({224, 192})->Args({416, 352})->ArgNames({"w", "h"})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_YoloForward)->Args({192, 160, 4})->Args({192, 160, 5})->Args({224, 192, 4})->Args({224, 192, 5})->Args({416, 352, 4})->ArgNames({"w", "h", "pools"})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_FrameToPose)->Arg(0)->Arg(1)->ArgNames({"ring"})->Iterations(30)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 BENCHMARK_MAIN();
