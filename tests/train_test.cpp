@@ -77,7 +77,7 @@ TrainOptions tiny_options(const fs::path& dataset, const fs::path& out) {
 
 // AP@0.5 of the shipped models on the held-out set below, measured when they
 // were shipped (assets/detectors/README.md).
-constexpr double kRecordedHexAp = 0.315, kRecordedCircularAp = 0.506;
+constexpr double kRecordedHexAp = 0.915, kRecordedCircularAp = 0.823;
 
 }  // namespace
 

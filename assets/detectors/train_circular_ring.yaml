@@ -1,6 +1,7 @@
 # Training set of the shipped circular_ring detector (assets/detectors/README.md):
 # the paper's circular pile (assets/experiments/paper_circular.yaml), its own seed,
-# topmost rings labelled, as the pick loop scores them.
+# every ring at least 75 % unoccluded labelled (the depth filter, not the
+# net, finds the top layer, as in the paper).
 name: train_circular_ring
 seed: 202
 bin:
@@ -24,6 +25,7 @@ encode:
   # threshold removes the bin and keeps ring faces tilted up to ~50 degrees.
   ir_threshold: 14000
 dataset:
-  labels: topmost       # the rings the paper counts as TP
+  labels: visible       # rings the filter may reveal; the filter picks the top layer
+  min_visib_fract: 0.75 # at most a quarter hidden by neighbours
   valid_fraction: 0.15  # scenes held out for the AP of each checkpoint
   filter_variants: 2    # depth-filtered copies at the levels the filter meets
