@@ -453,6 +453,33 @@ Written summarise(const ConfigRun& run, const std::string& class_name, const Ben
   md << "| ADD-S (mm) | " << f1(quantile(adds, 0.5)) << " | " << f1(quantile(adds, 0.9)) << " |\n";
   md << "| MSSD (mm) | " << f1(quantile(mssd, 0.5)) << " | " << f1(quantile(mssd, 0.9)) << " |\n\n";
 
+  // Against binpick's target (issue 6), and why it falls short, from the FP reasons.
+  constexpr double kTargetPrecision = 95, kTargetRecall = 90;
+  const bool met = t.precision >= kTargetPrecision && t.recall_topmost >= kTargetRecall;
+  md << "**Target** (precision >= " << f1(kTargetPrecision) << " %, recall of topmost rings >= " << f1(kTargetRecall)
+     << " %): " << f1(t.precision) << " % and " << f1(t.recall_topmost) << " %, " << (met ? "met" : "**not met**")
+     << (reasons.empty() ? ".\n\n" : ". Where the FPs come from:\n\n");
+  const std::map<std::string, std::string> why = {
+      {"no_object", "the box holds no ring's visible mask by half: a detector false alarm"},
+      {"two_objects", "the box spans two rings: the detector merged them"},
+      {"not_topmost", "the boxed ring lies partly under another: the detector fired on it at the first level, "
+                      "and its pose passed verification"},
+      {"no_pose", "plane fit or registration did not converge"},
+      {"wrong_pose", "the pose misses the mask IoU or MSSD threshold"}};
+  for (const auto& [reason, count] : reasons) {
+    md << "- " << reason << " " << count << ": " << (why.count(reason) ? why.at(reason) : reason);
+    if (reason == "wrong_pose") {  // which part of the pose is off
+      int in_plane = 0;
+      std::vector<double> angle;
+      for (const Pick* p : all)
+        if (p->reason == reason && p->axis_deg < 3 && p->te_mm < 3) ++in_plane, angle.push_back(p->re_deg);
+      md << "; in " << in_plane << " of them the axis (< 3 deg) and the position (< 3 mm) are right and the "
+         << "rotation about the axis is off (median " << f1(quantile(angle, 0.5)) << " deg)";
+    }
+    md << ".\n";
+  }
+  if (!reasons.empty()) md << "\n";
+
   const std::string prefix = run.name + "_";
   std::vector<std::string> labels;
   for (size_t i = 0; i < per_test.size(); ++i) labels.push_back("TEST " + std::to_string(i + 1));

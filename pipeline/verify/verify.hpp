@@ -24,7 +24,7 @@ struct VerifyParams {
   bool enabled = true;
   double min_box_iou = 0.5;         // detector box vs the model's box at the pose
   double occluder_mm = 4.0;         // a measurement this much nearer than the model occludes it
-  double max_occluded_frac = 0.05;  // of the model's interior pixels with valid depth
+  double max_occluded_frac = 0.02;  // of the model's interior pixels with valid depth (TPs: 95 % <= 0.01)
   double support_mm = 4.0;          // |measured - model| within this: the pixel is explained
   double min_support_frac = 0.5;
   // When no pose of the first level verifies, the filter goes on: t rises
