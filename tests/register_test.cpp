@@ -6,8 +6,9 @@
 
 #include "pipeline/pipeline.hpp"
 #include "pipeline/register/register.hpp"
-#include "pipeline/verify/verify.hpp"
+#include "pipeline/types/error.hpp"
 #include "pipeline/types/rng.hpp"
+#include "pipeline/verify/verify.hpp"
 #include "sim/scene/world.hpp"
 
 using namespace binpick;
@@ -280,6 +281,9 @@ TEST(Verify, TrueCoveredAndFloatingPoses) {
   const VerifyResult box = verify_pose(f.sensor.frame.depth_mm, cam, cloud, g1.T_cam_obj, big, b, vp);
   EXPECT_EQ(box.reason, "box");
   EXPECT_LT(box.box_iou, 0.3);
+  // A depth image that is not CV_32F millimetres is a clear error.
+  EXPECT_THROW(verify_pose(cv::Mat(cam.height, cam.width, CV_16U, cv::Scalar(700)), cam, cloud, g1.T_cam_obj, b, b, vp),
+               Error);
 }
 
 namespace {

@@ -5,11 +5,12 @@
 #include <opencv2/imgproc.hpp>
 
 #include "pipeline/detect/detector.hpp"
+#include "pipeline/types/error.hpp"
 
 namespace binpick {
 namespace {
 
-// About 20 points per pixel for a ring at 0.7 m: no pinholes in its faces.
+// 10-20 points per pixel for the paper's rings at 0.7 m: no pinholes in their faces.
 constexpr size_t kMaxPoints = 30000;
 
 }  // namespace
@@ -35,6 +36,8 @@ cv::Mat model_depth(const ModelCloud& model, const CameraModel& cam, const Isome
 VerifyResult verify_pose(const cv::Mat& depth_mm, const CameraModel& cam, const ModelCloud& model,
                          const Isometry3& T_cam_obj, const cv::Rect& detection_box, const cv::Rect& model_box,
                          const VerifyParams& p) {
+  if (depth_mm.type() != CV_32F)
+    throw make_error("verify", "depth image must be CV_32F millimetres", "Pass Frame::depth_mm");
   VerifyResult r;
   r.checked = true;
   r.box_iou = box_iou(detection_box, model_box);
