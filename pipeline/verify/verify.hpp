@@ -29,8 +29,10 @@ struct VerifyParams {
   double min_support_frac = 0.5;
   // When no pose of the first level verifies, the filter goes on: t rises
   // by each of these (mm past the level found) in turn, and the new
-  // detections there are posed and verified, until one passes.
-  std::vector<double> deeper_mm = {3, 6, 10};
+  // detections there are posed and verified, until one passes. Paper
+  // circular benchmark: up to 10 mm, 87 / 99 TP and 7 picks among
+  // unverified poses; up to 30 mm, 93 / 99 and 4 (hex unchanged).
+  std::vector<double> deeper_mm = {3, 6, 10, 15, 20, 30};
 };
 
 struct VerifyResult {
