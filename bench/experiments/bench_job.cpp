@@ -462,12 +462,14 @@ Written summarise(const ConfigRun& run, const std::string& class_name, const Ben
   const std::map<std::string, std::string> why = {
       {"no_object", "the box holds no ring's visible mask by half: a detector false alarm"},
       {"two_objects", "the box spans two rings: the detector merged them"},
-      {"not_topmost", "the boxed ring lies partly under another: the detector fired on it at the first level, "
-                      "and its pose passed verification"},
+      {"not_topmost", "the boxed ring lies partly under another: the detector fired on it"},
       {"no_pose", "plane fit or registration did not converge"},
       {"wrong_pose", "the pose misses the mask IoU or MSSD threshold"}};
   for (const auto& [reason, count] : reasons) {
-    md << "- " << reason << " " << count << ": " << (why.count(reason) ? why.at(reason) : reason);
+    int unverified = 0;  // picked because no pose of the frame verified
+    for (const Pick* p : all) unverified += p->reason == reason && !p->verified;
+    md << "- " << reason << " " << count << ": " << (why.count(reason) ? why.at(reason) : reason) << " ("
+       << count - unverified << " passed verification, " << unverified << " picked when no pose did)";
     if (reason == "wrong_pose") {  // which part of the pose is off
       int in_plane = 0;
       std::vector<double> angle;
