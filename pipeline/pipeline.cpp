@@ -169,7 +169,7 @@ PipelineResult Pipeline::process(const Frame& frame) const {
   for (const Detection& d : r.filter.detections) r.objects.push_back(estimate(frame, d, &r.times));
   // binpick: no pose verifies (each detection is off its ring, or of a ring
   // under another): raise t a little further and pose what appears there.
-  if (!p_.verify.enabled || !p_.filter.enabled || !r.filter.found) return r;
+  if (!p_.verify.enabled || !p_.filter.enabled || !r.filter.found || any_verified(r.objects)) return r;
   const cv::Mat seen = detector_view(r.encoded, p_.channels);
   for (const double dt : p_.verify.deeper_mm) {
     if (any_verified(r.objects)) break;
