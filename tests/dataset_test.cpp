@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <set>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -215,6 +216,51 @@ TEST(Dataset, FieldNamesAndTypesAreBopToolkits) {
     }
   }
   EXPECT_GT(n, 0);
+}
+
+// "Don't care" boxes (darknet/ignore/): with labels needing 95 % visibility
+// and a band of 0.25, a ring 70-95 % visible goes to ignore/, never to
+// labels/; a labelled ring is at least 95 % visible; no box is in both.
+TEST(Dataset, DontCareBoxesAreTheRingsJustShortOfTheLabel) {
+  const fs::path cfg = temp("cfg_dont_care") / "dc.yaml", out = temp("dont_care");
+  fs::create_directories(cfg.parent_path());
+  std::ofstream(cfg) << "seed: 5\nobjects:\n  - model: " << BINPICK_SOURCE_DIR
+                     << "/assets/objects/hex_ring\n    count: 14\nsensor: " << BINPICK_SOURCE_DIR
+                     << "/assets/sensors/kinect_v2.yaml\ndataset:\n  min_visib_fract: 0.95\n  dont_care_band: 0.25\n"
+                        "  filter_variants: 0\n";
+  DatasetOptions o = options(out, 1, 1);
+  o.config = cfg;
+  run_dataset(o);
+  const cv::Rect roi = bin_roi(load_experiment(cfg));
+  const auto lines = [](const fs::path& p) {
+    std::ifstream in(p);
+    std::set<std::string> v;
+    for (std::string l; std::getline(in, l);) v.insert(l);
+    return v;
+  };
+  const std::set<std::string> labels = lines(out / "darknet/labels/000000_000000.txt"),
+                              ignore = lines(out / "darknet/ignore/000000_000000.txt");
+  const json info = json::parse(read_file(out / "train_pbr/000000/scene_gt_info.json"))["0"];
+  int in_band = 0, labelled = 0;
+  for (const auto& e : info) {
+    const cv::Rect b(e["bbox_visib"][0], e["bbox_visib"][1], e["bbox_visib"][2], e["bbox_visib"][3]);
+    const cv::Rect c = b & roi;
+    char line[160];
+    std::snprintf(line, sizeof(line), "0 %.6f %.6f %.6f %.6f", (c.x - roi.x + c.width / 2.0) / roi.width,
+                  (c.y - roi.y + c.height / 2.0) / roi.height, double(c.width) / roi.width,
+                  double(c.height) / roi.height);
+    const double visib = e["visib_fract"];
+    const bool in_labels = labels.count(line), in_ignore = ignore.count(line);
+    EXPECT_FALSE(in_labels && in_ignore) << line;
+    if (in_labels) EXPECT_GE(visib, 0.95) << line;
+    if (in_ignore) EXPECT_GE(visib, 0.70) << line;
+    if (visib < 0.70) EXPECT_FALSE(in_labels || in_ignore) << line;
+    in_band += in_ignore && visib < 0.95;
+    labelled += in_labels;
+  }
+  EXPECT_GT(in_band, 0);  // the pile has rings in the band
+  EXPECT_GT(labelled, 0);
+  EXPECT_EQ(labels.size(), static_cast<size_t>(labelled));  // every label line is one of the rings
 }
 
 TEST(Dataset, ResumeAfterAnInterruptionIsByteIdentical) {

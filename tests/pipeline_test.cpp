@@ -501,6 +501,29 @@ TEST(DetectorEvaluation, KnownCasesGiveKnownApPrecisionAndRecall) {
   EXPECT_DOUBLE_EQ(evaluate_detector(wrong, d, "valid.txt", 2).ap, 0.0);
 }
 
+TEST(DetectorEvaluation, DontCareBoxesAreNeitherHitsNorFalsePositives) {
+  // Box A is ground truth; C (x 40-50, y 0-10) is a "don't care" box.
+  const fs::path d = tiny_darknet_split("eval_dont_care", "0 0.2 0.4 0.2 0.4\n");
+  fs::create_directories(d / "ignore");
+  std::ofstream(d / "ignore/a.txt") << "0 0.45 0.1 0.1 0.2\n";
+  const Detection A{cv::Rect(10, 10, 20, 20), 0, 0.9f}, C{cv::Rect(40, 0, 10, 10), 0, 0.95f};
+  ScriptedDetector s;
+  s.per_image = {{A, C}, {}};
+  const DetectionEval e = evaluate_detector(s, d, "valid.txt", 1);
+  EXPECT_DOUBLE_EQ(e.ap, 1.0);         // C above A costs nothing
+  EXPECT_DOUBLE_EQ(e.ap_strict, 0.5);  // without the band it is an FP: AP 1/2
+  EXPECT_DOUBLE_EQ(e.precision, 1.0);
+  EXPECT_EQ(e.dont_care, 1);
+  EXPECT_EQ(e.dont_care_matched, 1);
+  // A don't-care box does not count as missed, and a second detection of
+  // ground truth already matched is still an FP.
+  ScriptedDetector twice;
+  twice.per_image = {{A, {cv::Rect(11, 10, 20, 20), 0, 0.8f}}, {}};
+  const DetectionEval t = evaluate_detector(twice, d, "valid.txt", 1);
+  EXPECT_DOUBLE_EQ(t.recall, 1.0);
+  EXPECT_DOUBLE_EQ(t.precision, 0.5);
+}
+
 TEST(DetectorEvaluation, BadDatasetsAreClearErrors) {
   ScriptedDetector none;
   none.per_image = {{}, {}};

@@ -77,7 +77,10 @@ TrainOptions tiny_options(const fs::path& dataset, const fs::path& out) {
 
 // AP@0.5 of the shipped models on the held-out set below, measured when they
 // were shipped (assets/detectors/README.md).
-constexpr double kRecordedHexAp = 0.915, kRecordedCircularAp = 0.823;
+// With "don't care" boxes (DatasetSpec::dont_care_band) and strict (every
+// unmatched detection an FP), as measured when the models were shipped.
+constexpr double kRecordedHexAp = 0.993, kRecordedCircularAp = 0.829;
+constexpr double kRecordedHexApStrict = 0.915, kRecordedCircularApStrict = 0.823;
 
 }  // namespace
 
@@ -134,8 +137,10 @@ TEST(Train, BadInputIsAClearErrorAndWritesNothing) {
 // (unfiltered + 2 depth-filtered variants). AP@0.5 through the pipeline's
 // YoloDetector must not fall below what was recorded when they were shipped.
 TEST(ShippedDetectors, LoadAndReachTheirRecordedAp) {
-  const std::map<std::string, double> recorded = {{"hex_ring", kRecordedHexAp}, {"circular_ring", kRecordedCircularAp}};
-  for (const auto& [ring, ap_recorded] : recorded) {
+  const std::map<std::string, std::pair<double, double>> recorded = {
+      {"hex_ring", {kRecordedHexAp, kRecordedHexApStrict}}, {"circular_ring", {kRecordedCircularAp, kRecordedCircularApStrict}}};
+  for (const auto& [ring, ap_pair] : recorded) {
+    const auto [ap_recorded, ap_strict_recorded] = ap_pair;
     const fs::path src = fs::path(BINPICK_SOURCE_DIR) / "assets/detectors" / ("train_" + ring + ".yaml");
     std::string yaml = read_file(src);
     const auto replace = [&](const std::string& from, const std::string& to) {
@@ -157,8 +162,11 @@ TEST(ShippedDetectors, LoadAndReachTheirRecordedAp) {
     const DetectionEval ev = evaluate_detector(det, ds / "darknet", "all.txt", 1);
     EXPECT_EQ(ev.images, 12);
     EXPECT_GE(ev.ap, ap_recorded - 0.02) << ring;
-    std::printf("%s: AP@0.5 %.3f on %d images (%d boxes), recorded %.3f\n", ring.c_str(), ev.ap, ev.images,
-                ev.ground_truth, ap_recorded);
+    EXPECT_GE(ev.ap_strict, ap_strict_recorded - 0.02) << ring;
+    EXPECT_GT(ev.dont_care, 0) << ring;
+    std::printf("%s: AP@0.5 %.3f (strict %.3f) on %d images (%d boxes, %d don't care), recorded %.3f (%.3f)\n",
+                ring.c_str(), ev.ap, ev.ap_strict, ev.images, ev.ground_truth, ev.dont_care, ap_recorded,
+                ap_strict_recorded);
     fs::remove_all(ds);
   }
 }

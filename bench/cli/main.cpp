@@ -13,7 +13,9 @@
 #include "bench/experiments/run_job.hpp"
 #include "bench/eval/eval_job.hpp"
 #include "bench/experiments/bench_job.hpp"
+#include "bench/train/evaluate.hpp"
 #include "bench/train/train_job.hpp"
+#include "pipeline/detect/yolo_detector.hpp"
 #include "bench/experiments/scene_job.hpp"
 #include "pipeline/model/object_model.hpp"
 #include "pipeline/types/atomic_file.hpp"
@@ -211,6 +213,15 @@ int main(int argc, char** argv) {
   tr->add_option("--batch", topt.net.batch, "Images per iteration")->capture_default_str();
   tr->add_option("--input", input, "Net input WxH, multiples of 32, or auto (the bin's working area, roi.txt)")->capture_default_str();
 
+  auto* de = app.add_subcommand("eval-detector", "AP@0.5 of a YOLO model folder on a binpick Darknet dataset split");
+  std::filesystem::path de_model, de_dataset;
+  std::string de_list = "valid.txt";
+  double de_threshold = 0.25;
+  de->add_option("--model", de_model, "Model folder (NAME.cfg, NAME.weights, NAME.names), e.g. assets/detectors/hex_ring")->required();
+  de->add_option("--dataset", de_dataset, "A binpick dataset made with --format darknet")->required();
+  de->add_option("--list", de_list, "Image list inside the Darknet folder")->capture_default_str();
+  de->add_option("--threshold", de_threshold, "Score threshold of the precision and recall")->capture_default_str();
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -248,6 +259,20 @@ int main(int argc, char** argv) {
                     t.config.c_str(), t.picks, t.tp, t.fp, t.precision, t.precision_lo, t.precision_hi,
                     t.recall_topmost, t.left_in_bin, t.objects, t.ar);
       std::printf("  wrote %s\n", (bopt.out / (bopt.sweep.empty() ? "report.md" : "sweep.md")).c_str());
+      return 0;
+    }
+    if (de->parsed()) {
+      YoloParams yp;
+      yp.score_threshold = 0.005f;  // AP needs the low scores too
+      yp.roi = cv::Rect(0, 0, 1 << 20, 1 << 20);  // the whole image: the dataset's images are already roi.txt's crop
+      const std::unique_ptr<YoloDetector> det = YoloDetector::from_dir(de_model, yp);
+      const std::filesystem::path dn = darknet_folder(de_dataset);
+      const DetectionEval e = evaluate_detector(*det, dn, de_list, static_cast<int>(det->class_names().size()), 0.5,
+                                                de_threshold);
+      std::printf("eval-detector %s on %s (%d images, %d boxes, %d don't care): AP@0.5 %.3f (strict %.3f), "
+                  "precision %.3f recall %.3f at %.2f (%d of its detections on don't-care boxes), %.1f ms per image\n",
+                  de_model.c_str(), (dn / de_list).c_str(), e.images, e.ground_truth, e.dont_care, e.ap, e.ap_strict,
+                  e.precision, e.recall, de_threshold, e.dont_care_matched, e.ms_per_image);
       return 0;
     }
     if (tr->parsed()) {

@@ -83,6 +83,7 @@ ExperimentSpec from_yaml(YamlMap y, const std::filesystem::path& file) {
   else throw make_error(ds.where("labels"), "unknown value '" + labels + "'", "Use visible or topmost");
   s.dataset.min_visib_fract = ds.number("min_visib_fract", s.dataset.min_visib_fract, NumberRange::closed(0, 1));
   s.dataset.valid_fraction = ds.number("valid_fraction", s.dataset.valid_fraction, NumberRange::closed(0, 1));
+  s.dataset.dont_care_band = ds.number("dont_care_band", s.dataset.dont_care_band, NumberRange::closed(0, 0.5));
   s.dataset.filter_variants = static_cast<int>(ds.integer("filter_variants", s.dataset.filter_variants, 0, 16));
   YamlMap bn = y.map("bench");
   s.bench.tests = static_cast<int>(bn.integer("tests", s.bench.tests, 1, 1000));
@@ -149,6 +150,7 @@ std::string experiment_to_json(const ExperimentSpec& s) {
                  {"ir_max", s.encode.ir_max}, {"ir_threshold", s.encode.ir_threshold}};
   j["dataset"] = {{"labels", s.dataset.labels == DatasetSpec::Labels::Visible ? "visible" : "topmost"},
                   {"min_visib_fract", s.dataset.min_visib_fract}, {"valid_fraction", s.dataset.valid_fraction},
+                  {"dont_care_band", s.dataset.dont_care_band},
                   {"filter_variants", s.dataset.filter_variants}};
   j["bench"] = {{"tests", s.bench.tests}, {"detector", s.bench.detector}, {"mask_iou_min", s.bench.mask_iou_min},
                 {"mssd_max_frac", s.bench.mssd_max_frac}, {"max_picks", s.bench.max_picks}};

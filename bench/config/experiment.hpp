@@ -27,6 +27,12 @@ struct DatasetSpec {
   enum class Labels { Visible, Topmost } labels = Labels::Visible;
   double min_visib_fract = 0.3;  // Visible: label objects at least this visible
   double valid_fraction = 0.1;   // scenes that go to the validation list
+  // Darknet: "don't care" boxes (darknet/ignore/) for objects this close to a
+  // label threshold: visible up to dont_care_band short of min_visib_fract
+  // (Visible labels), or labelled with between 0.5 - dont_care_band and half
+  // of its visible mask in ch3. The evaluation neither rewards nor punishes
+  // a detection of one (COCO's crowd / KITTI's DontCare). 0: none.
+  double dont_care_band = 0.25;
   // Darknet: depth-filtered copies of each frame (paper 2.2) at the levels the
   // filter loop meets at run time: t = nearest ch3 depth + U(2, 50) mm.
   int filter_variants = 2;

@@ -67,24 +67,36 @@ bool labelled(const ExperimentSpec& spec, const scene::ObjectGroundTruth& o) {
 // Darknet labels of an encoded (possibly depth-filtered) image cropped to
 // roi: the labelled objects of which at least half the visible mask shows in
 // ch3 (the oracle's rule, bench/experiments/oracle_detector.hpp), with their
-// visible box, normalised to the crop.
-std::string darknet_labels(const ExperimentSpec& spec, const scene::FrameGroundTruth& gt, const cv::Mat& encoded,
-                           const cv::Rect& roi) {
-  std::string out;
+// visible box, normalised to the crop. `dont_care` gets the objects within
+// dataset.dont_care_band of either threshold, in the same form.
+struct DarknetLabels {
+  std::string labels, dont_care;
+};
+
+DarknetLabels darknet_labels(const ExperimentSpec& spec, const scene::FrameGroundTruth& gt, const cv::Mat& encoded,
+                             const cv::Rect& roi) {
+  DarknetLabels out;
+  const double band = spec.dataset.dont_care_band;
   for (const auto& ob : gt.objects) {
-    if (!labelled(spec, ob)) continue;
+    if (ob.px_count_visib == 0) continue;
+    const bool label = labelled(spec, ob);
+    const bool near_visib = !label && spec.dataset.labels == DatasetSpec::Labels::Visible &&
+                            ob.visib_fract >= spec.dataset.min_visib_fract - band;
+    if (!label && !near_visib) continue;
     int shown = 0;
     const cv::Rect& b = ob.bbox_visib;
     for (int v = b.y; v < b.y + b.height; ++v)
       for (int u = b.x; u < b.x + b.width; ++u)
         shown += ob.mask_visib.at<uchar>(v, u) && encoded.at<cv::Vec3b>(v, u)[2];
     const cv::Rect c = b & roi;
-    if (shown < 0.5 * ob.px_count_visib || c.area() == 0) continue;
+    const double shown_frac = double(shown) / ob.px_count_visib;
+    if (c.area() == 0 || shown_frac < 0.5 - band) continue;
+    std::string& to = label && shown_frac >= 0.5 ? out.labels : out.dont_care;
     char line[160];
     std::snprintf(line, sizeof(line), "%d %.6f %.6f %.6f %.6f\n", ob.model_index,
                   (c.x - roi.x + c.width / 2.0) / roi.width, (c.y - roi.y + c.height / 2.0) / roi.height,
                   double(c.width) / roi.width, double(c.height) / roi.height);
-    out += line;
+    to += line;
   }
   return out;
 }
@@ -185,9 +197,12 @@ json write_frame(const Layout& L, const DatasetOptions& o, const ExperimentSpec&
     const auto add = [&](const std::string& key, const cv::Mat& img) {
       const std::string name = "images/" + key + ".png";
       images.emplace_back(L.root / "darknet" / name, img(roi).clone());
-      const std::string text = darknet_labels(spec, f.gt, img, roi);
+      const DarknetLabels text = darknet_labels(spec, f.gt, img, roi);
       files.emplace_back(L.root / "darknet" / "labels" / (key + ".txt"),
-                         std::vector<unsigned char>(text.begin(), text.end()));
+                         std::vector<unsigned char>(text.labels.begin(), text.labels.end()));
+      if (spec.dataset.dont_care_band > 0)
+        files.emplace_back(L.root / "darknet" / "ignore" / (key + ".txt"),
+                           std::vector<unsigned char>(text.dont_care.begin(), text.dont_care.end()));
       rec["darknet_images"].push_back(name);
     };
     add(frame_key(scene, frame), encoded);

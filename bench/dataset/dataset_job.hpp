@@ -12,6 +12,8 @@
 //       cropped to the bin's working area (bin_roi, native resolution), and
 //       dataset.filter_variants depth-filtered copies (_t1, _t2, ...)
 //   darknet/{labels/*.txt, train.txt, valid.txt, obj.data, obj.names, roi.txt}
+//   darknet/ignore/*.txt                                              "don't care" boxes (evaluation only;
+//       darknet never reads them), see DatasetSpec::dont_care_band
 //   coco/instances_train_pbr.json                                     COCO (RLE masks)
 //   .binpick/frames/SSSSSS_FFFFFF.json                                per-frame record
 //

@@ -47,27 +47,41 @@ std::vector<Box> read_labels(const fs::path& file, int image, cv::Size size, int
   return out;
 }
 
-// All-point interpolated AP of one class.
-double average_precision(std::vector<Box> dets, const std::vector<Box>& gts, double min_iou) {
-  if (gts.empty()) return 0;
+int best_match(const Box& d, const std::vector<Box>& boxes, const std::vector<char>* used, double min_iou) {
+  int best = -1;
+  double best_iou = min_iou;
+  for (size_t g = 0; g < boxes.size(); ++g)
+    if ((!used || !(*used)[g]) && boxes[g].image == d.image && boxes[g].cls == d.cls &&
+        box_iou(d.r, boxes[g].r) >= best_iou) {
+      best_iou = box_iou(d.r, boxes[g].r);
+      best = static_cast<int>(g);
+    }
+  return best;
+}
+
+// Greedy matching by score: +1 TP, 0 a "don't care" match (neither), -1 FP.
+std::vector<int> match(std::vector<Box>& dets, const std::vector<Box>& gts, const std::vector<Box>& dont_care,
+                       double min_iou) {
   std::stable_sort(dets.begin(), dets.end(), [](const Box& a, const Box& b) { return a.score > b.score; });
   std::vector<char> used(gts.size(), 0);
+  std::vector<int> out;
+  for (const Box& d : dets) {
+    const int g = best_match(d, gts, &used, min_iou);
+    if (g >= 0) used[g] = 1;
+    out.push_back(g >= 0 ? 1 : best_match(d, dont_care, nullptr, min_iou) >= 0 ? 0 : -1);
+  }
+  return out;
+}
+
+// All-point interpolated AP of one class.
+double average_precision(std::vector<Box> dets, const std::vector<Box>& gts, const std::vector<Box>& dont_care,
+                         double min_iou) {
+  if (gts.empty()) return 0;
   std::vector<double> prec, rec;
   int tp = 0, fp = 0;
-  for (const Box& d : dets) {
-    int best = -1;
-    double best_iou = min_iou;
-    for (size_t g = 0; g < gts.size(); ++g)
-      if (!used[g] && gts[g].image == d.image && box_iou(d.r, gts[g].r) >= best_iou) {
-        best_iou = box_iou(d.r, gts[g].r);
-        best = static_cast<int>(g);
-      }
-    if (best >= 0) {
-      used[best] = 1;
-      ++tp;
-    } else {
-      ++fp;
-    }
+  for (const int m : match(dets, gts, dont_care, min_iou)) {
+    if (m == 0) continue;
+    (m > 0 ? tp : fp) += 1;
     prec.push_back(double(tp) / (tp + fp));
     rec.push_back(double(tp) / gts.size());
   }
@@ -78,6 +92,14 @@ double average_precision(std::vector<Box> dets, const std::vector<Box>& gts, dou
     prev_r = rec[i];
   }
   return ap;
+}
+
+// DIR/images/X.png -> DIR/<folder>/X.txt
+fs::path beside(const fs::path& image, const std::string& folder) {
+  std::string s = image.string();
+  const size_t pos = s.rfind("images/");
+  if (pos != std::string::npos) s.replace(pos, 7, folder + "/");
+  return fs::path(s).replace_extension(".txt");
 }
 
 }  // namespace
@@ -93,18 +115,14 @@ DetectionEval evaluate_detector(Detector& det, const fs::path& dataset, const st
     if (!line.empty()) images.push_back(line);
   if (images.empty()) throw make_error(list_file.string(), "lists no images", "Make a dataset with more scenes");
   DetectionEval ev;
-  std::vector<Box> gts, dets;
+  std::vector<Box> gts, dets, dont_care;
   double ms = 0;
   for (size_t i = 0; i < images.size(); ++i) {
     const fs::path img_path = dataset / images[i];
     const cv::Mat img = cv::imread(img_path.string(), cv::IMREAD_COLOR);
     if (img.empty()) throw make_error(img_path.string(), "cannot read the image", "Regenerate the dataset");
-    fs::path label = dataset / images[i];
-    std::string ls = label.string();
-    const size_t pos = ls.rfind("images/");
-    if (pos != std::string::npos) ls.replace(pos, 7, "labels/");
-    label = fs::path(ls).replace_extension(".txt");
-    for (Box& b : read_labels(label, int(i), img.size(), classes)) gts.push_back(b);
+    for (Box& b : read_labels(beside(img_path, "labels"), int(i), img.size(), classes)) gts.push_back(b);
+    for (Box& b : read_labels(beside(img_path, "ignore"), int(i), img.size(), classes)) dont_care.push_back(b);
     Frame f;
     f.camera.width = img.cols;
     f.camera.height = img.rows;
@@ -117,42 +135,33 @@ DetectionEval evaluate_detector(Detector& det, const fs::path& dataset, const st
   ev.images = static_cast<int>(images.size());
   ev.ground_truth = static_cast<int>(gts.size());
   ev.ms_per_image = ms / images.size();
+  const auto of_class = [](const std::vector<Box>& v, int c) {
+    std::vector<Box> out;
+    for (const Box& b : v)
+      if (b.cls == c) out.push_back(b);
+    return out;
+  };
   int with_gt = 0;
   for (int c = 0; c < classes; ++c) {
-    std::vector<Box> dc, gc;
-    for (const Box& b : dets)
-      if (b.cls == c) dc.push_back(b);
-    for (const Box& b : gts)
-      if (b.cls == c) gc.push_back(b);
-    ev.ap_per_class.push_back(average_precision(dc, gc, min_iou));
+    const std::vector<Box> gc = of_class(gts, c);
+    ev.ap_per_class.push_back(average_precision(of_class(dets, c), gc, of_class(dont_care, c), min_iou));
+    const double strict = average_precision(of_class(dets, c), gc, {}, min_iou);
     if (!gc.empty()) {
       ev.ap += ev.ap_per_class.back();
+      ev.ap_strict += strict;
       ++with_gt;
     }
   }
-  if (with_gt) ev.ap /= with_gt;
+  if (with_gt) ev.ap /= with_gt, ev.ap_strict /= with_gt;
+  ev.dont_care = static_cast<int>(dont_care.size());
   // Precision and recall at the threshold (all classes together).
   std::vector<Box> kept;
   for (const Box& b : dets)
     if (b.score >= threshold) kept.push_back(b);
-  std::stable_sort(kept.begin(), kept.end(), [](const Box& a, const Box& b) { return a.score > b.score; });
-  std::vector<char> used(gts.size(), 0);
-  int tp = 0;
-  for (const Box& d : kept) {
-    int best = -1;
-    double best_iou = min_iou;
-    for (size_t g = 0; g < gts.size(); ++g)
-      if (!used[g] && gts[g].image == d.image && gts[g].cls == d.cls && box_iou(d.r, gts[g].r) >= best_iou) {
-        best_iou = box_iou(d.r, gts[g].r);
-        best = static_cast<int>(g);
-      }
-    if (best >= 0) {
-      used[best] = 1;
-      ++tp;
-    }
-  }
+  int tp = 0, fp = 0;
+  for (const int m : match(kept, gts, dont_care, min_iou)) (m > 0 ? tp : m < 0 ? fp : ev.dont_care_matched) += 1;
   ev.detections = static_cast<int>(kept.size());
-  ev.precision = kept.empty() ? 0 : double(tp) / kept.size();
+  ev.precision = tp + fp == 0 ? 0 : double(tp) / (tp + fp);
   ev.recall = gts.empty() ? 0 : double(tp) / gts.size();
   return ev;
 }

@@ -4,6 +4,9 @@
 // classes with ground truth), and precision / recall of the detections
 // scoring at least `threshold`. Greedy matching by score, one detection per
 // ground-truth box. Labels are darknet's: "class cx cy w h", normalised.
+// "Don't care" boxes (DIR/ignore/X.txt beside DIR/labels/X.txt, same form;
+// see DatasetSpec::dont_care_band) are optional: a detection that matches
+// no ground truth but one of them counts neither as TP nor as FP.
 // The detector sees the encoded image only (Frame depth is empty), as YOLO
 // does.
 #include <filesystem>
@@ -15,10 +18,12 @@
 namespace binpick {
 
 struct DetectionEval {
-  double ap = 0;                 // mean over classes with ground truth
+  double ap = 0;                 // mean over classes with ground truth, "don't care" boxes ignored
+  double ap_strict = 0;          // the same, every unmatched detection an FP
   std::vector<double> ap_per_class;
   double precision = 0, recall = 0;  // at `threshold`
   int images = 0, ground_truth = 0, detections = 0;
+  int dont_care = 0, dont_care_matched = 0;  // boxes, and detections at the threshold matched to one
   double ms_per_image = 0;
 };
 
