@@ -32,8 +32,9 @@ target_include_directories(binpick_register SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 # GCC 12 false -Warray-bounds from Eigen inside PCL ICP (TOOLCHAIN.md): this file only.
 set_source_files_properties(register/register.cpp PROPERTIES COMPILE_OPTIONS "-Wno-array-bounds")
 
-# pipeline/sources: frame sources (recorded BOP folders; live Kinect later).
-add_library(binpick_sources sources/file_source.cpp)
+# pipeline/sources: frame sources (recorded BOP folders; live Kinect later) and
+# the temporal fusion of a static scene's frames.
+add_library(binpick_sources sources/file_source.cpp sources/temporal_fusion.cpp)
 target_link_libraries(binpick_sources PUBLIC binpick_types PRIVATE nlohmann_json::nlohmann_json opencv_imgcodecs)
 
 # pipeline/detect: the Detector interface, YOLO through OpenCV DNN (2.3) and

@@ -113,6 +113,26 @@ TEST(PickLoop, IdenticalSeedsGiveIdenticalOutput) {
   fs::remove_all(b);
 }
 
+// Three sensor frames per pick, fused (bench.capture_frames / --capture-frames):
+// the oracle pile stays all TP, the report says how many frames, and the
+// output is still the same for the same seed.
+TEST(PickLoop, FusedCapturesKeepTheOraclePileAllTrueAndDeterministic) {
+  const fs::path cfg = pile_config("circular_ring", 6, 4), a = temp("fused_a"), b = temp("fused_b");
+  BenchOptions o = oracle_options(cfg, a);
+  o.capture_frames = 3;
+  const auto totals = run_bench(o);
+  ASSERT_EQ(totals.size(), 1u);
+  EXPECT_EQ(totals[0].tp, 6);
+  EXPECT_EQ(totals[0].fp, 0);
+  EXPECT_NE(read_file(a / "report.md").find("| sensor frames per pick (per-pixel median; the paper: 1) | 3 |"),
+            std::string::npos);
+  o.out = b;
+  run_bench(o);
+  EXPECT_EQ(read_file(a / "per_pick.csv"), read_file(b / "per_pick.csv"));
+  fs::remove_all(a);
+  fs::remove_all(b);
+}
+
 TEST(PickScore, WrongPoseIsFalsePositiveButASymmetricTurnIsNot) {
   const Rendered x = render_pile(pile_config("hex_ring", 6, 5), 5);
   const auto& gt = x.r.frame.gt;

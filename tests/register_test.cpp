@@ -286,6 +286,33 @@ TEST(Verify, TrueCoveredAndFloatingPoses) {
                Error);
 }
 
+// The rim check (VerifyParams::max_rim_occluded_frac): ring 1 lies 5 mm
+// higher over one flat edge of ring 0, by 2 mm (4 % of ring 0 hidden).
+// Ring 0's interior is free, so only the rim check tells that it is not
+// topmost; the free ring passes it.
+TEST(Verify, RimCheckCatchesANeighbourOnTheEdge) {
+  RingRig rig(kHex, sensor::ToFParams::exact());
+  const ModelCloud cloud = make_model_cloud(rig.model(), 150000, 5);
+  const scene::RenderedFrame f = rig.render({ring_pose(0, 0, 0, 30), moved(ring_pose(43, 0, 0, 30), {0, 0, 5})}, 1);
+  const CameraModel& cam = f.sensor.frame.camera;
+  const auto& g0 = f.gt.objects.at(0);
+  const auto& g1 = f.gt.objects.at(1);
+  ASSERT_FALSE(g0.topmost);
+  ASSERT_TRUE(g1.topmost);
+  VerifyParams vp;
+  const VerifyResult off = verify_pose(f.sensor.frame.depth_mm, cam, cloud, g0.T_cam_obj, g0.bbox_obj, g0.bbox_obj, vp);
+  EXPECT_TRUE(off.pass) << off.reason << " occluded " << off.occluded_frac;  // off by default: the interior is free
+  EXPECT_GT(off.rim_occluded_frac, 0.04);
+  vp.max_rim_occluded_frac = 0.04;
+  const VerifyResult on = verify_pose(f.sensor.frame.depth_mm, cam, cloud, g0.T_cam_obj, g0.bbox_obj, g0.bbox_obj, vp);
+  EXPECT_EQ(on.reason, "rim");
+  const VerifyResult top = verify_pose(f.sensor.frame.depth_mm, cam, cloud, g1.T_cam_obj, g1.bbox_obj, g1.bbox_obj, vp);
+  EXPECT_TRUE(top.pass) << top.reason;
+  EXPECT_EQ(top.rim_occluded_frac, 0.0);
+  std::printf("rim occluded: under %.3f (interior %.3f, hidden %.3f), top %.3f\n", off.rim_occluded_frac,
+              off.occluded_frac, 1.0 - double(g0.px_count_visib) / g0.px_count_all, top.rim_occluded_frac);
+}
+
 namespace {
 
 // A detector that sees the lower ring only once the filter reveals most of

@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "bench/config/sensor_profile.hpp"
+#include "pipeline/sources/temporal_fusion.hpp"
 #include "pipeline/types/error.hpp"
 #include "sim/scene/world.hpp"
 
@@ -333,4 +334,88 @@ TEST_F(GroundTruthTest, InstancesUpdateOnlyWhatMoved) {
   EXPECT_EQ(world.ray_scene().commits(), commits + 1);
   EXPECT_EQ(world.ray_scene().instance_count(), 3);
   EXPECT_EQ(f.gt.objects.size(), 3u);
+}
+
+// Temporal fusion (pipeline/sources/temporal_fusion.hpp): known medians, then
+// seeded statistics of the sensor model.
+TEST(TemporalFusion, PerPixelMedianOfKnownFrames) {
+  std::vector<Frame> frames(3);
+  const float depth[3][3] = {{1000, 0, 0}, {1010, 0, 1000}, {990, 1000, 1020}};  // pixels (0,0), (1,0), (0,1)
+  for (int i = 0; i < 3; ++i) {
+    Frame& f = frames[i];
+    f.depth_mm = cv::Mat(2, 2, CV_32F, cv::Scalar(500));
+    f.ir = cv::Mat(2, 2, CV_32F, cv::Scalar(100 * (i + 1)));
+    f.depth_mm.at<float>(0, 0) = depth[i][0];
+    f.depth_mm.at<float>(0, 1) = depth[i][1];
+    f.depth_mm.at<float>(1, 0) = depth[i][2];
+    f.source_id = "frame" + std::to_string(i);
+  }
+  const Frame fused = fuse_frames(frames);
+  EXPECT_EQ(fused.depth_mm.at<float>(0, 0), 1000.0f);  // median of 1000, 1010, 990
+  EXPECT_EQ(fused.depth_mm.at<float>(0, 1), 0.0f);     // valid in 1 frame of 3: invalid
+  EXPECT_EQ(fused.depth_mm.at<float>(1, 0), 1010.0f);  // valid in 2 of 3: the mean of the two
+  EXPECT_EQ(fused.depth_mm.at<float>(1, 1), 500.0f);
+  EXPECT_EQ(fused.ir.at<float>(1, 1), 200.0f);
+  EXPECT_EQ(fused.source_id, "frame0");
+  // One frame is returned as it is.
+  EXPECT_EQ(cv::countNonZero(fuse_frames({frames[1]}).depth_mm != frames[1].depth_mm), 0);
+  // Bad input: no frames, a frame of another size.
+  EXPECT_THROW(fuse_frames({}), Error);
+  frames[2].depth_mm = cv::Mat(3, 2, CV_32F, cv::Scalar(1));
+  try {
+    fuse_frames(frames);
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("frame 2"), std::string::npos) << e.what();
+  }
+}
+
+TEST(TemporalFusion, MedianOfFiveFramesCutsDepthNoiseAndEdgeJitter) {
+  // Depth noise on a plane at 1 m: the median of 5 frames has about
+  // sqrt(pi / 10) = 0.56 of one frame's spread.
+  PlaneRig rig(1000, 0, 1.0f);
+  const ToFSensor noisy(only({&ToFParams::axial_noise, &ToFParams::amplitude_noise}));
+  std::vector<Frame> frames;
+  cv::Mat exact;
+  for (uint64_t seed = 1; seed <= 5; ++seed) {
+    const SensorFrame f = noisy.capture(rig.scene, rig.T_world_cam, seed);
+    frames.push_back(f.frame);
+    exact = f.depth_exact_mm;
+  }
+  const auto spread = [&](const cv::Mat& d) {
+    double s2 = 0;
+    int n = 0;
+    for (int v = 150; v < 270; ++v)
+      for (int u = 200; u < 310; ++u, ++n) s2 += std::pow(d.at<float>(v, u) - exact.at<float>(v, u), 2);
+    return std::sqrt(s2 / n);
+  };
+  const double ratio = spread(fuse_frames(frames).depth_mm) / spread(frames[0].depth_mm);
+  EXPECT_GT(ratio, 0.45);
+  EXPECT_LT(ratio, 0.65);
+  // Lateral jitter at a box edge (one ray per pixel, so each pixel sees the
+  // box top or the floor): the median sees the wrong surface far less often.
+  // (the box an object of its own: jitter swaps surfaces between objects only)
+  const Mesh cube = box({-100, -100, 0}, {100, 100, 150});
+  RayScene scene({&cube}, {0.5f});
+  scene.add_static_mesh(plane_slab(Isometry3::Identity()), 0.5f);
+  scene.set_instances({{0, 0, Isometry3::Identity()}});
+  ToFParams p = only({&ToFParams::lateral_noise});
+  p.samples_per_pixel = 1;
+  const ToFSensor jitter(p);
+  std::vector<Frame> edge;
+  for (uint64_t seed = 1; seed <= 5; ++seed) {
+    const SensorFrame f = jitter.capture(scene, camera_above(1000), seed);
+    edge.push_back(f.frame);
+    exact = f.depth_exact_mm;
+  }
+  const auto wrong = [&](const cv::Mat& d) {
+    int n = 0;
+    for (int v = 0; v < d.rows; ++v)
+      for (int u = 0; u < d.cols; ++u) n += std::abs(d.at<float>(v, u) - exact.at<float>(v, u)) > 50;
+    return n;
+  };
+  const int single = wrong(edge[0].depth_mm), fused = wrong(fuse_frames(edge).depth_mm);
+  EXPECT_GT(single, 100);
+  EXPECT_LT(fused, 0.7 * single);
+  std::printf("depth spread ratio %.3f; wrong-surface pixels: one frame %d, median of 5 %d\n", ratio, single, fused);
 }

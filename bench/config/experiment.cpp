@@ -98,6 +98,7 @@ ExperimentSpec from_yaml(YamlMap y, const std::filesystem::path& file) {
   s.bench.mask_iou_min = bn.number("mask_iou_min", s.bench.mask_iou_min, NumberRange::closed(0, 1));
   s.bench.mssd_max_frac = bn.number("mssd_max_frac", s.bench.mssd_max_frac, NumberRange::positive());
   s.bench.max_picks = static_cast<int>(bn.integer("max_picks", s.bench.max_picks, 0, 100000));
+  s.bench.capture_frames = static_cast<int>(bn.integer("capture_frames", s.bench.capture_frames, 1, 100));
   if (total == 0)
     throw make_error(y.where("objects"), "the experiment has zero objects",
                      "Give at least one entry with count >= 1");
@@ -153,7 +154,8 @@ std::string experiment_to_json(const ExperimentSpec& s) {
                   {"dont_care_band", s.dataset.dont_care_band},
                   {"filter_variants", s.dataset.filter_variants}};
   j["bench"] = {{"tests", s.bench.tests}, {"detector", s.bench.detector}, {"mask_iou_min", s.bench.mask_iou_min},
-                {"mssd_max_frac", s.bench.mssd_max_frac}, {"max_picks", s.bench.max_picks}};
+                {"mssd_max_frac", s.bench.mssd_max_frac}, {"max_picks", s.bench.max_picks},
+                {"capture_frames", s.bench.capture_frames}};
   j["objects"] = nlohmann::ordered_json::array();
   for (const auto& o : s.objects) j["objects"].push_back({{"model", o.model_ref}, {"count", o.count}});
   return j.dump();

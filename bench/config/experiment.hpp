@@ -45,6 +45,9 @@ struct BenchSpec {
   double mask_iou_min = 0.5;         // TP: projected model vs the true visible mask
   double mssd_max_frac = 0.1;        // TP: MSSD <= this x diameter (BOP's loosest-but-one)
   int max_picks = 0;                 // per test; 0 = 2 x the objects
+  // Frames captured per pick of the static bin and fused by their per-pixel
+  // median (pipeline/sources/temporal_fusion.hpp); 1 = the paper's one frame.
+  int capture_frames = 1;
 };
 
 struct ExperimentSpec {

@@ -18,6 +18,7 @@
 #include "bench/metrics/pose_error.hpp"
 #include "bench/metrics/scores.hpp"
 #include "bench/report/plot.hpp"
+#include "pipeline/sources/temporal_fusion.hpp"
 #include "pipeline/types/atomic_file.hpp"
 #include "pipeline/types/error.hpp"
 #include "pipeline/types/rng.hpp"
@@ -45,6 +46,7 @@ struct ConfigRun {
   std::vector<metrics::ImageErrors> bop_images;
   StageTimes time_ms;  // summed over frames
   int frames = 0, detector_runs = 0;
+  int capture_frames = 1;  // sensor frames fused into each pipeline frame
   std::vector<std::pair<std::string, cv::Mat>> overlays;
   metrics::ArScores ar;
 };
@@ -204,16 +206,20 @@ Pick score_pick_with(const ObjectEstimate& e, const scene::FrameGroundTruth& gt,
 }
 
 ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::string& detector_override,
-                     double noise_scale, const PipelineParams& pipeline_params, int overlays) {
+                     double noise_scale, const PipelineParams& pipeline_params, int capture_override, int overlays) {
   ExperimentSpec spec = load_experiment(config);
   scale_noise(spec.sensor, noise_scale);
   const ExperimentModels models = load_models(spec);
   const int tests = o.tests > 0 ? o.tests : spec.bench.tests;
+  const int capture_frames = capture_override > 0 ? capture_override : spec.bench.capture_frames;
   PipelineParams pp = pipeline_params;
   pp.encode = encode_params_for(spec);
   pp.reg.silhouette_sigma_mm = silhouette_sigma_for(spec);
+  // Fused frames have sharp enough edges for the rim check (VerifyParams).
+  if (capture_frames > 1 && pp.verify.max_rim_occluded_frac >= 1) pp.verify.max_rim_occluded_frac = 0.04;
   ConfigRun run;
   run.name = spec.name;
+  run.capture_frames = capture_frames;
   run.detector = detector_override.empty() ? spec.bench.detector : detector_override;
   OracleDetector* oracle = nullptr;
   const auto detector = make_detector(run.detector, models, pp.encode, true, &oracle);
@@ -247,8 +253,13 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
         tr.stop = "max_picks";
         break;
       }
-      const scene::RenderedFrame fr = world.render(mix_seed(seed, static_cast<uint64_t>(k) + 1));
-      Frame f = fr.sensor.frame;
+      const uint64_t frame_seed = mix_seed(seed, static_cast<uint64_t>(k) + 1);
+      const scene::RenderedFrame fr = world.render(frame_seed);
+      // More frames of the unchanged bin, each with its own noise, fused.
+      std::vector<Frame> captured = {fr.sensor.frame};
+      for (int j = 1; j < capture_frames; ++j)
+        captured.push_back(world.render(mix_seed(frame_seed, static_cast<uint64_t>(j))).sensor.frame);
+      Frame f = fuse_frames(captured);
       if (oracle) oracle->set_ground_truth(&fr.gt);
       bool pickable = false;
       for (const auto& s : pile.objects())
@@ -280,6 +291,7 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
       p.verified = r.objects[chosen].verify.checked && r.objects[chosen].verify.pass;
       p.verify_reason = r.objects[chosen].verify.reason;
       p.occluded_frac = r.objects[chosen].verify.occluded_frac;
+      p.rim_occluded_frac = r.objects[chosen].verify.rim_occluded_frac;
       p.support_frac = r.objects[chosen].verify.support_frac;
       p.det_model_box_iou = r.objects[chosen].verify.box_iou;
       p.test = test + 1;
@@ -384,13 +396,14 @@ Written summarise(const ConfigRun& run, const std::string& class_name, const Ben
 
   std::ostringstream csv;
   csv << "config,test,pick,detections,t_filter_mm,gt_id,topmost,visib_fract,box_iou,pose_ok,mask_iou,te_mm,re_deg,"
-         "adds_mm,mssd_mm,mspd_px,result,reason,verified,verify_reason,occluded_frac,support_frac,det_model_box_iou,axis_deg\n";
+         "adds_mm,mssd_mm,mspd_px,result,reason,verified,verify_reason,occluded_frac,rim_occluded_frac,support_frac,det_model_box_iou,axis_deg\n";
   for (const Pick* p : all)
     csv << run.name << "," << p->test << "," << p->pick << "," << p->detections << "," << f3(p->t_filter_mm) << ","
         << p->gt_id << "," << p->topmost << "," << f3(p->visib_fract) << "," << f3(p->box_iou) << "," << p->pose_ok
         << "," << f3(p->mask_iou) << "," << f3(p->te_mm) << "," << f3(p->re_deg) << "," << f3(p->adds_mm) << ","
         << f3(p->mssd_mm) << "," << f3(p->mspd_px) << "," << (p->tp ? "TP" : "FP") << "," << p->reason << ","
-        << p->verified << "," << p->verify_reason << "," << f3(p->occluded_frac) << "," << f3(p->support_frac) << ","
+        << p->verified << "," << p->verify_reason << "," << f3(p->occluded_frac) << "," << f3(p->rim_occluded_frac)
+        << "," << f3(p->support_frac) << ","
         << f3(p->det_model_box_iou) << "," << f3(p->axis_deg) << "\n";
   w.csv = csv.str();
 
@@ -435,6 +448,7 @@ Written summarise(const ConfigRun& run, const std::string& class_name, const Ben
      << f3(run.ar.ar_vsd) << ", MSSD " << f3(run.ar.ar_mssd) << ", MSPD " << f3(run.ar.ar_mspd) << "; "
      << run.ar.estimates << " estimates, " << run.ar.targets << " targets) |\n";
   md << "| detector runs per frame (depth filter) | " << f1(run.detector_runs / n) << " |\n";
+  md << "| sensor frames per pick (per-pixel median; the paper: 1) | " << run.capture_frames << " |\n";
   char tm[256];
   std::snprintf(tm, sizeof(tm),
                 "encode %.2f, filter + detect %.2f, back-project %.2f, plane %.2f, register %.2f, verify %.2f, total %.2f",
@@ -515,7 +529,7 @@ Written summarise(const ConfigRun& run, const std::string& class_name, const Ben
                {"fp_reasons", reasons_j},
                {"bop", {{"ar", run.ar.ar}, {"ar_vsd", run.ar.ar_vsd}, {"ar_mssd", run.ar.ar_mssd},
                         {"ar_mspd", run.ar.ar_mspd}, {"targets", run.ar.targets}, {"estimates", run.ar.estimates}}},
-               {"detector_runs_per_frame", run.detector_runs / n}};
+               {"detector_runs_per_frame", run.detector_runs / n}, {"capture_frames", run.capture_frames}};
   (void)o;
   return w;
 }
@@ -568,6 +582,7 @@ std::vector<BenchVariant> bench_variants() {
     std::snprintf(name, sizeof(name), "noise_%g", s);
     v.push_back({name, "", s, {}});
   }
+  v.push_back({"capture_5", "", 1, {}, 5});
   return v;
 }
 
@@ -582,7 +597,7 @@ std::vector<BenchTotals> run_bench(const BenchOptions& o) {
 
   std::vector<BenchVariant> variants;
   if (o.sweep.empty()) {
-    variants.push_back({"", o.detector, o.noise_scale, o.pipeline});
+    variants.push_back({"", o.detector, o.noise_scale, o.pipeline, o.capture_frames});
   } else {
     const auto known = bench_variants();
     std::stringstream ss(o.sweep);
@@ -611,7 +626,8 @@ std::vector<BenchTotals> run_bench(const BenchOptions& o) {
     for (const auto& c : o.configs) {
       const ExperimentSpec spec = load_experiment(c);
       const ExperimentModels models = load_models(spec);
-      const ConfigRun run = run_config(c, o, v.detector, v.noise_scale, v.pipeline, o.sweep.empty() ? o.overlays : 0);
+      const ConfigRun run =
+          run_config(c, o, v.detector, v.noise_scale, v.pipeline, v.capture_frames, o.sweep.empty() ? o.overlays : 0);
       Written w = summarise(run, models.models.front().class_name, o);
       if (!v.name.empty()) w.summary["variant"] = v.name;
       totals.push_back(w.totals);

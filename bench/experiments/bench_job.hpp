@@ -58,7 +58,7 @@ struct PickScore {
   // The pipeline's verification of the picked pose (pipeline/verify).
   bool verified = false;
   std::string verify_reason;
-  double occluded_frac = NAN, support_frac = NAN, det_model_box_iou = NAN;
+  double occluded_frac = NAN, rim_occluded_frac = NAN, support_frac = NAN, det_model_box_iou = NAN;
 };
 
 // Scores one picked estimate against the frame's ground truth, as the pick loop does.
@@ -70,6 +70,7 @@ struct BenchOptions {
   std::filesystem::path out;
   std::string detector;  // empty: each config's bench.detector
   int tests = 0;         // 0: each config's bench.tests
+  int capture_frames = 0;  // frames fused per pick; 0: each config's bench.capture_frames
   double noise_scale = 1;  // x every noise effect of the sensor
   PipelineParams pipeline;  // ablation switches; encode comes from the config
   int overlays = 4;         // TP and FP overlay PNGs each
@@ -85,9 +86,11 @@ struct BenchVariant {
   std::string detector;   // "" = the config's
   double noise_scale = 1;
   PipelineParams pipeline;
+  int capture_frames = 0;  // frames fused per pick; 0 = the config's (BenchOptions::capture_frames without --sweep)
 };
-// default, depth_only, ir_only, no_filter, no_plane, geometric, oracle,
-// noise_0, noise_0.5, noise_2, noise_4 (the yolo detector is the default's).
+// default, depth_only, ir_only, no_filter, no_plane, no_verify, geometric,
+// oracle, noise_0, noise_0.5, noise_2, noise_4, capture_5 (the yolo detector
+// is the default's).
 std::vector<BenchVariant> bench_variants();
 
 struct BenchTotals {

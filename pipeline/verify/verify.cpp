@@ -52,9 +52,16 @@ VerifyResult verify_pose(const cv::Mat& depth_mm, const CameraModel& cam, const 
   cv::Mat far = z.clone();
   far.setTo(1e9f, ~mask);
   cv::erode(far, nearest, cv::Mat::ones(3, 3, CV_8U));  // erosion = 3x3 minimum
-  int occluded = 0, supported = 0;
+  int occluded = 0, supported = 0, rim = 0, rim_occluded = 0;  // rim: mask minus interior
   for (int v = 0; v < box.height; ++v)
     for (int u = 0; u < box.width; ++u) {
+      if (mask.at<uint8_t>(v, u) && !interior.at<uint8_t>(v, u)) {
+        const float d = depth_mm.at<float>(box.y + v, box.x + u);
+        if (d > 0) {
+          ++rim;
+          rim_occluded += d < z.at<float>(v, u) - p.occluder_mm;
+        }
+      }
       if (!interior.at<uint8_t>(v, u)) continue;
       const float d = depth_mm.at<float>(box.y + v, box.x + u);
       if (!(d > 0)) continue;
@@ -67,8 +74,10 @@ VerifyResult verify_pose(const cv::Mat& depth_mm, const CameraModel& cam, const 
     r.occluded_frac = double(occluded) / r.model_px;
     r.support_frac = double(supported) / r.model_px;
   }
+  if (rim > 0) r.rim_occluded_frac = double(rim_occluded) / rim;
   if (r.box_iou < p.min_box_iou) r.reason = "box";
   else if (r.model_px == 0 || r.occluded_frac > p.max_occluded_frac) r.reason = "occluded";
+  else if (r.rim_occluded_frac > p.max_rim_occluded_frac) r.reason = "rim";
   else if (r.support_frac < p.min_support_frac) r.reason = "support";
   r.pass = r.reason.empty();
   return r;

@@ -25,6 +25,14 @@ struct VerifyParams {
   double min_box_iou = 0.5;         // detector box vs the model's box at the pose
   double occluder_mm = 4.0;         // a measurement this much nearer than the model occludes it
   double max_occluded_frac = 0.02;  // of the model's interior pixels with valid depth (TPs: 95 % <= 0.01)
+  // The projection's edge pixels (the 1 px rim the interior leaves out),
+  // measured occluder_mm or more in front of the model: a neighbour lying on
+  // the object's rim (a ring 1-7 % hidden). Off (1) by default: a single
+  // Kinect v2 frame's edges jitter by ~1.6 px, and true free rings reach
+  // 0.075 (median 0.03; paper circular benchmark). On the median of 5 frames
+  // (pipeline/sources/temporal_fusion.hpp) they stay <= 0.04 (median 0.008,
+  // p95 0.023), and binpick bench sets 0.04 there.
+  double max_rim_occluded_frac = 1.0;
   double support_mm = 4.0;          // |measured - model| within this: the pixel is explained
   double min_support_frac = 0.5;
   // When no pose of the first level verifies, the filter goes on: t rises
@@ -38,9 +46,10 @@ struct VerifyParams {
 struct VerifyResult {
   bool checked = false;  // false: verification off or no pose
   bool pass = true;
-  std::string reason;    // "box", "occluded", "support" (the first that failed); empty when passed
+  std::string reason;    // "box", "occluded", "rim", "support" (the first that failed); empty when passed
   double box_iou = 0;
   double occluded_frac = 0, support_frac = 0;
+  double rim_occluded_frac = 0;  // of the projection's edge pixels (not interior) with valid depth
   int model_px = 0;      // interior pixels of the model's projection with valid measured depth
 };
 
