@@ -7,6 +7,10 @@
 //   random (seeded) and score it;  4. remove the ground-truth object it
 //   corresponds to and re-settle;  5. repeat until nothing is detected, the
 //   bin is empty, or max_picks.
+// With capture_frames N > 1 (binpick's extension), step 1 renders N frames
+// of the unchanged bin with their own noise and the pipeline sees their
+// per-pixel median (pipeline/sources/temporal_fusion.hpp), with the rim
+// check of verification on (VerifyParams::max_rim_occluded_frac = 0.04).
 //
 // The pick corresponds to the object it boxes: of the objects with at least
 // half their visible mask inside the box, the one whose visible box it
