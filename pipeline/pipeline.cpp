@@ -51,8 +51,11 @@ Pipeline::Pipeline(std::vector<ObjectModel> models, std::shared_ptr<Detector> de
   if (!detector_) throw make_error("pipeline", "no detector", "Pass a Detector");
   if (!(p_.encode.depth_max_mm > p_.encode.depth_min_mm))
     throw make_error("pipeline", "encode depth_max_mm must be greater than depth_min_mm", "Fix the encode parameters");
-  for (const ObjectModel& m : models_)
+  for (const ObjectModel& m : models_) {
     registrars_.push_back(std::make_unique<Registrar>(make_model_cloud(m, p_.model_points)));
+    plane_.push_back(p_.plane);
+    if (p_.delta_height_frac > 0) plane_.back().delta_mm = p_.delta_height_frac * mesh_bbox(m.mesh).sizes().z();
+  }
   std::vector<const ModelCloud*> clouds;
   for (const auto& r : registrars_) clouds.push_back(&r->model());
   fill_filter_guess(p_.filter, clouds);
@@ -121,7 +124,7 @@ ObjectEstimate Pipeline::estimate(const Frame& frame, const Detection& det, Stag
     e.times.back_project += ms_since(t);
     // 3.1 Plane fit + shift: the top face and what lies within delta of it.
     t = std::chrono::steady_clock::now();
-    e.plane = fit_plane_and_select(region, p_.plane);
+    e.plane = fit_plane_and_select(region, plane_[det.class_id]);
     e.times.plane += ms_since(t);
     // 3.2 Register against the model of the detected class.
     t = std::chrono::steady_clock::now();

@@ -27,6 +27,17 @@ struct PipelineParams {
   enum class Channels { All, DepthOnly, IrOnly } channels = Channels::All;
   FilterParams filter;
   PlaneFitParams plane;
+  // Eq. 5's delta per model: this x the model's height (hex ring 1.5 mm,
+  // circular ring 3 mm at 0.3); 0: plane.delta_mm (3 mm) for every model.
+  // A ring has a step of its own height at its edge, and the edge's mixed
+  // pixels take depths along it; a tight delta keeps them out of the top
+  // face, but on one Kinect frame (axial sigma ~1.3 mm) it also drops the
+  // top face's own noisy points, which then count as free space. Paper hex
+  // benchmark, TP of 149 at delta 3 / 1.5 mm: one frame, YOLO 118 / 124 and
+  // oracle boxes 134 / 122; 5 fused frames (median), YOLO 125 / 132 and
+  // oracle 140 / 138. Circular ring, one frame, YOLO: 93 / 91 of 99. Off by
+  // default; binpick bench sets 0.3 with fused frames.
+  double delta_height_frac = 0;
   RegisterParams reg;
   int model_points = 150000;  // samples of each model's point cloud
   // Passes of 3.1-3.2 again from the box of the model at the pose just found
@@ -99,6 +110,7 @@ class Pipeline {
   std::shared_ptr<Detector> detector_;
   PipelineParams p_;
   std::vector<std::unique_ptr<Registrar>> registrars_;
+  std::vector<PlaneFitParams> plane_;  // per model (delta_height_frac)
 };
 
 }  // namespace binpick

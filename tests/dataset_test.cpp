@@ -252,9 +252,15 @@ TEST(Dataset, DontCareBoxesAreTheRingsJustShortOfTheLabel) {
     const double visib = e["visib_fract"];
     const bool in_labels = labels.count(line), in_ignore = ignore.count(line);
     EXPECT_FALSE(in_labels && in_ignore) << line;
-    if (in_labels) EXPECT_GE(visib, 0.95) << line;
-    if (in_ignore) EXPECT_GE(visib, 0.70) << line;
-    if (visib < 0.70) EXPECT_FALSE(in_labels || in_ignore) << line;
+    if (in_labels) {
+      EXPECT_GE(visib, 0.95) << line;
+    }
+    if (in_ignore) {
+      EXPECT_GE(visib, 0.70) << line;
+    }
+    if (visib < 0.70) {
+      EXPECT_FALSE(in_labels || in_ignore) << line;
+    }
     in_band += in_ignore && visib < 0.95;
     labelled += in_labels;
   }

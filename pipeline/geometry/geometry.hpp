@@ -25,7 +25,8 @@ struct PlaneFitParams {
   int ransac_iterations = 200;
   // Eq. 5: keep points up to delta beyond the plane (object side). Less than
   // the thinnest ring (5 mm), so the floor seen through a lone ring's hole is
-  // not taken for the ring.
+  // not taken for the ring. The Pipeline can set it per model
+  // (PipelineParams::delta_height_frac).
   double delta_mm = 3.0;
   double above_mm = 3.0;             // and this far in front of it (noise on the top face)
   int max_points = 400;              // K: uniform subsample of the kept points
