@@ -202,6 +202,10 @@ TEST(PickLoop, BadInputIsAClearErrorAndWritesNothing) {
   EXPECT_NE(error_of(o).find("no_such_variant"), std::string::npos);
   EXPECT_FALSE(fs::exists(out));
   o = oracle_options(cfg, out);
+  o.capture_frames = -2;
+  EXPECT_NE(error_of(o).find("--capture-frames -2"), std::string::npos);
+  EXPECT_FALSE(fs::exists(out));
+  o = oracle_options(cfg, out);
   o.detector = "yolo:" + temp("no_model").string();
   EXPECT_NE(error_of(o).find("detector folder not found"), std::string::npos);
   EXPECT_FALSE(fs::exists(out));

@@ -596,6 +596,9 @@ std::vector<BenchTotals> run_bench(const BenchOptions& o) {
   if (fs::exists(o.out, ec) && !(fs::is_directory(o.out, ec) && fs::is_empty(o.out, ec)))
     throw make_error(o.out.string(), "output folder exists and is not empty", "Choose a new or empty --out");
   if (!(o.noise_scale >= 0)) throw make_error("--noise-scale", "must be >= 0", "");
+  if (o.capture_frames < 0 || o.capture_frames > 100)
+    throw make_error("--capture-frames " + std::to_string(o.capture_frames), "must be 1-100 (0: the config's)",
+                     "Use e.g. 5");
   for (const auto& c : o.configs) load_experiment(c);  // every config checked before anything runs
 
   std::vector<BenchVariant> variants;
