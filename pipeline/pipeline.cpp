@@ -145,7 +145,7 @@ ObjectEstimate Pipeline::estimate(const Frame& frame, const Detection& det, Stag
     const auto t = std::chrono::steady_clock::now();
     const cv::Rect mb = model_box(models_[det.class_id], frame.camera, e.reg.T_cam_obj, 0);
     e.verify = verify_pose(frame.depth_mm, frame.camera, registrars_[det.class_id]->model(), e.reg.T_cam_obj, det.box,
-                           mb, p_.verify);
+                           mb, p_.verify, e.reg.in_plane_spread_deg);
     e.times.verify += ms_since(t);
   }
   e.times.total = e.times.back_project + e.times.plane + e.times.reg + e.times.verify;

@@ -211,6 +211,14 @@ TEST(Cli, DatasetKilledMidRunResumesByteIdentical) {
     if (e.is_regular_file()) b[fs::relative(e.path(), base / "killed").string()] = binpick::read_file(e.path());
   EXPECT_EQ(a.size(), b.size());
   EXPECT_TRUE(a == b);
+  // Killed while writing the manifest (the first file): only its hidden
+  // temporary file is there, and the run starts afresh.
+  const fs::path early = base / "early";
+  write(early / ".binpick" / ".dataset.json.12345.tmp", "{\"format\": \"binp");
+  const CmdResult e = run(args + " --resume --out " + early.string());
+  ASSERT_EQ(e.exit_code, 0) << e.output;
+  EXPECT_FALSE(fs::exists(early / ".binpick" / ".dataset.json.12345.tmp"));
+  EXPECT_TRUE(fs::exists(early / ".binpick" / "dataset.json"));
 }
 
 namespace {

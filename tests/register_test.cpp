@@ -232,6 +232,34 @@ INSTANTIATE_TEST_SUITE_P(Paths, Registration,
                                            PathCase{"Fast", RegisterMethod::Fast}),
                          [](const auto& info) { return std::string(info.param.name); });
 
+// The silhouette refinement on a full Kinect v2 frame (1.6 px edge jitter):
+// a hex ring lying on the floor, where the floor is only its 5 mm height
+// below the top face, so the floor's noisy points and the mixed pixels of
+// the edge lie near the plane stage's delta. Seeded views at random
+// in-plane angles; the rotation about the axis decides the pick's MSSD
+// (11.5 deg moves a corner by the 0.1 x diameter of the paper benchmark).
+// Measured: 10 of 100 views more than 10 deg off; 20 with the plane stage's
+// hard split of the points (before the depth-weighted likelihood).
+TEST(Registration, SilhouetteFixesTheHexAngleOfARingOnTheFloor) {
+  RingRig rig(kHex, sensor::ToFParams{});
+  const Registrar reg(make_model_cloud(rig.model()));
+  const RegisterParams params;  // the silhouette's default sigma, 4.5 mm
+  Rng rng(7);
+  int off = 0, spread_known = 0;
+  for (int i = 0; i < 100; ++i) {
+    Isometry3 T = ring_pose(rng.uniform(-40, 40), rng.uniform(-30, 30), 0, rng.uniform(0, 360));
+    T.translation().z() = 2.5;  // resting on the floor
+    const View v = rig.view(T, mix_seed(11, static_cast<uint64_t>(i)));
+    const PlaneFitResult plane = fit_plane_and_select(v.points, PlaneFitParams{});
+    const RegisterResult r = reg.register_points(plane.selected, plane, params);
+    off += sym_rotation_error_deg(rig.model(), r.T_cam_obj.linear(), v.T_cam_obj.linear()) > 10;
+    spread_known += std::isfinite(r.in_plane_spread_deg) && r.in_plane_spread_deg > 0;
+  }
+  EXPECT_LE(off, 13) << off << " of 100 views more than 10 deg off";
+  EXPECT_EQ(spread_known, 100);  // the angle's spread is reported for every noisy view
+  std::printf("hex on the floor, 1 Kinect frame: %d of 100 views > 10 deg off\n", off);
+}
+
 // Pose verification (pipeline/verify) with known answers, exact sensor.
 namespace {
 
@@ -311,6 +339,29 @@ TEST(Verify, RimCheckCatchesANeighbourOnTheEdge) {
   EXPECT_EQ(top.rim_occluded_frac, 0.0);
   std::printf("rim occluded: under %.3f (interior %.3f, hidden %.3f), top %.3f\n", off.rim_occluded_frac,
               off.occluded_frac, 1.0 - double(g0.px_count_visib) / g0.px_count_all, top.rim_occluded_frac);
+}
+
+// The angle check (VerifyParams::max_in_plane_spread_deg): a pose whose
+// in-plane angle the silhouette hardly fixes fails with reason "angle",
+// after every other check; an unknown spread (NaN: a round ring) passes.
+TEST(Verify, AngleCheckRejectsAPoorlyFixedInPlaneAngle) {
+  RingRig rig(kHex, sensor::ToFParams::exact());
+  const ModelCloud cloud = make_model_cloud(rig.model(), 150000, 5);
+  const scene::RenderedFrame f = rig.render({ring_pose(0, 0, 0, 0)}, 1);
+  const auto& g = f.gt.objects.at(0);
+  const VerifyParams vp;  // 4 deg
+  const auto check = [&](double spread) {
+    return verify_pose(f.sensor.frame.depth_mm, f.sensor.frame.camera, cloud, g.T_cam_obj, g.bbox_obj, g.bbox_obj, vp,
+                       spread);
+  };
+  EXPECT_TRUE(check(3.9).pass);
+  EXPECT_TRUE(check(NAN).pass);
+  EXPECT_EQ(check(4.1).reason, "angle");
+  // The other checks come first: the same spread on a covered pose reads "support".
+  const VerifyResult floating = verify_pose(f.sensor.frame.depth_mm, f.sensor.frame.camera, cloud,
+                                            moved(g.T_cam_obj, -8.0 * g.T_cam_obj.translation().normalized()),
+                                            g.bbox_obj, g.bbox_obj, vp, 9.0);
+  EXPECT_EQ(floating.reason, "support");
 }
 
 namespace {

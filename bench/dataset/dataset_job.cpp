@@ -436,6 +436,26 @@ DatasetReport run_dataset(const DatasetOptions& o) {
   if (exists && !fs::is_directory(o.out, ec))
     throw make_error(o.out.string(), "output path exists and is not a folder", "Choose another --out");
   const bool has_manifest = fs::exists(L.manifest(), ec);
+  // A run killed while writing its manifest leaves only that write's hidden
+  // temporary file: the folder holds no dataset yet, so start afresh.
+  const auto interrupted_temp = [](const fs::directory_entry& e) {
+    std::error_code ec2;
+    const std::string n = e.path().filename().string();
+    return e.is_regular_file(ec2) && n.size() > 5 && n[0] == '.' && n.substr(n.size() - 4) == ".tmp";
+  };
+  if (exists && !has_manifest && fs::is_directory(o.out, ec)) {
+    bool only_temp = true;
+    std::vector<fs::path> temps;
+    for (auto it = fs::recursive_directory_iterator(o.out, ec); it != fs::recursive_directory_iterator(); ++it) {
+      if (it->is_directory(ec)) continue;
+      if (interrupted_temp(*it)) temps.push_back(it->path());
+      else only_temp = false;
+    }
+    if (only_temp) {
+      for (const fs::path& p : temps) fs::remove(p, ec);
+      fs::remove(L.manifest().parent_path(), ec);  // its folder, if empty now
+    }
+  }
   if (has_manifest) {
     if (read_json(L.manifest()) != manifest)
       throw make_error(L.manifest().string(), "this folder holds a dataset made with other options or config",
@@ -448,11 +468,10 @@ DatasetReport run_dataset(const DatasetOptions& o) {
   }
   if (has_manifest) {
     // A killed run may leave temporary files of interrupted atomic writes.
-    for (auto it = fs::recursive_directory_iterator(o.out, ec); it != fs::recursive_directory_iterator(); ++it) {
-      const std::string n = it->path().filename().string();
-      if (it->is_regular_file(ec) && n.size() > 5 && n[0] == '.' && n.substr(n.size() - 4) == ".tmp")
-        fs::remove(it->path(), ec);
-    }
+    std::vector<fs::path> stale;
+    for (auto it = fs::recursive_directory_iterator(o.out, ec); it != fs::recursive_directory_iterator(); ++it)
+      if (interrupted_temp(*it)) stale.push_back(it->path());
+    for (const fs::path& p : stale) fs::remove(p, ec);
   }
   const auto created = create_directories_tracked(o.out);
   try {

@@ -63,6 +63,7 @@ struct PickScore {
   bool verified = false;
   std::string verify_reason;
   double occluded_frac = NAN, rim_occluded_frac = NAN, support_frac = NAN, det_model_box_iou = NAN;
+  double in_plane_spread_deg = NAN;
 };
 
 // Scores one picked estimate against the frame's ground truth, as the pick loop does.

@@ -82,6 +82,7 @@ ModelCloud make_model_cloud(const ObjectModel& model, int n, uint64_t seed) {
     c.normals.push_back((b - a).cross(cc - a).normalized().cast<float>());
   }
   c.top_z_mm = static_cast<float>(mesh_bbox(m).max().z());
+  c.bottom_z_mm = static_cast<float>(mesh_bbox(m).min().z());
   {  // Top-face footprint: samples on the top face, rasterised, closed, distance-transformed.
     const auto box = mesh_bbox(m);
     const float cell = c.footprint_cell_mm, margin = 8.0f;  // > 2 sigma of the edge jitter
@@ -184,60 +185,90 @@ struct Registrar::Impl {
 
   // The in-plane pose (angle about the object's own z axis when the
   // symmetry is discrete, and the shift in its xy plane) that best explains
-  // the silhouette. Each selected point must lie inside the top face's
-  // footprint, and each ray to a deeper point must cross the top face's
-  // plane outside it (it would have hit the object). With the sensor's edge
-  // jitter (sigma, mm) a point at signed distance d from the edge is seen
-  // inside with probability Phi(-d / sigma): the penalty is the negative log
-  // likelihood, capped so that a few stray points cannot dominate. The
+  // the silhouette. Every region point's ray crosses the top face's plane
+  // somewhere: inside the footprint if the point is on the top face, outside
+  // if it is deeper (it would have hit the object). With the sensor's edge
+  // jitter (sigma, mm) a pixel at signed distance d from the edge sees the
+  // top face with probability Phi(-d / sigma). Which surface a point is on
+  // is itself uncertain: its depth r below the top face is ~N(0, s) on the
+  // top face and ~N(h, s) (or deeper) on what the object rests on (h: the
+  // object's height, s: the ICP inlier RMSE), so it is on the top face with
+  // probability w(r), a logistic in r centred on h / 2. The penalty is the
+  // negative log likelihood -log(w Phi(-d/sigma) + (1 - w) Phi(d/sigma)),
+  // capped so that a few stray points cannot dominate. A point halfway down
+  // the step (a mixed pixel, or axial noise on the floor beside a lying
+  // ring) then tells little either way, instead of being forced to one side
+  // by delta (hex paper benchmark, 149 picks: 127 TP against 118 with the
+  // plane stage's hard split; a lone ring on the floor: 10 against 20 of
+  // 100 seeded views more than 10 deg off, tests/register_test.cpp). The
   // angle is searched over the whole symmetry period (noisy hex rings come
   // out of ICP up to ~30 deg off), coarse to fine, jointly with the shift.
-  // sigma <= 0 (a sensor without edge jitter): the hinge near the ICP pose.
+  // sigma <= 0 (a sensor without edge jitter): the hinge near the ICP pose,
+  // on the plane stage's split.
   // A move M (rotation about z, shift in xy) keeps the plane z = top_z, so
   // every point's footprint coordinates are computed once and only moved in
   // 2D: q' = R(a)^T (q - t).
+  // spread_deg (discrete symmetry only): the circular standard deviation of
+  // the angle under this likelihood at the chosen shift, over the period.
   Isometry3 refine_in_plane(const PlaneFitResult& plane, const Isometry3& T_cam_obj, bool angle,
-                            double sigma_mm) const {
+                            double sigma_mm, double rmse_mm, double* spread_deg) const {
     const Isometry3 T_obj_cam = T_cam_obj.inverse();
     const Eigen::Vector3d c = T_obj_cam.translation();  // the camera in the object frame
-    std::vector<Eigen::Vector2d> inside, outside;       // must be inside / outside the footprint
-    const size_t ss = std::max<size_t>(1, plane.selected.size() / 200), sb = std::max<size_t>(1, plane.beyond.size() / 200);
-    for (size_t i = 0; i < plane.selected.size(); i += ss)
-      inside.push_back((T_obj_cam * plane.selected[i].cast<double>()).head<2>());
-    for (size_t i = 0; i < plane.beyond.size(); i += sb) {
-      const Eigen::Vector3d dir = T_obj_cam * plane.beyond[i].cast<double>() - c;
-      if (std::abs(dir.z()) < 1e-9) continue;
-      const double lambda = (model.top_z_mm - c.z()) / dir.z();
-      if (lambda > 0 && lambda < 1) outside.push_back((c + lambda * dir).head<2>());
-    }
-    const size_t n = inside.size() + outside.size();
-    if (n == 0) return T_cam_obj;
-    // -log Phi(-d / sigma) tabulated over d in [-kD, kD] mm; "outside" uses -d.
-    constexpr double kD = 12, kStep = 0.05, kCap = 6.9;  // cap: -log(1e-3)
     // sigma > 0: the capped negative log likelihood; sigma <= 0 (sharp
     // edges): the hinge, mean mm on the wrong side of the edge.
     const bool likelihood = sigma_mm > 0;
-    std::vector<float> nll(likelihood ? static_cast<size_t>(2 * kD / kStep) + 1 : 1);
-    for (size_t i = 0; i < nll.size(); ++i) {
-      const double d = -kD + i * kStep;
-      nll[i] = likelihood ? static_cast<float>(std::min(kCap, -std::log(0.5 * std::erfc(d / (sigma_mm * std::sqrt(2.0))))))
-                                : 0.f;
+    // Each point: where its ray crosses the top face's plane, and how likely
+    // it is to lie on the top face (w = 1: inside evidence, w = 0: outside).
+    struct SilPoint {
+      Eigen::Vector2d q;
+      int w;  // P(top face) in 1 / kW steps
+    };
+    constexpr int kW = 16;
+    std::vector<SilPoint> pts;
+    const double h = std::max(1.0, double(model.top_z_mm - model.bottom_z_mm));
+    const double sz = std::max(0.7, rmse_mm);
+    const auto add = [&](const Eigen::Vector3f& p_cam, bool selected) {
+      const Eigen::Vector3d x = T_obj_cam * p_cam.cast<double>(), dir = x - c;
+      if (!likelihood && selected) {  // sharp edges: the plane stage's split, top-face points as they are
+        pts.push_back({x.head<2>(), kW});
+        return;
+      }
+      if (std::abs(dir.z()) < 1e-9) return;
+      const double lambda = (model.top_z_mm - c.z()) / dir.z();
+      if (!(lambda > 0 && lambda < (likelihood ? 1.2 : 1.0))) return;
+      int w = 0;
+      if (likelihood) {
+        const double r = std::min<double>(model.top_z_mm - x.z(), h);   // depth below the top face
+        const double lr = (r * r - (r - h) * (r - h)) / (2 * sz * sz);  // log p(r | below) - log p(r | top)
+        w = static_cast<int>(std::lround(kW / (1 + std::exp(std::clamp(lr, -50.0, 50.0)))));
+      }
+      pts.push_back({(c + lambda * dir).head<2>(), w});
+    };
+    const size_t ss = std::max<size_t>(1, plane.selected.size() / 200), sb = std::max<size_t>(1, plane.beyond.size() / 200);
+    for (size_t i = 0; i < plane.selected.size(); i += ss) add(plane.selected[i], true);
+    for (size_t i = 0; i < plane.beyond.size(); i += sb) add(plane.beyond[i], false);
+    const size_t n = pts.size();
+    if (n == 0) return T_cam_obj;
+    // -log(w Phi(-d / sigma) + (1 - w) Phi(d / sigma)) tabulated over d in [-kD, kD] mm and w.
+    constexpr double kD = 12, kStep = 0.05, kCap = 6.9;  // cap: -log(1e-3)
+    const size_t nd = static_cast<size_t>(2 * kD / kStep) + 1;
+    std::vector<float> nll(likelihood ? nd * (kW + 1) : 1);
+    for (size_t i = 0; likelihood && i < nd; ++i) {
+      const double d = -kD + i * kStep, pin = 0.5 * std::erfc(d / (sigma_mm * std::sqrt(2.0)));
+      for (int w = 0; w <= kW; ++w)
+        nll[w * nd + i] = static_cast<float>(std::min(kCap, -std::log(w * pin / kW + (kW - w) * (1 - pin) / kW)));
     }
-    const auto cost = [&](double d) {
-      const double i = std::clamp((d + kD) / kStep, 0.0, double(nll.size() - 1));
-      return nll[static_cast<size_t>(i + 0.5)];
+    const auto cost = [&](double d, int w) {
+      const double i = std::clamp((d + kD) / kStep, 0.0, double(nd - 1));
+      return nll[w * nd + static_cast<size_t>(i + 0.5)];
     };
     const auto penalty = [&](double a, double dx, double dy) {
       const Eigen::Matrix2d Rt = Eigen::Rotation2Dd(a).toRotationMatrix().transpose();
       const Eigen::Vector2d t(dx, dy);
       double pen = 0;
-      for (const auto& q : inside) {
-        const float d = footprint_distance(Eigen::Vector2d(Rt * (q - t)));
-        pen += likelihood ? cost(d) : std::max(0.0f, d);
-      }
-      for (const auto& q : outside) {
-        const float d = -footprint_distance(Eigen::Vector2d(Rt * (q - t)));
-        pen += likelihood ? cost(d) : std::max(0.0f, d);
+      for (const auto& sp : pts) {
+        const float d = footprint_distance(Eigen::Vector2d(Rt * (sp.q - t)));
+        pen += likelihood ? cost(d, sp.w) : std::max(0.0f, sp.w == kW ? d : -d);
       }
       return pen / n;
     };
@@ -267,7 +298,20 @@ struct Registrar::Impl {
       if (angle) search(0.3 * deg, 0.1 * deg, 0.25, 0.25);
       search(0, 1, 0.1, 0.05);
       // Move only for a clear gain.
-      if (!(best < base - 1e-3)) return T_cam_obj;
+      if (!(best < base - 1e-3)) a = x = y = 0, best = base;
+      if (angle && period > 0 && spread_deg) {
+        // The angle's likelihood over the period (1 deg steps) at the chosen
+        // shift, as weights on the circle of one period.
+        double w = 0, c = 0, sn = 0;
+        for (double da = -period / 2; da < period / 2 - 1e-9; da += 1 * deg) {
+          const double wi = std::exp(-std::max(0.0, (penalty(a + da, x, y) - best) * n));
+          const double ph = da * 2 * M_PI / period;
+          w += wi, c += wi * std::cos(ph), sn += wi * std::sin(ph);
+        }
+        const double R = std::hypot(c, sn) / w;  // mean resultant length
+        *spread_deg = std::sqrt(-2 * std::log(std::max(R, 1e-12))) * period / (2 * M_PI) / deg;
+      }
+      if (a == 0 && x == 0 && y == 0) return T_cam_obj;
     } else {
       // Sharp edges: the hinge is zero wherever the silhouette allows the
       // pose, so search near the ICP pose (+-10 deg) and keep it unless the
@@ -531,7 +575,8 @@ RegisterResult Registrar::register_points(const PointCloud& scene, const PlaneFi
   if (p.refine_in_plane && best.start >= 0 && !s.model.footprint_sdf.empty() &&
       best.inlier_rmse_mm >= p.polish_below_rmse_mm) {
     const bool angle = s.model.symmetry_period_rad > 0;  // 0: continuous symmetry, the angle is free
-    const Isometry3 refined = s.refine_in_plane(plane, best.T_cam_obj, angle, p.silhouette_sigma_mm);
+    const Isometry3 refined = s.refine_in_plane(plane, best.T_cam_obj, angle, p.silhouette_sigma_mm, best.inlier_rmse_mm,
+                                                &best.in_plane_spread_deg);
     if (refined.matrix() != best.T_cam_obj.matrix()) {  // re-score only a moved pose (kd-tree queries)
       best.T_cam_obj = refined;
       s.score(scene, best.T_cam_obj.inverse(), p.max_correspondence_mm, best.fitness, best.inlier_rmse_mm);

@@ -10,6 +10,7 @@
 //                    (checked against PclIcp)
 // The scene points are aligned to the model (each scene point finds its
 // nearest model point), which suits partial views of the top of a ring.
+#include <cmath>
 #include <memory>
 #include <opencv2/core.hpp>
 #include <vector>
@@ -25,6 +26,7 @@ struct ModelCloud {
   PointCloud points;
   std::vector<Eigen::Vector3f> normals;
   float top_z_mm = 0;              // highest model z: the top face the camera sees first
+  float bottom_z_mm = 0;           // lowest model z
   double symmetry_period_rad = 0;  // in-plane rotation period about z (0 = continuous)
   // The top face's footprint in the object's xy plane as a signed distance
   // field (mm; < 0 inside), cell `footprint_cell_mm`, cell (0, 0) at
@@ -85,6 +87,11 @@ struct RegisterResult {
   int iterations = 0;          // of the chosen start
   bool converged = false;
   int start = -1;              // which in-plane start won
+  // How well the silhouette fixes the angle about the axis: the circular
+  // standard deviation (deg) of its likelihood over one symmetry period
+  // (RegisterParams::refine_in_plane). NaN when not refined or the symmetry
+  // is continuous.
+  double in_plane_spread_deg = NAN;
 };
 
 class Registrar {

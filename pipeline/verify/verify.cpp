@@ -35,7 +35,7 @@ cv::Mat model_depth(const ModelCloud& model, const CameraModel& cam, const Isome
 
 VerifyResult verify_pose(const cv::Mat& depth_mm, const CameraModel& cam, const ModelCloud& model,
                          const Isometry3& T_cam_obj, const cv::Rect& detection_box, const cv::Rect& model_box,
-                         const VerifyParams& p) {
+                         const VerifyParams& p, double in_plane_spread_deg) {
   if (depth_mm.type() != CV_32F)
     throw make_error("verify", "depth image must be CV_32F millimetres", "Pass Frame::depth_mm");
   VerifyResult r;
@@ -79,6 +79,7 @@ VerifyResult verify_pose(const cv::Mat& depth_mm, const CameraModel& cam, const 
   else if (r.model_px == 0 || r.occluded_frac > p.max_occluded_frac) r.reason = "occluded";
   else if (r.rim_occluded_frac > p.max_rim_occluded_frac) r.reason = "rim";
   else if (r.support_frac < p.min_support_frac) r.reason = "support";
+  else if (in_plane_spread_deg > p.max_in_plane_spread_deg) r.reason = "angle";
   r.pass = r.reason.empty();
   return r;
 }

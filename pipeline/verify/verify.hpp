@@ -11,6 +11,7 @@
 // and the model's box at the pose is compared with the detector's box (a
 // pose on a neighbour of the boxed ring, after reboxing, does not explain
 // the detection). A pick loop picks verified objects first.
+#include <cmath>
 #include <opencv2/core.hpp>
 #include <string>
 #include <vector>
@@ -33,6 +34,12 @@ struct VerifyParams {
   // (pipeline/sources/temporal_fusion.hpp) they stay <= 0.04 (median 0.008,
   // p95 0.023), and binpick bench sets 0.04 there.
   double max_rim_occluded_frac = 1.0;
+  // The registration's in-plane spread (RegisterResult::in_plane_spread_deg):
+  // a hex ring whose silhouette hardly fixes its angle about the axis (a
+  // single Kinect v2 frame's edges jitter by ~1.6 px, about 3 mm).
+  // Hex paper benchmark, 1 frame, 149 picks: TP 127 / 133 / 137 with no
+  // check / 4.5 / 4 deg.  Off (infinite) for a continuous symmetry.
+  double max_in_plane_spread_deg = 4.0;
   double support_mm = 4.0;          // |measured - model| within this: the pixel is explained
   double min_support_frac = 0.5;
   // When no pose of the first level verifies, the filter goes on: t rises
@@ -46,7 +53,7 @@ struct VerifyParams {
 struct VerifyResult {
   bool checked = false;  // false: verification off or no pose
   bool pass = true;
-  std::string reason;    // "box", "occluded", "rim", "support" (the first that failed); empty when passed
+  std::string reason;    // "box", "occluded", "rim", "support", "angle" (the first that failed); empty when passed
   double box_iou = 0;
   double occluded_frac = 0, support_frac = 0;
   double rim_occluded_frac = 0;  // of the projection's edge pixels (not interior) with valid depth
@@ -59,6 +66,6 @@ cv::Mat model_depth(const ModelCloud& model, const CameraModel& cam, const Isome
 
 VerifyResult verify_pose(const cv::Mat& depth_mm, const CameraModel& cam, const ModelCloud& model,
                          const Isometry3& T_cam_obj, const cv::Rect& detection_box, const cv::Rect& model_box,
-                         const VerifyParams& p);
+                         const VerifyParams& p, double in_plane_spread_deg = NAN);
 
 }  // namespace binpick
