@@ -186,7 +186,7 @@ RunReport run_pipeline_job(const RunOptions& o) {
                            {"d", e.plane.d}, {"inliers", e.plane.inliers}, {"selected", e.plane.selected.size()}}},
                 {"register", {{"fitness", e.reg.fitness}, {"inlier_rmse_mm", e.reg.inlier_rmse_mm},
                               {"iterations", e.reg.iterations}, {"converged", e.reg.converged},
-                              {"start", e.reg.start}}},
+                              {"start", e.reg.start}, {"in_plane_spread_deg", e.reg.in_plane_spread_deg}}},
                 {"verify", {{"checked", e.verify.checked}, {"pass", e.verify.pass}, {"reason", e.verify.reason},
                             {"box_iou", e.verify.box_iou}, {"occluded_frac", e.verify.occluded_frac},
                             {"rim_occluded_frac", e.verify.rim_occluded_frac}, {"support_frac", e.verify.support_frac}, {"model_px", e.verify.model_px}}},
