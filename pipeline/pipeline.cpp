@@ -124,7 +124,7 @@ ObjectEstimate Pipeline::estimate(const Frame& frame, const Detection& det, Stag
     e.times.back_project += ms_since(t);
     // 3.1 Plane fit + shift: the top face and what lies within delta of it.
     t = std::chrono::steady_clock::now();
-    e.plane = fit_plane_and_select(region, plane_[det.class_id], pass > 0 ? &last_ok.plane : nullptr);
+    e.plane = fit_plane_and_select(region, plane_[det.class_id]);
     e.times.plane += ms_since(t);
     // 3.2 Register against the model of the detected class.
     t = std::chrono::steady_clock::now();

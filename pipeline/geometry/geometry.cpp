@@ -3,7 +3,6 @@
 
 #include <pcl/ModelCoefficients.h>
 #include <pcl/point_types.h>
-#include <pcl/sample_consensus/sac_model_plane.h>
 #include <pcl/segmentation/sac_segmentation.h>
 
 #include <algorithm>
@@ -59,40 +58,12 @@ PlaneFitResult select_without_plane(const PointCloud& points, const PlaneFitPara
   return res;
 }
 
-// Eq. 5 with the plane found: the points kept, the points beyond.
-PlaneFitResult select_with_plane(const PointCloud& points, const PlaneFitParams& p, const Eigen::Vector3f& n, float d,
-                                 int n_inliers);
-
 }  // namespace
 
-PlaneFitResult fit_plane_and_select(const PointCloud& points, const PlaneFitParams& p, const PlaneFitResult* prior) {
+PlaneFitResult fit_plane_and_select(const PointCloud& points, const PlaneFitParams& p) {
   if (!p.enabled) return select_without_plane(points, p);
   PlaneFitResult res;
   if (points.size() < 3) return res;
-  if (prior && prior->ok) {
-    // The prior plane as the hypothesis: its inliers here, refit once by
-    // least squares (as PCL's SACSegmentation optimises its winner).
-    pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
-    cloud->reserve(points.size());
-    for (const auto& q : points) cloud->push_back(pcl::PointXYZ(q.x(), q.y(), q.z()));
-    pcl::SampleConsensusModelPlane<pcl::PointXYZ> model(cloud);
-    Eigen::VectorXf h(4), refit;
-    h << prior->normal, prior->d;
-    pcl::Indices in;
-    model.selectWithinDistance(h, p.ransac_threshold_mm, in);
-    if (in.size() >= 3) model.optimizeModelCoefficients(in, h, refit);
-    int front = 0;
-    if (refit.size() == 4 && refit.allFinite()) {
-      Eigen::Vector3f nn = refit.head<3>();
-      float dd = refit[3] / nn.norm();
-      nn.normalize();
-      if (nn.z() < 0) nn = -nn, dd = -dd;
-      for (const auto& q : points) front += nn.dot(q) + dd < -std::max(p.above_mm, 2 * p.ransac_threshold_mm);
-      // Nothing well supported nearer the camera: keep it; else search afresh.
-      if (front < std::max(20, static_cast<int>(0.1 * points.size())))
-        return select_with_plane(points, p, nn, dd, static_cast<int>(in.size()));
-    }
-  }
   // The top plane is the nearest well-supported plane, not the largest: in a
   // detection box the floor or a lower ring can outnumber the top face. Fit,
   // and while enough points lie in front of the plane, refit on those.
@@ -135,14 +106,6 @@ PlaneFitResult fit_plane_and_select(const PointCloud& points, const PlaneFitPara
     candidates = std::move(front);
   }
   if (!have) return res;
-  return select_with_plane(points, p, n, d, n_inliers);
-}
-
-namespace {
-
-PlaneFitResult select_with_plane(const PointCloud& points, const PlaneFitParams& p, const Eigen::Vector3f& n, float d,
-                                 int n_inliers) {
-  PlaneFitResult res;
   res.ok = true;
   res.normal = n;
   res.d = d;
@@ -166,7 +129,5 @@ PlaneFitResult select_with_plane(const PointCloud& points, const PlaneFitParams&
   for (int i : beyond) res.beyond.push_back(points[i]);
   return res;
 }
-
-}  // namespace
 
 }  // namespace binpick

@@ -51,10 +51,6 @@ struct PlaneFitResult {
 // the top face and whatever of the object lies within delta below it. Points
 // deeper than that belong to other rings or the bin. K of them are kept,
 // drawn uniformly without replacement (k ~ U{1, K} in the paper).
-// With `prior` (the plane of the same object from a nearby region, e.g. the
-// pass before a rebox): its inliers among `points`, refit, stand in for
-// RANSAC unless a well-supported part of the points lies in front of it.
-PlaneFitResult fit_plane_and_select(const PointCloud& points, const PlaneFitParams& params,
-                                    const PlaneFitResult* prior = nullptr);
+PlaneFitResult fit_plane_and_select(const PointCloud& points, const PlaneFitParams& params);
 
 }  // namespace binpick
