@@ -35,7 +35,7 @@ target_link_libraries(binpick_run PUBLIC binpick_dataset binpick_pipeline PRIVAT
 
 # bench/experiments/bench_job: `binpick bench` (the paper's pick loop, scored).
 add_library(binpick_bench_job experiments/bench_job.cpp)
-target_link_libraries(binpick_bench_job PUBLIC binpick_run binpick_metrics PRIVATE nlohmann_json::nlohmann_json)
+target_link_libraries(binpick_bench_job PUBLIC binpick_run binpick_metrics PRIVATE nlohmann_json::nlohmann_json TBB::tbb)
 
 # bench/eval: `binpick eval` (BOP scores of a results CSV on a BOP dataset).
 add_library(binpick_eval eval/eval_job.cpp)

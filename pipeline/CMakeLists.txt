@@ -53,4 +53,4 @@ target_link_libraries(binpick_verify PUBLIC binpick_register PRIVATE opencv_imgp
 # The pipeline, section by section (Pipeline::process).
 add_library(binpick_pipeline pipeline.cpp)
 target_link_libraries(binpick_pipeline PUBLIC binpick_filter binpick_detect binpick_geometry binpick_register
-                      binpick_verify binpick_sources)
+                      binpick_verify binpick_sources PRIVATE TBB::tbb)

@@ -3,6 +3,8 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
 
 #include "pipeline/types/error.hpp"
 
@@ -11,6 +13,13 @@ namespace {
 
 double ms_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+void add_stage_times(StageTimes& to, const StageTimes& t) {
+  to.back_project += t.back_project;
+  to.plane += t.plane;
+  to.reg += t.reg;
+  to.verify += t.verify;
 }
 
 // The encoding ablation: what the detector is shown. ch3 keeps its
@@ -150,10 +159,7 @@ ObjectEstimate Pipeline::estimate(const Frame& frame, const Detection& det, Stag
   }
   e.times.total = e.times.back_project + e.times.plane + e.times.reg + e.times.verify;
   if (add_to) {
-    add_to->back_project += e.times.back_project;
-    add_to->plane += e.times.plane;
-    add_to->reg += e.times.reg;
-    add_to->verify += e.times.verify;
+    add_stage_times(*add_to, e.times);
     add_to->total += e.times.total;
   }
   return e;
@@ -165,11 +171,26 @@ bool any_verified(const std::vector<ObjectEstimate>& objects) {
     if (e.verify.checked && e.verify.pass) return true;
   return false;
 }
+
 }  // namespace
+
+std::vector<ObjectEstimate> Pipeline::estimate_each(const Frame& frame, const std::vector<Detection>& dets,
+                                                    StageTimes& times) const {
+  // The detections are independent (each estimate reads the frame and the
+  // models only), so they are posed on all cores; the result does not
+  // depend on the thread count. The stage times are summed over the
+  // detections (CPU time); `total` grows by the wall-clock time.
+  const auto t0 = std::chrono::steady_clock::now();
+  std::vector<ObjectEstimate> out(dets.size());
+  tbb::parallel_for(size_t(0), dets.size(), [&](size_t i) { out[i] = estimate(frame, dets[i]); }, tbb::simple_partitioner());
+  for (const ObjectEstimate& e : out) add_stage_times(times, e.times);
+  times.total += ms_since(t0);
+  return out;
+}
 
 PipelineResult Pipeline::process(const Frame& frame) const {
   PipelineResult r = detect(frame);
-  for (const Detection& d : r.filter.detections) r.objects.push_back(estimate(frame, d, &r.times));
+  r.objects = estimate_each(frame, r.filter.detections, r.times);
   // binpick: no pose verifies (each detection is off its ring, or of a ring
   // under another): raise t a little further and pose what appears there.
   if (!p_.verify.enabled || !p_.filter.enabled || !r.filter.found || any_verified(r.objects)) return r;
@@ -187,7 +208,10 @@ PipelineResult Pipeline::process(const Frame& frame) const {
     const double ms = ms_since(t0);
     r.times.filter_detect += ms;
     r.times.total += ms;
-    // New detections by score, until one verifies (only the pick needs a pose).
+    // New detections by score, until one verifies (only the pick needs a
+    // pose). They are posed a batch of one per core at a time, and kept in
+    // score order up to the first that verifies: the same objects as one by
+    // one, whatever the thread count.
     std::vector<Detection> fresh;
     for (const Detection& d : dets) {
       if (d.class_id < 0 || d.class_id >= static_cast<int>(models_.size())) continue;
@@ -196,9 +220,13 @@ PipelineResult Pipeline::process(const Frame& frame) const {
       if (!seen_before) fresh.push_back(d);
     }
     std::stable_sort(fresh.begin(), fresh.end(), [](const Detection& a, const Detection& b) { return a.score > b.score; });
-    for (const Detection& d : fresh) {
-      r.objects.push_back(estimate(frame, d, &r.times));
-      if (any_verified(r.objects)) break;
+    const size_t batch = static_cast<size_t>(std::max(1, tbb::this_task_arena::max_concurrency()));
+    for (size_t i = 0; i < fresh.size() && !any_verified(r.objects); i += batch) {
+      const std::vector<Detection> some(fresh.begin() + i, fresh.begin() + std::min(fresh.size(), i + batch));
+      for (ObjectEstimate& e : estimate_each(frame, some, r.times)) {
+        r.objects.push_back(std::move(e));
+        if (any_verified(r.objects)) break;
+      }
     }
   }
   return r;

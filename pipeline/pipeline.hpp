@@ -100,6 +100,10 @@ class Pipeline {
   ObjectEstimate estimate(const Frame& frame, const Detection& detection, StageTimes* add_to = nullptr) const;
   // Everything: detect, then the pose of every detection.
   PipelineResult process(const Frame& frame) const;
+  // estimate() for each detection, in parallel; the results in their order.
+  // Stage times are summed into `times`, its total grows by the wall clock.
+  std::vector<ObjectEstimate> estimate_each(const Frame& frame, const std::vector<Detection>& detections,
+                                            StageTimes& times) const;
 
   const PipelineParams& params() const { return p_; }
   const std::vector<ObjectModel>& models() const { return models_; }

@@ -11,6 +11,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
+#include <tbb/task_arena.h>
 
 #include "bench/dataset/dataset_job.hpp"
 #include "bench/experiments/oracle_detector.hpp"
@@ -455,10 +456,11 @@ Written summarise(const ConfigRun& run, const std::string& class_name, const Ben
   md << "| sensor frames per pick (per-pixel median; the paper: 1) | " << run.capture_frames << " |\n";
   char tm[256];
   std::snprintf(tm, sizeof(tm),
-                "encode %.2f, filter + detect %.2f, back-project %.2f, plane %.2f, register %.2f, verify %.2f, total %.2f",
+                "encode %.2f, filter + detect %.2f, back-project %.2f, plane %.2f, register %.2f, verify %.2f, total (wall clock) %.2f",
                 run.time_ms.encode / n, run.time_ms.filter_detect / n, run.time_ms.back_project / n,
                 run.time_ms.plane / n, run.time_ms.reg / n, run.time_ms.verify / n, run.time_ms.total / n);
-  md << "| time per frame, ms (all detections posed) | " << tm << " |\n\n";
+  md << "| time per frame, ms (all detections posed, " << tbb::this_task_arena::max_concurrency()
+     << " threads; the pose stages summed over detections) | " << tm << " |\n\n";
 
   // Pose errors of the picks with a pose (median / 90th percentile).
   std::vector<double> te, re, adds, mssd;
