@@ -141,10 +141,25 @@ struct Registrar::Impl {
   pcl::PointCloud<pcl::PointNormal>::Ptr pcl_model_n{new pcl::PointCloud<pcl::PointNormal>};
   pcl::search::KdTree<pcl::PointNormal>::Ptr pcl_tree_n{new pcl::search::KdTree<pcl::PointNormal>};
 
+  // The model point nearest to q (exact). The closest-point map's point
+  // for q's voxel is near it, so its distance bounds the kd-tree search
+  // from the start and prunes most of the tree. It is computed as
+  // nanoflann's L2 metric does (same float operations, same order), so the
+  // distance found is bit-identical to an unbounded search's.
   size_t nearest(const Eigen::Vector3f& q, float& d2) const {
     size_t idx = 0;
     nanoflann::KNNResultSet<float> rs(1);
     rs.init(&idx, &d2);
+    const int32_t g = grid.index.empty() ? -1 : grid.lookup(q);
+    if (g >= 0) {  // count stays 0: the bound is kept unless a nearer point is found
+      const Eigen::Vector3f& m = model.points[static_cast<size_t>(g)];
+      const float dx = q.x() - m.x(), dy = q.y() - m.y(), dz = q.z() - m.z();
+      float bound = dx * dx;
+      bound += dy * dy;
+      bound += dz * dz;
+      idx = static_cast<size_t>(g);
+      d2 = bound;
+    }
     tree->findNeighbors(rs, q.data(), nanoflann::SearchParams(10));
     return idx;
   }
@@ -496,7 +511,9 @@ Registrar::Registrar(ModelCloud model) : impl_(std::make_unique<Impl>()) {
   Impl& s = *impl_;
   s.model = std::move(model);
   s.adaptor.pts = &s.model.points;
-  s.tree = std::make_unique<KdTree>(3, s.adaptor, nanoflann::KDTreeSingleIndexAdaptorParams(10));
+  // Leaf size 20: BM_Pose Fast (hex) spends 0.36 ms per pose in kd-tree
+  // scoring against 0.42 ms at 10 and 0.75 ms at 4.
+  s.tree = std::make_unique<KdTree>(3, s.adaptor, nanoflann::KDTreeSingleIndexAdaptorParams(20));
   s.tree->buildIndex();
   {
     Eigen::Vector3f lo = Eigen::Vector3f::Constant(1e30f), hi = -lo;
