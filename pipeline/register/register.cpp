@@ -50,13 +50,27 @@ struct ClosestPointGrid {
   Eigen::Vector3f origin = Eigen::Vector3f::Zero();
   int nx = 0, ny = 0, nz = 0;
   std::vector<int32_t> index;
+  // The same model point and its normal, stored by voxel: one memory access
+  // per lookup instead of three (voxel, point, normal).
+  struct Cell {
+    Eigen::Vector3f p, n;
+  };
+  std::vector<Cell> cells;
 
-  int32_t lookup(const Eigen::Vector3f& q) const {
+  long voxel(const Eigen::Vector3f& q) const {
     const Eigen::Vector3f g = (q - origin) / kVoxelMm;
     const int x = static_cast<int>(std::floor(g.x())), y = static_cast<int>(std::floor(g.y())),
               z = static_cast<int>(std::floor(g.z()));
     if (x < 0 || y < 0 || z < 0 || x >= nx || y >= ny || z >= nz) return -1;
-    return index[(static_cast<size_t>(z) * ny + y) * nx + x];
+    return (static_cast<long>(z) * ny + y) * nx + x;
+  }
+  int32_t lookup(const Eigen::Vector3f& q) const {
+    const long v = voxel(q);
+    return v < 0 ? -1 : index[static_cast<size_t>(v)];
+  }
+  const Cell* cell(const Eigen::Vector3f& q) const {
+    const long v = voxel(q);
+    return v < 0 || cells.empty() ? nullptr : &cells[static_cast<size_t>(v)];
   }
 };
 
@@ -373,8 +387,8 @@ struct Registrar::Impl {
     const Eigen::Vector3f t = T_obj_cam.translation().cast<float>();
     for (const auto& p : scene) {
       const Eigen::Vector3f q = R * p + t;
-      const int32_t i = grid.lookup(q);
-      trunc += i < 0 ? max_d * max_d : std::min<double>((q - model.points[i]).squaredNorm(), max_d * max_d);
+      const ClosestPointGrid::Cell* c = grid.cell(q);
+      trunc += !c ? max_d * max_d : std::min<double>((q - c->p).squaredNorm(), max_d * max_d);
     }
     return scene.empty() ? 0 : trunc / scene.size();
   }
@@ -395,19 +409,22 @@ struct Registrar::Impl {
       double cost = 0;
       for (const auto& s : scene) {
         const Eigen::Vector3f q = R * s + t;
-        int32_t i;
+        const Eigen::Vector3f *mp = nullptr, *mn = nullptr;  // the model point and its normal
         if (exact) {
           float d2;
-          i = static_cast<int32_t>(nearest(q, d2));
-        } else {
-          i = grid.lookup(q);
+          const size_t i = nearest(q, d2);
+          mp = &model.points[i];
+          mn = &model.normals[i];
+        } else if (const ClosestPointGrid::Cell* c = grid.cell(q)) {
+          mp = &c->p;
+          mn = &c->n;
         }
-        if (i < 0 || (q - model.points[i]).squaredNorm() > max2) {
+        if (!mp || (q - *mp).squaredNorm() > max2) {
           cost += max2;
           continue;
         }
-        const Eigen::Vector3d n = model.normals[i].cast<double>(), qd = q.cast<double>();
-        const double r = n.dot(qd - model.points[i].cast<double>());
+        const Eigen::Vector3d n = mn->cast<double>(), qd = q.cast<double>();
+        const double r = n.dot(qd - mp->cast<double>());
         cost += std::min(r * r, max2);
         if (!H) continue;
         Vec6 J;
@@ -535,6 +552,8 @@ Registrar::Registrar(ModelCloud model) : impl_(std::make_unique<Impl>()) {
           float d2;
           g.index[(static_cast<size_t>(z) * g.ny + y) * g.nx + x] = static_cast<int32_t>(s.nearest(c, d2));
         }
+    g.cells.reserve(g.index.size());
+    for (const int32_t i : g.index) g.cells.push_back({s.model.points[static_cast<size_t>(i)], s.model.normals[static_cast<size_t>(i)]});
   }
   for (size_t i = 0; i < s.model.points.size(); ++i) {
     const auto& q = s.model.points[i];
