@@ -171,7 +171,6 @@ bool any_verified(const std::vector<ObjectEstimate>& objects) {
     if (e.verify.checked && e.verify.pass) return true;
   return false;
 }
-
 }  // namespace
 
 std::vector<ObjectEstimate> Pipeline::estimate_each(const Frame& frame, const std::vector<Detection>& dets,

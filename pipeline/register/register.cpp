@@ -361,11 +361,13 @@ struct Registrar::Impl {
       const auto centre = [&](double& v, double step, int max_steps) {
         constexpr double kFlat = 0.005;
         const double v0 = v;
+        const auto flat_at = [&](double value) {  // moves v (one of a, x, y) there
+          v = value;
+          return penalty(a, x, y) <= best + kFlat;
+        };
         int below = 0, above = 0;
-        for (; below < max_steps; ++below)
-          if (v = v0 - (below + 1) * step, penalty(a, x, y) > best + kFlat) break;
-        for (; above < max_steps; ++above)
-          if (v = v0 + (above + 1) * step, penalty(a, x, y) > best + kFlat) break;
+        while (below < max_steps && flat_at(v0 - (below + 1) * step)) ++below;
+        while (above < max_steps && flat_at(v0 + (above + 1) * step)) ++above;
         v = v0 + 0.5 * (above - below) * step;
         best = std::min(best, penalty(a, x, y));
       };
