@@ -351,29 +351,6 @@ struct Registrar::Impl {
       search(0, 1, 0.2, 0.1);
       if (angle) search(0.1 * deg, 0.05 * deg, 0, 1);
       if (!(best < 0.9 * base - 1e-3)) return T_cam_obj;
-      // The hinge is flat over the poses that the pixel-quantised silhouette
-      // allows, and the search stops at the first of them it meets, which
-      // depends on where ICP left the pose. Move to the middle of that flat
-      // interval instead (angle, then each shift; within 0.005 mm of the
-      // best mean hinge): lone noisy hex ring, 24 seeded views, rotation
-      // error median / max 1.22 / 3.00 -> 0.74 / 1.32 deg for PclIcpNormals,
-      // 0.83 / 3.12 -> 0.77 / 1.74 deg for Fast.
-      const auto centre = [&](double& v, double step, int max_steps) {
-        constexpr double kFlat = 0.005;
-        const double v0 = v;
-        const auto flat_at = [&](double value) {  // moves v (one of a, x, y) there
-          v = value;
-          return penalty(a, x, y) <= best + kFlat;
-        };
-        int below = 0, above = 0;
-        while (below < max_steps && flat_at(v0 - (below + 1) * step)) ++below;
-        while (above < max_steps && flat_at(v0 + (above + 1) * step)) ++above;
-        v = v0 + 0.5 * (above - below) * step;
-        best = std::min(best, penalty(a, x, y));
-      };
-      if (angle) centre(a, 0.05 * deg, 100);
-      centre(x, 0.05, 20);
-      centre(y, 0.05, 20);
     }
     Isometry3 M = Isometry3::Identity();
     M.linear() = Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ()).toRotationMatrix();
