@@ -8,6 +8,7 @@
 #include <Eigen/Cholesky>
 #include <cmath>
 #include <limits>
+#include <mutex>
 #include <nanoflann.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -31,6 +32,13 @@ template <class Base>
 struct CountingIcp : Base {
   int iterations() const { return this->nr_iterations_; }
 };
+
+// The silhouette likelihood's table (Registrar::Impl::silhouette_nll): the
+// signed distance to the edge over [-kSilD, kSilD] mm in kSilStep steps, the
+// top-face probability in 1 / kSilW steps, the cost capped at -log(1e-3).
+constexpr double kSilD = 12, kSilStep = 0.05, kSilCap = 6.9;
+constexpr size_t kSilNd = static_cast<size_t>(2 * kSilD / kSilStep) + 1;
+constexpr int kSilW = 16;
 
 Isometry3 exp_se3(const Eigen::Matrix<double, 6, 1>& x) {
   Isometry3 T = Isometry3::Identity();
@@ -199,18 +207,59 @@ struct Registrar::Impl {
     return scene.empty() ? 0 : trunc / scene.size();
   }
 
-  // Signed distance (mm, < 0 inside) of object-frame xy to the top face.
+  // Signed distance (mm, < 0 inside) of object-frame xy to the top face;
+  // outside the map (beyond its margin) kBeyondMarginMm.
+  static constexpr float kBeyondMarginMm = 8.0f;
   float footprint_distance(const Eigen::Vector3d& q) const {
     const cv::Mat& f = model.footprint_sdf;
     const int x = static_cast<int>((q.x() - model.footprint_origin.x()) / model.footprint_cell_mm);
     const int y = static_cast<int>((q.y() - model.footprint_origin.y()) / model.footprint_cell_mm);
-    if (x < 0 || y < 0 || x >= f.cols || y >= f.rows) return 8.0f;  // outside, beyond the margin
+    if (x < 0 || y < 0 || x >= f.cols || y >= f.rows) return kBeyondMarginMm;
     return f.at<float>(y, x);
   }
 
   float footprint_distance(const Eigen::Vector2d& q) const {
     return footprint_distance(Eigen::Vector3d(q.x(), q.y(), 0));
   }
+
+  // The silhouette likelihood's table: -log(w Phi(-d / sigma) + (1 - w)
+  // Phi(d / sigma)) over d in [-kSilD, kSilD] mm (kSilStep apart, row per w
+  // in 1 / kSilW steps), capped. Built once per sigma and shared: building
+  // it (8k logs) took about a tenth of a hex pose.
+  std::shared_ptr<const std::vector<float>> silhouette_nll(double sigma_mm) const {
+    const std::lock_guard<std::mutex> lock(nll_mutex);
+    if (!nll_table || nll_sigma != sigma_mm) {
+      auto t = std::make_shared<std::vector<float>>(kSilNd * (kSilW + 1));
+      for (size_t i = 0; i < kSilNd; ++i) {
+        const double d = -kSilD + i * kSilStep, pin = 0.5 * std::erfc(d / (sigma_mm * std::sqrt(2.0)));
+        for (int w = 0; w <= kSilW; ++w)
+          (*t)[w * kSilNd + i] =
+              static_cast<float>(std::min(kSilCap, -std::log(w * pin / kSilW + (kSilW - w) * (1 - pin) / kSilW)));
+      }
+      nll_table = std::move(t);
+      nll_sigma = sigma_mm;
+    }
+    return nll_table;
+  }
+
+  // The table column of footprint_distance(q): the cell's distance rounded
+  // to the table's step, precomputed per cell (footprint_column), so the
+  // silhouette's inner loop does one lookup per point.
+  size_t footprint_column_of(const Eigen::Vector2d& q) const {
+    const cv::Mat& f = model.footprint_sdf;
+    const int x = static_cast<int>((q.x() - model.footprint_origin.x()) / model.footprint_cell_mm);
+    const int y = static_cast<int>((q.y() - model.footprint_origin.y()) / model.footprint_cell_mm);
+    if (x < 0 || y < 0 || x >= f.cols || y >= f.rows) return footprint_outside_column;
+    return footprint_column[static_cast<size_t>(y) * f.cols + x];
+  }
+  static size_t silhouette_column(double d) {
+    return static_cast<size_t>(std::clamp((d + kSilD) / kSilStep, 0.0, double(kSilNd - 1)) + 0.5);
+  }
+  std::vector<uint16_t> footprint_column;  // per footprint_sdf cell, row-major
+  size_t footprint_outside_column = 0;
+  mutable std::mutex nll_mutex;
+  mutable std::shared_ptr<const std::vector<float>> nll_table;
+  mutable double nll_sigma = 0;
 
   // The in-plane pose (angle about the object's own z axis when the
   // symmetry is discrete, and the shift in its xy plane) that best explains
@@ -252,7 +301,7 @@ struct Registrar::Impl {
       Eigen::Vector2d q;
       int w;  // P(top face) in 1 / kW steps
     };
-    constexpr int kW = 16;
+    constexpr int kW = kSilW;
     std::vector<SilPoint> pts;
     const double h = std::max(1.0, double(model.top_z_mm - model.bottom_z_mm));
     const double sz = std::max(0.7, rmse_mm);
@@ -278,26 +327,20 @@ struct Registrar::Impl {
     for (size_t i = 0; i < plane.beyond.size(); i += sb) add(plane.beyond[i], false);
     const size_t n = pts.size();
     if (n == 0) return T_cam_obj;
-    // -log(w Phi(-d / sigma) + (1 - w) Phi(d / sigma)) tabulated over d in [-kD, kD] mm and w.
-    constexpr double kD = 12, kStep = 0.05, kCap = 6.9;  // cap: -log(1e-3)
-    const size_t nd = static_cast<size_t>(2 * kD / kStep) + 1;
-    std::vector<float> nll(likelihood ? nd * (kW + 1) : 1);
-    for (size_t i = 0; likelihood && i < nd; ++i) {
-      const double d = -kD + i * kStep, pin = 0.5 * std::erfc(d / (sigma_mm * std::sqrt(2.0)));
-      for (int w = 0; w <= kW; ++w)
-        nll[w * nd + i] = static_cast<float>(std::min(kCap, -std::log(w * pin / kW + (kW - w) * (1 - pin) / kW)));
-    }
-    const auto cost = [&](double d, int w) {
-      const double i = std::clamp((d + kD) / kStep, 0.0, double(nd - 1));
-      return nll[w * nd + static_cast<size_t>(i + 0.5)];
-    };
+    const std::shared_ptr<const std::vector<float>> table = likelihood ? silhouette_nll(sigma_mm) : nullptr;
+    const float* nll = likelihood ? table->data() : nullptr;
     const auto penalty = [&](double a, double dx, double dy) {
       const Eigen::Matrix2d Rt = Eigen::Rotation2Dd(a).toRotationMatrix().transpose();
       const Eigen::Vector2d t(dx, dy);
       double pen = 0;
       for (const auto& sp : pts) {
-        const float d = footprint_distance(Eigen::Vector2d(Rt * (sp.q - t)));
-        pen += likelihood ? cost(d, sp.w) : std::max(0.0f, sp.w == kW ? d : -d);
+        const Eigen::Vector2d q = Rt * (sp.q - t);
+        if (likelihood) {
+          pen += nll[sp.w * kSilNd + footprint_column_of(q)];
+        } else {
+          const float d = footprint_distance(q);
+          pen += std::max(0.0f, sp.w == kW ? d : -d);
+        }
       }
       return pen / n;
     };
@@ -533,6 +576,14 @@ Registrar::Registrar(ModelCloud model) : impl_(std::make_unique<Impl>()) {
         }
     g.cells.reserve(g.index.size());
     for (const int32_t i : g.index) g.cells.push_back({s.model.points[static_cast<size_t>(i)], s.model.normals[static_cast<size_t>(i)]});
+  }
+  if (!s.model.footprint_sdf.empty()) {
+    const cv::Mat& f = s.model.footprint_sdf;
+    s.footprint_column.resize(f.total());
+    for (int y = 0; y < f.rows; ++y)
+      for (int x = 0; x < f.cols; ++x)
+        s.footprint_column[static_cast<size_t>(y) * f.cols + x] = static_cast<uint16_t>(Impl::silhouette_column(f.at<float>(y, x)));
+    s.footprint_outside_column = Impl::silhouette_column(Impl::kBeyondMarginMm);
   }
   for (size_t i = 0; i < s.model.points.size(); ++i) {
     const auto& q = s.model.points[i];
