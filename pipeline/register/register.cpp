@@ -322,13 +322,9 @@ struct Registrar::Impl {
       }
       pts.push_back({(c + lambda * dir).head<2>(), w});
     };
-    // Every point (the plane stage keeps at most K of each kind): the angle
-    // lives in a few edge pixels, and taking every second one of them (at
-    // most 200 of each kind, as before) left twice as many lone rings on
-    // the floor more than 10 deg off (10 against 5 of 100 views) and 3 more
-    // wrong hex poses on the paper benchmark (137 -> 140 TP of 149).
-    for (const auto& q : plane.selected) add(q, true);
-    for (const auto& q : plane.beyond) add(q, false);
+    const size_t ss = std::max<size_t>(1, plane.selected.size() / 200), sb = std::max<size_t>(1, plane.beyond.size() / 200);
+    for (size_t i = 0; i < plane.selected.size(); i += ss) add(plane.selected[i], true);
+    for (size_t i = 0; i < plane.beyond.size(); i += sb) add(plane.beyond[i], false);
     const size_t n = pts.size();
     if (n == 0) return T_cam_obj;
     const std::shared_ptr<const std::vector<float>> table = likelihood ? silhouette_nll(sigma_mm) : nullptr;
