@@ -113,6 +113,27 @@ TEST(PickLoop, IdenticalSeedsGiveIdenticalOutput) {
   fs::remove_all(b);
 }
 
+// --seed: the config's own seed gives its piles byte for byte, another
+// seed other piles (held-out ones), named in the report.
+TEST(PickLoop, SeedOptionGivesHeldOutPiles) {
+  const fs::path cfg = pile_config("hex_ring", 5, 8), a = temp("seed_a"), b = temp("seed_b"), c = temp("seed_c");
+  run_bench(oracle_options(cfg, a));
+  BenchOptions o = oracle_options(cfg, b);
+  o.seed = 8;
+  run_bench(o);
+  EXPECT_EQ(read_file(a / "per_pick.csv"), read_file(b / "per_pick.csv"));
+  o = oracle_options(cfg, c);
+  o.seed = 9;
+  run_bench(o);
+  EXPECT_NE(read_file(a / "per_pick.csv"), read_file(c / "per_pick.csv"));
+  EXPECT_NE(read_file(c / "report.md").find("seed 9"), std::string::npos);
+  o = oracle_options(cfg, temp("seed_bad"));
+  o.seed = -5;
+  EXPECT_NE(error_of(o).find("--seed -5"), std::string::npos);
+  EXPECT_FALSE(fs::exists(temp("seed_bad")));
+  for (const auto& d : {a, b, c}) fs::remove_all(d);
+}
+
 // Three sensor frames per pick, fused (bench.capture_frames / --capture-frames):
 // the oracle pile stays all TP, the report says how many frames, and the
 // output is still the same for the same seed.

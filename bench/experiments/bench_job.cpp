@@ -43,6 +43,7 @@ struct TestResult {
 
 struct ConfigRun {
   std::string name, detector;
+  uint64_t seed = 0;  // of the piles
   std::vector<TestResult> tests;
   std::vector<metrics::ImageErrors> bop_images;
   StageTimes time_ms;  // summed over frames
@@ -209,6 +210,7 @@ Pick score_pick_with(const ObjectEstimate& e, const scene::FrameGroundTruth& gt,
 ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::string& detector_override,
                      double noise_scale, const PipelineParams& pipeline_params, int capture_override, int overlays) {
   ExperimentSpec spec = load_experiment(config);
+  if (o.seed >= 0) spec.seed = static_cast<uint64_t>(o.seed);
   scale_noise(spec.sensor, noise_scale);
   const ExperimentModels models = load_models(spec);
   const int tests = o.tests > 0 ? o.tests : spec.bench.tests;
@@ -223,6 +225,7 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
   if (capture_frames > 1 && pp.delta_height_frac <= 0) pp.delta_height_frac = 0.3;
   ConfigRun run;
   run.name = spec.name;
+  run.seed = spec.seed;
   run.capture_frames = capture_frames;
   run.detector = detector_override.empty() ? spec.bench.detector : detector_override;
   OracleDetector* oracle = nullptr;
@@ -414,7 +417,7 @@ Written summarise(const ConfigRun& run, const std::string& class_name, const Ben
 
   const double n = std::max(1, run.frames);
   std::ostringstream md;
-  md << "## " << run.name << " (" << class_name << "), detector " << run.detector << "\n\n";
+  md << "## " << run.name << " (" << class_name << "), detector " << run.detector << ", seed " << run.seed << "\n\n";
   md << "| | TOTAL | TP | FP | Precision (%) | paper TOTAL | paper TP | paper FP | paper Precision (%) |\n"
         "|---|---|---|---|---|---|---|---|---|\n";
   const auto paper = kPaper.count(class_name) ? kPaper.at(class_name) : std::vector<std::array<int, 3>>{};
@@ -524,6 +527,7 @@ Written summarise(const ConfigRun& run, const std::string& class_name, const Ben
   for (const auto& [k, v] : reasons) reasons_j[k] = v;
   w.summary = {{"config", run.name},
                {"detector", run.detector},
+               {"seed", run.seed},
                {"picks", t.picks},
                {"tp", t.tp},
                {"fp", t.fp},
@@ -599,6 +603,7 @@ std::vector<BenchTotals> run_bench(const BenchOptions& o) {
   if (fs::exists(o.out, ec) && !(fs::is_directory(o.out, ec) && fs::is_empty(o.out, ec)))
     throw make_error(o.out.string(), "output folder exists and is not empty", "Choose a new or empty --out");
   if (!(o.noise_scale >= 0)) throw make_error("--noise-scale", "must be >= 0", "");
+  if (o.seed < -1) throw make_error("--seed " + std::to_string(o.seed), "must be >= 0", "Use e.g. 2");
   if (o.capture_frames < 0 || o.capture_frames > 100)
     throw make_error("--capture-frames " + std::to_string(o.capture_frames), "must be 1-100 (0: the config's)",
                      "Use e.g. 5");

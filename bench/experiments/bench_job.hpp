@@ -75,6 +75,9 @@ struct BenchOptions {
   std::filesystem::path out;
   std::string detector;  // empty: each config's bench.detector
   int tests = 0;         // 0: each config's bench.tests
+  // Piles of another seed than each config's (>= 0): held-out piles, for
+  // parameters chosen on the configs' own piles.
+  int64_t seed = -1;
   int capture_frames = 0;  // frames fused per pick; 0: each config's bench.capture_frames
   double noise_scale = 1;  // x every noise effect of the sensor
   PipelineParams pipeline;  // ablation switches; encode comes from the config
