@@ -224,8 +224,9 @@ struct Registrar::Impl {
 
   // The silhouette likelihood's table: -log(w Phi(-d / sigma) + (1 - w)
   // Phi(d / sigma)) over d in [-kSilD, kSilD] mm (kSilStep apart, row per w
-  // in 1 / kSilW steps), capped. Built once per sigma and shared: building
-  // it (8k logs) took about a tenth of a hex pose.
+  // in 1 / kSilW steps), capped. Built once per sigma and shared, not on
+  // every call (8k logs); with the per-cell columns below, BM_Pose Fast hex
+  // went from 2.16-2.30 to 1.68 ms (alternating runs).
   std::shared_ptr<const std::vector<float>> silhouette_nll(double sigma_mm) const {
     const std::lock_guard<std::mutex> lock(nll_mutex);
     if (!nll_table || nll_sigma != sigma_mm) {
