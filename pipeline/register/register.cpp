@@ -210,12 +210,16 @@ struct Registrar::Impl {
   // Signed distance (mm, < 0 inside) of object-frame xy to the top face;
   // outside the map (beyond its margin) kBeyondMarginMm.
   static constexpr float kBeyondMarginMm = 8.0f;
-  float footprint_distance(const Eigen::Vector3d& q) const {
+  // The footprint map's cell of object-frame xy; false outside the map.
+  bool footprint_cell(double qx, double qy, int& x, int& y) const {
     const cv::Mat& f = model.footprint_sdf;
-    const int x = static_cast<int>((q.x() - model.footprint_origin.x()) / model.footprint_cell_mm);
-    const int y = static_cast<int>((q.y() - model.footprint_origin.y()) / model.footprint_cell_mm);
-    if (x < 0 || y < 0 || x >= f.cols || y >= f.rows) return kBeyondMarginMm;
-    return f.at<float>(y, x);
+    x = static_cast<int>((qx - model.footprint_origin.x()) / model.footprint_cell_mm);
+    y = static_cast<int>((qy - model.footprint_origin.y()) / model.footprint_cell_mm);
+    return x >= 0 && y >= 0 && x < f.cols && y < f.rows;
+  }
+  float footprint_distance(const Eigen::Vector3d& q) const {
+    int x, y;
+    return footprint_cell(q.x(), q.y(), x, y) ? model.footprint_sdf.at<float>(y, x) : kBeyondMarginMm;
   }
 
   float footprint_distance(const Eigen::Vector2d& q) const {
@@ -247,11 +251,9 @@ struct Registrar::Impl {
   // to the table's step, precomputed per cell (footprint_column), so the
   // silhouette's inner loop does one lookup per point.
   size_t footprint_column_of(const Eigen::Vector2d& q) const {
-    const cv::Mat& f = model.footprint_sdf;
-    const int x = static_cast<int>((q.x() - model.footprint_origin.x()) / model.footprint_cell_mm);
-    const int y = static_cast<int>((q.y() - model.footprint_origin.y()) / model.footprint_cell_mm);
-    if (x < 0 || y < 0 || x >= f.cols || y >= f.rows) return footprint_outside_column;
-    return footprint_column[static_cast<size_t>(y) * f.cols + x];
+    int x, y;
+    return footprint_cell(q.x(), q.y(), x, y) ? footprint_column[static_cast<size_t>(y) * model.footprint_sdf.cols + x]
+                                              : footprint_outside_column;
   }
   static size_t silhouette_column(double d) {
     return static_cast<size_t>(std::clamp((d + kSilD) / kSilStep, 0.0, double(kSilNd - 1)) + 0.5);
