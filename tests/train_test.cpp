@@ -108,6 +108,22 @@ TEST(Train, TinyRunClosesTheLoop) {
   EXPECT_EQ(det->input_size(), cv::Size((roi.width + 31) / 32 * 32, (roi.height + 31) / 32 * 32));
 }
 
+// Fine-tuning (--init-weights, --learning-rate): darknet starts from the
+// given weights with its iteration count cleared, so the whole schedule runs
+// (without -clear it would resume at iteration 2 of 2 and stop at once).
+TEST(Train, FineTunesFromGivenWeights) {
+  const fs::path first = temp("finetune_from");
+  run_training(tiny_options(tiny_dataset(), first));
+  TrainOptions o = tiny_options(tiny_dataset(), temp("finetune"));
+  o.init_weights = first / "finetune_from.weights";
+  o.net.learning_rate = 0.0002;
+  const TrainReport r = run_training(o);
+  EXPECT_EQ(r.iterations_run, 2);
+  EXPECT_NE(read_file(o.out / "finetune.cfg").find("learning_rate=0.0002\n"), std::string::npos);
+  EXPECT_NE(read_file(o.out / "train.log").find("finetune_from.weights"), std::string::npos);
+  EXPECT_NO_THROW(YoloDetector::from_dir(o.out));
+}
+
 TEST(Train, BadInputIsAClearErrorAndWritesNothing) {
   const fs::path ds = tiny_dataset();
   const fs::path out = temp("bad_out");
@@ -125,6 +141,19 @@ TEST(Train, BadInputIsAClearErrorAndWritesNothing) {
   const std::string m = error_of(tiny_options(broken, out));
   EXPECT_NE(m.find(label.filename().string() + ":1"), std::string::npos) << m;
   EXPECT_NE(m.find("outside [0, 1]"), std::string::npos) << m;
+  // Initial weights of another network, or none at all.
+  const fs::path wrong = temp("wrong_weights") / "net.weights";
+  fs::create_directories(wrong.parent_path());
+  std::ofstream(wrong, std::ios::binary) << std::string(1000, '\0');
+  TrainOptions init = tiny_options(ds, out);
+  init.init_weights = wrong;
+  const std::string mw = error_of(init);
+  EXPECT_NE(mw.find("does not match the generated network"), std::string::npos) << mw;
+  init.init_weights = wrong.parent_path() / "missing.weights";
+  EXPECT_NE(error_of(init).find("cannot read the initial weights"), std::string::npos);
+  TrainOptions rate = tiny_options(ds, out);
+  rate.net.learning_rate = 0;
+  EXPECT_NE(error_of(rate).find("learning rate"), std::string::npos);
   // darknet not installed.
   TrainOptions no_darknet = tiny_options(ds, out);
   no_darknet.darknet = "binpick-no-such-darknet";

@@ -214,6 +214,10 @@ int main(int argc, char** argv) {
   tr->add_option("--out", topt.out, "Model folder, e.g. assets/detectors/NAME (new or empty)")->required();
   tr->add_option("--iterations", topt.net.iterations, "darknet iterations (batches)")->capture_default_str();
   tr->add_option("--batch", topt.net.batch, "Images per iteration")->capture_default_str();
+  tr->add_option("--learning-rate", topt.net.learning_rate, "darknet's base learning rate")->capture_default_str();
+  tr->add_option("--init-weights", topt.init_weights,
+                 "Fine-tune: start from these weights (same network and --input), e.g. a shipped model's")
+      ->check(CLI::ExistingFile);
   tr->add_option("--input", input, "Net input WxH, multiples of 32, or auto (the bin's working area, roi.txt)")->capture_default_str();
 
   auto* de = app.add_subcommand("eval-detector", "AP@0.5 of a YOLO model folder on a binpick Darknet dataset split");

@@ -37,13 +37,15 @@ std::string yolo_cfg(const YoloNetSpec& s) {
   if (s.width % 32 || s.height % 32 || s.width <= 0 || s.height <= 0)
     throw make_error("yolo cfg", "width and height must be positive multiples of 32", "Use e.g. 224 x 192");
   if (s.iterations < 1 || s.batch < 1) throw make_error("yolo cfg", "iterations and batch must be >= 1", "");
+  if (!(s.learning_rate > 0) || s.learning_rate > 1)
+    throw make_error("yolo cfg", "learning rate must be in (0, 1]", "Use e.g. 0.001 (0.0002 to fine-tune)");
   if (s.classes < 1 || s.anchors.empty() || s.anchors.size() % 2)
     throw make_error("yolo cfg", "need >= 1 class and anchor pairs", "");
   std::ostringstream o;
   o << "# binpick detector: YOLOv2-tiny-style backbone, [yolo] head (see bench/train/darknet_cfg.hpp)\n"
     << "[net]\nbatch=" << s.batch << "\nsubdivisions=1\nwidth=" << s.width << "\nheight=" << s.height << "\nchannels=3\n"
     << "momentum=0.9\ndecay=0.0005\nangle=0\nsaturation=1\nexposure=1\nhue=0\n"
-    << "learning_rate=0.001\nburn_in=" << s.burn_in << "\nmax_batches=" << s.iterations << "\npolicy=steps\nsteps="
+    << "learning_rate=" << s.learning_rate << "\nburn_in=" << s.burn_in << "\nmax_batches=" << s.iterations << "\npolicy=steps\nsteps="
     << std::max(1, s.iterations * 8 / 10) << "," << std::max(1, s.iterations * 9 / 10) << "\nscales=.1,.1\n\n";
   const std::vector<Conv> c = convs(s);
   for (size_t i = 0; i + 2 < c.size(); ++i) {

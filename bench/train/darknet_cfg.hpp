@@ -28,6 +28,7 @@ struct YoloNetSpec {
   int iterations = 2000;
   int batch = 16;
   int burn_in = 100;
+  double learning_rate = 0.001;  // darknet's base rate (after burn-in)
 };
 
 // The cfg text for darknet and OpenCV DNN.

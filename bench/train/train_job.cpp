@@ -105,6 +105,18 @@ TrainReport run_training(const TrainOptions& o) {
     } none;
     evaluate_detector(none, dataset, "train.txt", net.classes);
   }
+  if (!o.init_weights.empty()) {  // before darknet runs: a mismatch would only show as garbage training
+    std::error_code e;
+    const auto size = fs::file_size(o.init_weights, e);
+    if (e) throw make_error(o.init_weights.string(), "cannot read the initial weights", "Check the path");
+    // darknet's header: major, minor, revision (int32), then `seen` (8 bytes from version 0.2 on).
+    const uintmax_t want = 20 + 4 * yolo_parameter_count(net);
+    if (size != want)
+      throw make_error(o.init_weights.string(),
+                       "does not match the generated network (" + std::to_string(size) + " bytes, the cfg needs " +
+                           std::to_string(want) + ")",
+                       "Pass weights trained with the same --input and network");
+  }
   if (!on_path(o.darknet))
     throw make_error("darknet", "not installed (not on PATH)", "Run scripts/setup.sh (Debian package darknet)");
   std::error_code ec;
@@ -129,7 +141,9 @@ TrainReport run_training(const TrainOptions& o) {
                                               (out / "backup").string() + "\n");
     // darknet opens the listed images relative to the working folder.
     const std::string cmd = "cd " + quoted(dataset) + " && " + o.darknet + " detector train " +
-                            quoted(out / "train.data") + " " + quoted(out / (name + ".cfg")) + " 2>&1";
+                            quoted(out / "train.data") + " " + quoted(out / (name + ".cfg")) +
+                            (o.init_weights.empty() ? "" : " " + quoted(fs::absolute(o.init_weights)) + " -clear") +
+                            " 2>&1";
     FILE* pipe = ::popen(cmd.c_str(), "r");
     if (!pipe) throw make_error("darknet", "cannot start", "Check that darknet runs");
     static const std::regex progress(R"(^\s*(\d+):\s*([0-9.naninf-]+),\s*([0-9.naninf-]+)\s+avg)");

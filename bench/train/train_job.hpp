@@ -21,6 +21,10 @@ namespace binpick {
 struct TrainOptions {
   std::filesystem::path dataset, out;
   YoloNetSpec net;               // classes are taken from the dataset; width/height <= 0: auto (roi.txt)
+  // Fine-tuning: start from these weights (e.g. a shipped model's) instead
+  // of random ones; darknet's -clear restarts its iteration count, so the
+  // schedule (burn-in, rate steps, checkpoints) runs from 0.
+  std::filesystem::path init_weights;
   std::string command;           // written into eval.json
   std::string darknet = "darknet";
 };
