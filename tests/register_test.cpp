@@ -422,25 +422,3 @@ TEST(Verify, PipelineGoesDeeperWhenNothingVerifies) {
   EXPECT_FALSE(r_off.objects[0].verify.checked);
   EXPECT_EQ(r_off.deeper_runs, 0);
 }
-
-TEST(TmpDiag, NoisyHexErrors) {
-  RingRig rig(kHex, noisy());
-  const Registrar reg(make_model_cloud(rig.model(), 150000, 5));
-  for (double sig : {0.0, 1.0, 2.0, 3.0, 4.5})
-    for (auto m : {RegisterMethod::Fast, RegisterMethod::PclIcpNormals}) {
-      RegisterParams params;
-      params.method = m;
-      params.silhouette_sigma_mm = sig;
-      for (uint64_t seed = 1; seed <= 3; ++seed) {
-        const View v = rig.view(ring_pose(-15, 10, 8 * double(seed), 23 * double(seed)), seed);
-        const PlaneFitResult plane = fit_plane_and_select(v.points, PlaneFitParams{});
-        const RegisterResult r = reg.register_points(plane.selected, plane, params);
-        const Eigen::Matrix3d R = r.T_cam_obj.linear(), Rg = v.T_cam_obj.linear();
-        const double axis = std::acos(std::min(1.0, std::abs(R.col(2).dot(Rg.col(2))))) * 180 / M_PI;
-        std::printf("sig %.1f m %d seed %d: rot %.2f axis %.2f t %.2f plane-normal-err %.2f\n", sig, int(m), int(seed),
-                    sym_rotation_error_deg(rig.model(), R, Rg), axis,
-                    (r.T_cam_obj.translation() - v.T_cam_obj.translation()).norm(),
-                    std::acos(std::min(1.0, std::abs(plane.normal.cast<double>().dot(Rg.col(2))))) * 180 / M_PI);
-      }
-    }
-}
