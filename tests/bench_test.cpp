@@ -212,6 +212,44 @@ TEST(PickScore, APickThatIsNotTopmostIsFalsePositive) {
   EXPECT_GT(not_topmost, 0);
 }
 
+// The pose rule (bench_job.hpp): a box on a covered ring whose pose is that
+// of a topmost ring showing in the box is a pick of that ring, and TP; the
+// box rule alone says not_topmost. A pose of a ring outside the box does
+// not move the pick.
+TEST(PickScore, APoseOnATopmostRingInTheBoxIsThatRingsPick) {
+  int moved = 0, outside = 0;
+  for (uint64_t seed : {1u, 2u, 3u}) {
+    const Rendered x = render_pile(pile_config("hex_ring", 14, int(seed)), seed);
+    const auto& objs = x.r.frame.gt.objects;
+    const Frame& f = x.r.frame.sensor.frame;
+    for (const auto& b : objs) {
+      if (b.topmost || b.visib_fract < 0.3) continue;
+      for (const auto& a : objs) {
+        if (!a.topmost || a.visib_fract < 0.9) continue;
+        ObjectEstimate e = true_pose_estimate(a);
+        e.detection.box = b.bbox_visib;  // the box is the covered ring's
+        const PickScore s = score_pick(e, x.r.frame.gt, f, x.models.models, x.spec.bench);
+        const bool shows = cv::countNonZero(a.mask_visib(b.bbox_visib)) > 0;
+        if (shows) {
+          EXPECT_TRUE(s.tp) << s.reason << " pose of " << a.id << " in the box of " << b.id;
+          EXPECT_EQ(s.gt_id, a.id);
+          EXPECT_EQ(s.box_gt_id, b.id);
+          EXPECT_TRUE(s.box_reason == "not_topmost" || s.box_reason == "two_objects") << s.box_reason;
+          ++moved;
+        } else {
+          EXPECT_FALSE(s.tp);
+          EXPECT_EQ(s.gt_id, b.id);
+          EXPECT_EQ(s.reason, "not_topmost");
+          EXPECT_EQ(s.box_reason, s.reason);
+          ++outside;
+        }
+      }
+    }
+  }
+  EXPECT_GT(moved, 0);
+  EXPECT_GT(outside, 0);
+}
+
 TEST(PickLoop, BadInputIsAClearErrorAndWritesNothing) {
   const fs::path cfg = pile_config("hex_ring", 3, 1), out = temp("bad");
   BenchOptions o = oracle_options(cfg, out);

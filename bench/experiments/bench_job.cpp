@@ -144,6 +144,22 @@ metrics::ImageErrors image_errors(const PipelineResult& r, const scene::FrameGro
   return im;
 }
 
+// The errors of a pick's estimated pose against one object's true pose.
+void pose_errors(const ObjectEstimate& e, const scene::ObjectGroundTruth& o, const Frame& f, const ObjectModel& m,
+                 const std::vector<metrics::SymTransform>& S, Pick& p) {
+  const Eigen::Matrix3d R = e.reg.T_cam_obj.linear(), Rg = o.T_cam_obj.linear();
+  const Eigen::Vector3d t = e.reg.T_cam_obj.translation(), tg = o.T_cam_obj.translation();
+  const metrics::Points pts = metrics::model_points(m.mesh);
+  p.te_mm = metrics::te_sym(R, t, Rg, tg, S);
+  p.re_deg = metrics::re_sym(R, Rg, S) * 180 / M_PI;
+  // The tilt part of the error: the angle between the rings' axes (z), up to the flip.
+  p.axis_deg = std::acos(std::min(1.0, std::abs(R.col(2).dot(Rg.col(2))))) * 180 / M_PI;
+  p.adds_mm = metrics::adds(R, t, Rg, tg, pts);
+  p.mssd_mm = metrics::mssd(R, t, Rg, tg, pts, S);
+  p.mspd_px = metrics::mspd(R, t, Rg, tg, f.camera.K(), pts, S);
+  p.mask_iou = projected_mask_iou(m, e.reg.T_cam_obj, f, o.mask_visib);
+}
+
 // Scores the picked detection against the ground truth (see the header).
 Pick score_pick_with(const ObjectEstimate& e, const scene::FrameGroundTruth& gt, const Frame& f,
                 const std::vector<ObjectModel>& models, const std::vector<std::vector<metrics::SymTransform>>& syms,
@@ -159,8 +175,12 @@ Pick score_pick_with(const ObjectEstimate& e, const scene::FrameGroundTruth& gt,
     if (n > 0) inside.emplace_back(n, g);
   }
   std::sort(inside.begin(), inside.end(), std::greater<>());
-  // The pick is the object it boxes: of those with at least half their
-  // visible mask in the box, the best box IoU.
+  const auto pose_right = [&](const Pick& q, const scene::ObjectGroundTruth& o) {
+    return e.ok && q.mask_iou >= bs.mask_iou_min && q.mssd_mm <= bs.mssd_max_frac * models[o.model_index].diameter_mm;
+  };
+
+  // The box rule: of the objects with at least half their visible mask in
+  // the box, the best box IoU.
   int chosen = -1;
   double chosen_iou = -1;
   for (size_t k = 0; k < inside.size(); ++k) {
@@ -168,43 +188,60 @@ Pick score_pick_with(const ObjectEstimate& e, const scene::FrameGroundTruth& gt,
     const double iou = box_iou(box, c.bbox_visib);
     if (inside[k].first >= 0.5 * c.px_count_visib && iou > chosen_iou) chosen = int(k), chosen_iou = iou;
   }
+  Pick by_box = p;
   if (chosen < 0) {
-    p.reason = "no_object";
-    if (!inside.empty()) p.gt_id = gt.objects[inside[0].second].id;  // removed all the same
-    return p;
+    by_box.reason = "no_object";
+    if (!inside.empty()) by_box.gt_id = gt.objects[inside[0].second].id;  // removed all the same
+  } else {
+    std::vector<std::pair<int, size_t>> in = inside;
+    std::swap(in[0], in[chosen]);
+    if (in.size() > 2) std::sort(in.begin() + 1, in.end(), std::greater<>());
+    const auto& o = gt.objects[in[0].second];
+    by_box.gt_id = o.id;
+    by_box.topmost = o.topmost;
+    by_box.visib_fract = o.visib_fract;
+    by_box.box_iou = box_iou(box, o.bbox_visib);
+    const bool two = in.size() > 1 && in[1].first >= 0.25 * in[0].first &&
+                     in[1].first >= 0.5 * gt.objects[in[1].second].px_count_visib && by_box.box_iou < 0.5;
+    if (e.ok) pose_errors(e, o, f, models[o.model_index], syms[o.model_index], by_box);
+    if (two) by_box.reason = "two_objects";
+    else if (!o.topmost) by_box.reason = "not_topmost";
+    else if (!e.ok) by_box.reason = "no_pose";
+    else if (!pose_right(by_box, o)) by_box.reason = "wrong_pose";
   }
-  std::swap(inside[0], inside[chosen]);
-  if (inside.size() > 2) std::sort(inside.begin() + 1, inside.end(), std::greater<>());
-  const auto& o = gt.objects[inside[0].second];
-  p.gt_id = o.id;
-  p.topmost = o.topmost;
-  p.visib_fract = o.visib_fract;
-  p.box_iou = box_iou(box, o.bbox_visib);
-  const bool two = inside.size() > 1 && inside[1].first >= 0.25 * inside[0].first &&
-                   inside[1].first >= 0.5 * gt.objects[inside[1].second].px_count_visib && p.box_iou < 0.5;
+  by_box.tp = by_box.reason.empty();
+  by_box.box_gt_id = by_box.gt_id;
+  by_box.box_reason = by_box.tp ? "TP" : by_box.reason;
+
+  // The pose rule: the object in the box that the estimated pose matches
+  // (the paper's first TP condition; the one a gripper sent to that pose
+  // takes), when there is one. Pose errors pick the nearest by MSSD.
   if (e.ok) {
-    const ObjectModel& m = models[o.model_index];
-    const Eigen::Matrix3d R = e.reg.T_cam_obj.linear(), Rg = o.T_cam_obj.linear();
-    const Eigen::Vector3d t = e.reg.T_cam_obj.translation(), tg = o.T_cam_obj.translation();
-    const auto& S = syms[o.model_index];
-    const metrics::Points pts = metrics::model_points(m.mesh);
-    p.te_mm = metrics::te_sym(R, t, Rg, tg, S);
-    p.re_deg = metrics::re_sym(R, Rg, S) * 180 / M_PI;
-    // The tilt part of the error: the angle between the rings' axes (z), up to the flip.
-    p.axis_deg = std::acos(std::min(1.0, std::abs(R.col(2).dot(Rg.col(2))))) * 180 / M_PI;
-    p.adds_mm = metrics::adds(R, t, Rg, tg, pts);
-    p.mssd_mm = metrics::mssd(R, t, Rg, tg, pts, S);
-    p.mspd_px = metrics::mspd(R, t, Rg, tg, f.camera.K(), pts, S);
-    p.mask_iou = projected_mask_iou(m, e.reg.T_cam_obj, f, o.mask_visib);
+    Pick best;
+    const scene::ObjectGroundTruth* match = nullptr;
+    for (const auto& [n, g] : inside) {
+      const auto& o = gt.objects[g];
+      const ObjectModel& m = models[o.model_index];
+      if (o.model_index != e.detection.class_id ||
+          (e.reg.T_cam_obj.translation() - o.T_cam_obj.translation()).norm() > m.diameter_mm)
+        continue;
+      Pick q = p;
+      pose_errors(e, o, f, m, syms[o.model_index], q);
+      if (pose_right(q, o) && (!match || q.mssd_mm < best.mssd_mm)) best = q, match = &o;
+    }
+    if (match) {
+      best.gt_id = match->id;
+      best.topmost = match->topmost;
+      best.visib_fract = match->visib_fract;
+      best.box_iou = box_iou(box, match->bbox_visib);
+      best.reason = match->topmost ? "" : "not_topmost";
+      best.tp = best.reason.empty();
+      best.box_gt_id = by_box.box_gt_id;
+      best.box_reason = by_box.box_reason;
+      return best;
+    }
   }
-  const bool pose_right = e.ok && p.mask_iou >= bs.mask_iou_min &&
-                          p.mssd_mm <= bs.mssd_max_frac * models[o.model_index].diameter_mm;
-  if (two) p.reason = "two_objects";
-  else if (!o.topmost) p.reason = "not_topmost";
-  else if (!e.ok) p.reason = "no_pose";
-  else if (!pose_right) p.reason = "wrong_pose";
-  p.tp = p.reason.empty();
-  return p;
+  return by_box;
 }
 
 ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::string& detector_override,
@@ -404,7 +441,7 @@ Written summarise(const ConfigRun& run, const std::string& class_name, const Ben
 
   std::ostringstream csv;
   csv << "config,test,pick,detections,t_filter_mm,gt_id,topmost,visib_fract,box_iou,pose_ok,mask_iou,te_mm,re_deg,"
-         "adds_mm,mssd_mm,mspd_px,result,reason,verified,verify_reason,occluded_frac,rim_occluded_frac,support_frac,det_model_box_iou,axis_deg,in_plane_spread_deg\n";
+         "adds_mm,mssd_mm,mspd_px,result,reason,verified,verify_reason,occluded_frac,rim_occluded_frac,support_frac,det_model_box_iou,axis_deg,in_plane_spread_deg,box_gt_id,box_result\n";
   for (const Pick* p : all)
     csv << run.name << "," << p->test << "," << p->pick << "," << p->detections << "," << f3(p->t_filter_mm) << ","
         << p->gt_id << "," << p->topmost << "," << f3(p->visib_fract) << "," << f3(p->box_iou) << "," << p->pose_ok
@@ -412,7 +449,8 @@ Written summarise(const ConfigRun& run, const std::string& class_name, const Ben
         << f3(p->mssd_mm) << "," << f3(p->mspd_px) << "," << (p->tp ? "TP" : "FP") << "," << p->reason << ","
         << p->verified << "," << p->verify_reason << "," << f3(p->occluded_frac) << "," << f3(p->rim_occluded_frac)
         << "," << f3(p->support_frac) << ","
-        << f3(p->det_model_box_iou) << "," << f3(p->axis_deg) << "," << f3(p->in_plane_spread_deg) << "\n";
+        << f3(p->det_model_box_iou) << "," << f3(p->axis_deg) << "," << f3(p->in_plane_spread_deg) << ","
+        << p->box_gt_id << "," << p->box_reason << "\n";
   w.csv = csv.str();
 
   const double n = std::max(1, run.frames);
@@ -452,6 +490,16 @@ Written summarise(const ConfigRun& run, const std::string& class_name, const Ben
   if (reasons.empty()) md << "none";
   for (auto it = reasons.begin(); it != reasons.end(); ++it) md << (it == reasons.begin() ? "" : ", ") << it->first << " " << it->second;
   md << " |\n";
+  {  // The pose rule against the box rule alone (see bench_job.hpp).
+    int moved = 0, moved_tp = 0, box_tp = 0;
+    for (const Pick* p : all) {
+      box_tp += p->box_reason == "TP";
+      if (p->gt_id != p->box_gt_id) ++moved, moved_tp += p->tp;
+    }
+    md << "| picks whose pose landed on another ring in the box than the box's own (TP of them) | " << moved << " ("
+       << moved_tp << "); by the box's ring alone: " << box_tp << " TP, " << f1(100.0 * box_tp / std::max<size_t>(1, all.size()))
+       << " % |\n";
+  }
   md << "| BOP AR (all estimates of all frames vs targets with visib_fract >= 0.1) | " << f3(run.ar.ar) << " (VSD "
      << f3(run.ar.ar_vsd) << ", MSSD " << f3(run.ar.ar_mssd) << ", MSPD " << f3(run.ar.ar_mspd) << "; "
      << run.ar.estimates << " estimates, " << run.ar.targets << " targets) |\n";
@@ -485,7 +533,7 @@ Written summarise(const ConfigRun& run, const std::string& class_name, const Ben
   const std::map<std::string, std::string> why = {
       {"no_object", "the box holds no ring's visible mask by half: a detector false alarm"},
       {"two_objects", "the box spans two rings: the detector merged them"},
-      {"not_topmost", "the boxed ring lies partly under another: the detector fired on it"},
+      {"not_topmost", "the picked ring lies partly under another (the detector fired on it, and its pose matched it)"},
       {"no_pose", "plane fit or registration did not converge"},
       {"wrong_pose", "the pose misses the mask IoU or MSSD threshold"}};
   for (const auto& [reason, count] : reasons) {

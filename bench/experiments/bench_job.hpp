@@ -12,13 +12,21 @@
 // per-pixel median (pipeline/sources/temporal_fusion.hpp), with the rim
 // check of verification on (VerifyParams::max_rim_occluded_frac = 0.04).
 //
-// The pick corresponds to the object it boxes: of the objects with at least
-// half their visible mask inside the box, the one whose visible box it
-// overlaps best (IoU). TP, as the paper defines it: the model projected at the estimated
-// pose matches the object's image (IoU of the projected visible silhouette
-// with the true visible mask >= bench.mask_iou_min) with a symmetry-aware
-// pose error within bench.mssd_max_frac x diameter (MSSD), AND the object is
-// topmost. Otherwise FP, with the first reason that applies:
+// TP, as the paper defines it: the model projected at the estimated pose
+// matches the object's image (IoU of the projected visible silhouette with
+// the true visible mask >= bench.mask_iou_min) with a symmetry-aware pose
+// error within bench.mssd_max_frac x diameter (MSSD), AND the object is
+// topmost. Which object the pick corresponds to:
+//   the pose rule  the object with visible pixels in the box that the
+//                  estimated pose matches by both thresholds (the nearest by
+//                  MSSD): what a gripper sent to that pose takes. The plane
+//                  stage keeps the nearest surface in the box, so a box on a
+//                  covered ring often yields the pose of the ring lying on
+//                  it. TP if that object is topmost, else not_topmost.
+//   the box rule   otherwise: of the objects with at least half their
+//                  visible mask inside the box, the one whose visible box
+//                  it overlaps best (IoU); FP with the first reason that
+//                  applies:
 //   no_object    no object has half its visible mask inside the box
 //   two_objects  a second object shows in the box with at least a quarter
 //                of the pixels of the first, and the box is not the first's
@@ -53,6 +61,11 @@ struct PickScore {
   int test = 0, pick = 0, detections = 0;
   double t_filter_mm = 0;
   int gt_id = -1;  // the object the pick corresponds to (removed from the pile), -1: none
+  // What the box rule alone gives (see above): its object and its result
+  // ("TP" or the FP reason); differs from gt_id / reason when the pose
+  // landed on another object in the box.
+  int box_gt_id = -1;
+  std::string box_reason;
   bool topmost = false, pose_ok = false;
   double visib_fract = 0, box_iou = 0, mask_iou = 0;
   double te_mm = NAN, re_deg = NAN, axis_deg = NAN, adds_mm = NAN, mssd_mm = NAN, mspd_px = NAN;
