@@ -79,8 +79,8 @@ TrainOptions tiny_options(const fs::path& dataset, const fs::path& out) {
 // were shipped (assets/detectors/README.md).
 // With "don't care" boxes (DatasetSpec::dont_care_band) and strict (every
 // unmatched detection an FP), as measured when the models were shipped.
-constexpr double kRecordedHexAp = 0.993, kRecordedCircularAp = 0.829;
-constexpr double kRecordedHexApStrict = 0.915, kRecordedCircularApStrict = 0.823;
+constexpr double kRecordedHexAp = 0.993, kRecordedCircularAp = 0.938;
+constexpr double kRecordedHexApStrict = 0.915, kRecordedCircularApStrict = 0.928;
 
 }  // namespace
 
