@@ -128,6 +128,77 @@ TEST(Geometry, NoisyPlaneFitRecoversTheNormalWithinHalfADegree) {
   for (const auto& q : fit.selected) EXPECT_LE(fit.normal.dot(q) + fit.d, p.delta_mm + 1e-3);  // clutter left out
 }
 
+bool same_fit(const PlaneFitResult& a, const PlaneFitResult& b) {
+  return a.ok == b.ok && a.normal == b.normal && a.d == b.d && a.inliers == b.inliers && a.centroid == b.centroid &&
+         a.selected == b.selected && a.beyond == b.beyond;
+}
+
+// binpick's RANSAC inlier count (PlaneFitParams::fast_inlier_count) against
+// pcl::SACSegmentation, the reference: the same fit bit for bit, on noisy
+// ring views (top face, hole, floor, mixed pixels) and on synthetic planes
+// whose points lie exactly on them, where many distances sit on the
+// threshold's float neighbours.
+TEST(Geometry, FastInlierCountGivesPclsPlaneFitExactly) {
+  PlaneFitParams pcl_ref;
+  pcl_ref.fast_inlier_count = false;
+  int compared = 0;
+  for (const RingParams& rp : {kHex, kCircular}) {
+    RingRig rig(rp, sensor::ToFParams{});
+    Rng rng(41);
+    for (int i = 0; i < 10; ++i) {
+      Isometry3 T = ring_pose(rng.uniform(-60, 60), rng.uniform(-40, 40), rng.uniform(0, 30), rng.uniform(0, 360));
+      if (i % 2) T.translation().z() = rp.height_mm / 2;  // on the floor: the floor is near the top face
+      const View v = rig.view(T, static_cast<uint64_t>(i) + 1);
+      for (double thr : {1.5, 0.7, 3.0}) {
+        PlaneFitParams fast;
+        fast.ransac_threshold_mm = pcl_ref.ransac_threshold_mm = thr;
+        const PlaneFitResult a = fit_plane_and_select(v.points, fast), b = fit_plane_and_select(v.points, pcl_ref);
+        EXPECT_TRUE(a.ok);
+        EXPECT_TRUE(same_fit(a, b)) << "sides " << rp.sides << " view " << i << " threshold " << thr;
+        ++compared;
+      }
+    }
+  }
+  Rng rng(5);
+  for (int i = 0; i < 20; ++i) {  // points on a grid of two planes 0.5 mm apart: exact ties near the threshold
+    PointCloud pts;
+    for (int u = 0; u < 30; ++u)
+      for (int w = 0; w < 30; ++w)
+        pts.emplace_back(float(u), float(w), float(500 + 0.5 * ((u + w + i) % 3 == 0) + 0.25 * (i % 4)));
+    PlaneFitParams fast;
+    fast.ransac_threshold_mm = pcl_ref.ransac_threshold_mm = 0.5;
+    EXPECT_TRUE(same_fit(fit_plane_and_select(pts, fast), fit_plane_and_select(pts, pcl_ref))) << "grid " << i;
+    ++compared;
+  }
+  EXPECT_EQ(compared, 80);
+}
+
+// The count itself, where it is most fragile: points whose distance lies
+// within a few float steps of the threshold, so that the order of the float
+// operations and the float / double comparison decide. Plane z = d exactly
+// at thresholds that are not floats (0.7, 1.3), and general planes.
+TEST(Geometry, FastInlierCountIsPclsCountAtTheThreshold) {
+  Rng rng(12);
+  for (int trial = 0; trial < 400; ++trial) {
+    const double thr = trial % 3 == 0 ? 0.7 : trial % 3 == 1 ? 1.3 : 1.5;
+    Eigen::Vector4f coef;
+    Eigen::Vector3d n = trial < 40 ? Eigen::Vector3d::UnitZ()
+                                   : Eigen::Vector3d(rng.uniform(-1, 1), rng.uniform(-1, 1), rng.uniform(0.2, 1)).normalized();
+    const double d = trial < 40 ? 0.0 : rng.uniform(-900, -300);
+    coef << float(n.x()), float(n.y()), float(n.z()), float(d);
+    PointCloud pts;
+    for (int i = 0; i < 300; ++i) {
+      // A point on the plane, moved along n by the threshold plus a few float steps.
+      const Eigen::Vector3d q(rng.uniform(-50, 50), rng.uniform(-50, 50), 0);
+      const Eigen::Vector3d on = q - (n.dot(q) + d) / n.z() * Eigen::Vector3d::UnitZ();
+      const double off = (i % 2 ? 1 : -1) * (thr + rng.uniform(-4, 4) * 1e-7 * (trial < 40 ? 1 : 500));
+      pts.push_back((on + off * n).cast<float>());
+    }
+    EXPECT_EQ(count_plane_inliers(pts, coef, thr, true), count_plane_inliers(pts, coef, thr, false))
+        << "trial " << trial << " threshold " << thr;
+  }
+}
+
 TEST(Geometry, EmptyOrTinyInputIsNotOk) {
   EXPECT_FALSE(fit_plane_and_select({}, PlaneFitParams{}).ok);
   cv::Mat invalid(424, 512, CV_32F, cv::Scalar(0));

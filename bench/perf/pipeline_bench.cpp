@@ -4,6 +4,10 @@
 //   BM_Pose/<method>/<ring>    one object's registration, PCL ICP vs fast;
 //                              counters: median translation error (mm) and
 //                              axis error (deg) against the truth
+//   BM_PlaneFit/<path>/<ring>  one region's plane fit + shift (3.1), PCL's
+//                              SACSegmentation vs binpick's inlier count
+//                              (PlaneFitParams::fast_inlier_count); counter:
+//                              fits identical to PCL's
 //   BM_DepthFilter/<search>/<ring>/<detector>  the filter loop around the
 //                              geometric, oracle or shipped YOLO detector:
 //                              detector runs and time per frame, and on how
@@ -35,6 +39,7 @@ namespace {
 
 struct PoseInput {
   int model = 0;
+  PointCloud region;  // the back-projected box
   PointCloud selected;
   PlaneFitResult plane;
   Isometry3 T_cam_obj_gt;
@@ -67,7 +72,8 @@ const Data& data(const std::string& cfg) {
       if (!o.topmost || o.visib_fract < 0.9) continue;
       PoseInput p;
       p.model = o.model_index;
-      p.plane = fit_plane_and_select(back_project(frame.depth_mm, frame.camera, o.bbox_visib), PlaneFitParams{});
+      p.region = back_project(frame.depth_mm, frame.camera, o.bbox_visib);
+      p.plane = fit_plane_and_select(p.region, PlaneFitParams{});
       p.selected = p.plane.selected;
       p.T_cam_obj_gt = o.T_cam_obj;
       if (p.plane.ok) d.poses.push_back(std::move(p));
@@ -106,6 +112,24 @@ void BM_Pose(benchmark::State& state) {
   state.counters["ms_median"] = median(ms);
   state.counters["t_err_mm_median"] = median(t_err);
   state.counters["axis_err_deg_median"] = median(axis_err);
+}
+
+bool same_fit(const PlaneFitResult& a, const PlaneFitResult& b) {
+  return a.ok == b.ok && a.normal == b.normal && a.d == b.d && a.inliers == b.inliers && a.centroid == b.centroid &&
+         a.selected == b.selected && a.beyond == b.beyond;
+}
+
+void BM_PlaneFit(benchmark::State& state) {
+  const Data& d = data(kCfg[state.range(1)]);
+  PlaneFitParams fast, pcl;
+  pcl.fast_inlier_count = false;
+  const PlaneFitParams& pp = state.range(0) ? fast : pcl;
+  int equal = 0;
+  for (const PoseInput& p : d.poses) equal += same_fit(fit_plane_and_select(p.region, fast), fit_plane_and_select(p.region, pcl));
+  size_t i = 0;
+  for (auto _ : state) benchmark::DoNotOptimize(fit_plane_and_select(d.poses[i++ % d.poses.size()].region, pp));
+  state.counters["regions"] = static_cast<double>(d.poses.size());
+  state.counters["fast_equal_to_pcl"] = equal;
 }
 
 // The detector of BM_DepthFilter: 0 geometric, 1 oracle, 2 the shipped YOLO model.
@@ -210,6 +234,7 @@ void BM_YoloForward(benchmark::State& state) {
 // Args: {method: 0 PclIcp, 1 PclIcpNormals, 2 Fast} x {0 hex, 1 circular}
 BENCHMARK(BM_Pose)->ArgsProduct({{0, 1, 2}, {0, 1}})->ArgNames({"method", "ring"})->Unit(benchmark::kMillisecond);
 // Args: {search: 0 Naive, 1 Fast} x ring x {detector: 0 geometric, 1 oracle, 2 shipped YOLO}
+BENCHMARK(BM_PlaneFit)->ArgsProduct({{0, 1}, {0, 1}})->ArgNames({"fast", "ring"})->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_DepthFilter)->ArgsProduct({{0, 1}, {0, 1}, {0, 1, 2}})->ArgNames({"search", "ring", "detector"})->Iterations(12)->Unit(benchmark::kMillisecond)->UseRealTime();  // each frame twice
 BENCHMARK(BM_YoloForward)->Args({192, 160, 4})->Args({192, 160, 5})->Args({224, 192, 4})->Args({224, 192, 5})->Args({416, 352, 4})->ArgNames({"w", "h", "pools"})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_FrameToPose)->Arg(0)->Arg(1)->ArgNames({"ring"})->Iterations(30)->Unit(benchmark::kMillisecond)->UseRealTime();

@@ -3,9 +3,14 @@
 
 #include <pcl/ModelCoefficients.h>
 #include <pcl/point_types.h>
+#include <pcl/sample_consensus/ransac.h>
+#include <pcl/sample_consensus/sac_model_plane.h>
 #include <pcl/segmentation/sac_segmentation.h>
 
 #include <algorithm>
+#include <cmath>
+#include <limits>
+#include <memory>
 #include <numeric>
 #include <random>
 
@@ -40,6 +45,80 @@ void subsample(std::vector<int>& keep, int k, uint64_t seed) {
   std::sort(keep.begin(), keep.end());
 }
 
+// PCL's plane model with a faster inlier count, RANSAC's inner loop (most
+// of the plane stage's time: ~1400 points x 200 hypotheses per round for a
+// circular ring's box). The library's count reads each point through the
+// index list and a small fixed-size Eigen product. Debian's PCL is built
+// without SSE4.1, so the count it runs is countWithinDistanceStandard:
+// |(a x + c z) + (b y + d)| in float (its SSE product and horizontal sum),
+// compared in double with the threshold. This one computes the same float
+// operations in the same order on a contiguous copy of the points, in a loop
+// the compiler vectorises, and compares with the smallest float >= the
+// threshold (the same outcome for every float), so every count, and every
+// RANSAC decision after it, is the library's. Sampling, the refit and the
+// final inlier selection are PCL's own. PlaneFitParams::fast_inlier_count =
+// false runs pcl::SACSegmentation unchanged (the reference;
+// tests/register_test.cpp checks that both agree exactly).
+class PlaneModel : public pcl::SampleConsensusModelPlane<pcl::PointXYZ> {
+ public:
+  PlaneModel(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, const pcl::Indices& indices)
+      : pcl::SampleConsensusModelPlane<pcl::PointXYZ>(cloud, indices, false) {
+    for (const auto i : indices) {
+      x_.push_back((*cloud)[i].x);
+      y_.push_back((*cloud)[i].y);
+      z_.push_back((*cloud)[i].z);
+    }
+  }
+
+  std::size_t countWithinDistance(const Eigen::VectorXf& coef, const double threshold) const override {
+    if (!isModelValid(coef)) return 0;
+    const float a = coef[0], b = coef[1], c = coef[2], d = coef[3];
+    float t = static_cast<float>(threshold);
+    if (static_cast<double>(t) < threshold) t = std::nextafter(t, std::numeric_limits<float>::infinity());
+    const float *x = x_.data(), *y = y_.data(), *z = z_.data();
+    unsigned n = 0;
+    for (size_t i = 0; i < x_.size(); ++i) n += std::abs((a * x[i] + c * z[i]) + (b * y[i] + d)) < t;
+    return n;
+  }
+
+ private:
+  std::vector<float> x_, y_, z_;
+};
+
+// One RANSAC plane as pcl::SACSegmentation::segment computes it (fixed
+// seed, probability 0.99, optimised coefficients, inliers re-selected with
+// them), on PlaneModel.
+void segment_plane(const pcl::PointCloud<pcl::PointXYZ>::Ptr& cloud, const PlaneFitParams& p, pcl::PointIndices& inliers,
+                   pcl::ModelCoefficients& coef) {
+  if (!p.fast_inlier_count) {
+    pcl::SACSegmentation<pcl::PointXYZ> seg;  // random = false: a fixed RANSAC seed, deterministic
+    seg.setModelType(pcl::SACMODEL_PLANE);
+    seg.setMethodType(pcl::SAC_RANSAC);
+    seg.setDistanceThreshold(p.ransac_threshold_mm);
+    seg.setMaxIterations(p.ransac_iterations);
+    seg.setOptimizeCoefficients(true);
+    seg.setInputCloud(cloud);
+    seg.segment(inliers, coef);
+    return;
+  }
+  inliers.indices.clear();
+  coef.values.clear();
+  pcl::Indices all(cloud->size());
+  std::iota(all.begin(), all.end(), 0);
+  const auto model = std::make_shared<PlaneModel>(cloud, all);
+  pcl::RandomSampleConsensus<pcl::PointXYZ> sac(model, p.ransac_threshold_mm);
+  sac.setProbability(0.99);
+  sac.setMaxIterations(p.ransac_iterations);
+  if (!sac.computeModel(0)) return;
+  pcl::Indices in;
+  sac.getInliers(in);
+  Eigen::VectorXf c(model->getModelSize()), refined(model->getModelSize());
+  sac.getModelCoefficients(c);
+  model->optimizeModelCoefficients(in, c, refined);
+  coef.values.assign(refined.data(), refined.data() + refined.size());
+  model->selectWithinDistance(refined, p.ransac_threshold_mm, inliers.indices);
+}
+
 // Ablation "plane fit + shift off": every region point is kept, and the
 // plane is the one through their centroid facing the camera.
 PlaneFitResult select_without_plane(const PointCloud& points, const PlaneFitParams& p) {
@@ -60,6 +139,16 @@ PlaneFitResult select_without_plane(const PointCloud& points, const PlaneFitPara
 
 }  // namespace
 
+size_t count_plane_inliers(const PointCloud& points, const Eigen::Vector4f& coef, double threshold, bool fast) {
+  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
+  for (const auto& q : points) cloud->push_back(pcl::PointXYZ(q.x(), q.y(), q.z()));
+  pcl::Indices all(cloud->size());
+  std::iota(all.begin(), all.end(), 0);
+  const Eigen::VectorXf c = coef;
+  if (fast) return PlaneModel(cloud, all).countWithinDistance(c, threshold);
+  return pcl::SampleConsensusModelPlane<pcl::PointXYZ>(cloud, all, false).countWithinDistance(c, threshold);
+}
+
 PlaneFitResult fit_plane_and_select(const PointCloud& points, const PlaneFitParams& p) {
   if (!p.enabled) return select_without_plane(points, p);
   PlaneFitResult res;
@@ -77,16 +166,9 @@ PlaneFitResult fit_plane_and_select(const PointCloud& points, const PlaneFitPara
     pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
     cloud->reserve(candidates.size());
     for (int i : candidates) cloud->push_back(pcl::PointXYZ(points[i].x(), points[i].y(), points[i].z()));
-    pcl::SACSegmentation<pcl::PointXYZ> seg;  // random = false: a fixed RANSAC seed, deterministic
-    seg.setModelType(pcl::SACMODEL_PLANE);
-    seg.setMethodType(pcl::SAC_RANSAC);
-    seg.setDistanceThreshold(p.ransac_threshold_mm);
-    seg.setMaxIterations(p.ransac_iterations);
-    seg.setOptimizeCoefficients(true);
-    seg.setInputCloud(cloud);
     pcl::PointIndices inliers;
     pcl::ModelCoefficients coef;
-    seg.segment(inliers, coef);
+    segment_plane(cloud, p, inliers, coef);
     if (inliers.indices.size() < 3 || coef.values.size() != 4) break;
     Eigen::Vector3f nn(coef.values[0], coef.values[1], coef.values[2]);
     float dd = coef.values[3] / nn.norm();

@@ -31,6 +31,9 @@ struct PlaneFitParams {
   double above_mm = 3.0;             // and this far in front of it (noise on the top face)
   int max_points = 400;              // K: uniform subsample of the kept points
   uint64_t seed = 1;                 // the subsample
+  // RANSAC's inlier count on a contiguous copy of the points, the same as
+  // PCL's count bit for bit (geometry.cpp); false: pcl::SACSegmentation as is.
+  bool fast_inlier_count = true;
 };
 
 struct PlaneFitResult {
@@ -52,5 +55,10 @@ struct PlaneFitResult {
 // deeper than that belong to other rings or the bin. K of them are kept,
 // drawn uniformly without replacement (k ~ U{1, K} in the paper).
 PlaneFitResult fit_plane_and_select(const PointCloud& points, const PlaneFitParams& params);
+
+// RANSAC's inlier count for the plane (a, b, c, d): points with
+// |a x + b y + c z + d| < threshold, by binpick's count (fast) or by PCL's
+// SampleConsensusModelPlane::countWithinDistance. For the test that they agree.
+size_t count_plane_inliers(const PointCloud& points, const Eigen::Vector4f& coef, double threshold, bool fast);
 
 }  // namespace binpick
