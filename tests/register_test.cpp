@@ -399,18 +399,43 @@ TEST(Verify, RimCheckCatchesANeighbourOnTheEdge) {
   const auto& g1 = f.gt.objects.at(1);
   ASSERT_FALSE(g0.topmost);
   ASSERT_TRUE(g1.topmost);
-  VerifyParams vp;
-  const VerifyResult off = verify_pose(f.sensor.frame.depth_mm, cam, cloud, g0.T_cam_obj, g0.bbox_obj, g0.bbox_obj, vp);
-  EXPECT_TRUE(off.pass) << off.reason << " occluded " << off.occluded_frac;  // off by default: the interior is free
-  EXPECT_GT(off.rim_occluded_frac, 0.04);
-  vp.max_rim_occluded_frac = 0.04;
+  VerifyParams vp;  // on by default
   const VerifyResult on = verify_pose(f.sensor.frame.depth_mm, cam, cloud, g0.T_cam_obj, g0.bbox_obj, g0.bbox_obj, vp);
   EXPECT_EQ(on.reason, "rim");
+  EXPECT_GT(on.rim_occluded_frac, 0.04);
   const VerifyResult top = verify_pose(f.sensor.frame.depth_mm, cam, cloud, g1.T_cam_obj, g1.bbox_obj, g1.bbox_obj, vp);
   EXPECT_TRUE(top.pass) << top.reason;
   EXPECT_EQ(top.rim_occluded_frac, 0.0);
-  std::printf("rim occluded: under %.3f (interior %.3f, hidden %.3f), top %.3f\n", off.rim_occluded_frac,
-              off.occluded_frac, 1.0 - double(g0.px_count_visib) / g0.px_count_all, top.rim_occluded_frac);
+  vp.max_rim_occluded_frac = 1;  // off: the interior is free, so the pose passes
+  const VerifyResult off = verify_pose(f.sensor.frame.depth_mm, cam, cloud, g0.T_cam_obj, g0.bbox_obj, g0.bbox_obj, vp);
+  EXPECT_TRUE(off.pass) << off.reason << " occluded " << off.occluded_frac;
+  std::printf("rim occluded: under %.3f (interior %.3f, hidden %.3f), top %.3f\n", on.rim_occluded_frac,
+              on.occluded_frac, 1.0 - double(g0.px_count_visib) / g0.px_count_all, top.rim_occluded_frac);
+}
+
+// The rim check's depth bound follows the ring's height
+// (VerifyParams::rim_occluder_height_frac, 0.8): over a 10 mm circular
+// ring's edge, a neighbour 5 mm higher (less than a ring lying on it would
+// be, and what edge jitter shows of a neighbour beside a free ring) does not
+// count; one 10 mm higher does.
+TEST(Verify, RimCheckBoundFollowsTheRingsHeight) {
+  RingRig rig(kCircular, sensor::ToFParams::exact());
+  const ModelCloud cloud = make_model_cloud(rig.model(), 150000, 5);
+  const VerifyParams vp;
+  double frac[2];
+  for (int k = 0; k < 2; ++k) {
+    const double dz = k == 0 ? 5 : 10;
+    const scene::RenderedFrame f = rig.render({ring_pose(0, 0, 0, 0), moved(ring_pose(67, 0, 0, 0), {0, 0, dz})}, 1);
+    const auto& g0 = f.gt.objects.at(0);
+    ASSERT_FALSE(g0.topmost) << dz;
+    const VerifyResult r =
+        verify_pose(f.sensor.frame.depth_mm, f.sensor.frame.camera, cloud, g0.T_cam_obj, g0.bbox_obj, g0.bbox_obj, vp);
+    frac[k] = r.rim_occluded_frac;
+    if (k == 0) EXPECT_NE(r.reason, "rim") << "5 mm higher: rim " << r.rim_occluded_frac;
+    else EXPECT_EQ(r.reason, "rim") << "10 mm higher: rim " << r.rim_occluded_frac;
+  }
+  EXPECT_EQ(frac[0], 0.0);
+  EXPECT_GT(frac[1], vp.max_rim_occluded_frac);
 }
 
 // The angle check (VerifyParams::max_in_plane_spread_deg): a pose whose

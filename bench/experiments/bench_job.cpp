@@ -255,10 +255,8 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
   PipelineParams pp = pipeline_params;
   pp.encode = encode_params_for(spec);
   pp.reg.silhouette_sigma_mm = silhouette_sigma_for(spec);
-  // Fused frames have sharp enough edges for the rim check (VerifyParams)
-  // and little enough depth noise for a delta that follows the ring's height
-  // (PipelineParams::delta_height_frac).
-  if (capture_frames > 1 && pp.verify.max_rim_occluded_frac >= 1) pp.verify.max_rim_occluded_frac = 0.04;
+  // Fused frames have little enough depth noise for a delta that follows
+  // the ring's height (PipelineParams::delta_height_frac).
   if (capture_frames > 1 && pp.delta_height_frac <= 0) pp.delta_height_frac = 0.3;
   ConfigRun run;
   run.name = spec.name;

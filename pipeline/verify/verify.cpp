@@ -53,13 +53,14 @@ VerifyResult verify_pose(const cv::Mat& depth_mm, const CameraModel& cam, const 
   far.setTo(1e9f, ~mask);
   cv::erode(far, nearest, cv::Mat::ones(3, 3, CV_8U));  // erosion = 3x3 minimum
   int occluded = 0, supported = 0, rim = 0, rim_occluded = 0;  // rim: mask minus interior
+  const double rim_occluder_mm = std::max(p.occluder_mm, p.rim_occluder_height_frac * (model.top_z_mm - model.bottom_z_mm));
   for (int v = 0; v < box.height; ++v)
     for (int u = 0; u < box.width; ++u) {
       if (mask.at<uint8_t>(v, u) && !interior.at<uint8_t>(v, u)) {
         const float d = depth_mm.at<float>(box.y + v, box.x + u);
         if (d > 0) {
           ++rim;
-          rim_occluded += d < z.at<float>(v, u) - p.occluder_mm;
+          rim_occluded += d < z.at<float>(v, u) - rim_occluder_mm;
         }
       }
       if (!interior.at<uint8_t>(v, u)) continue;

@@ -26,14 +26,22 @@ struct VerifyParams {
   double min_box_iou = 0.5;         // detector box vs the model's box at the pose
   double occluder_mm = 4.0;         // a measurement this much nearer than the model occludes it
   double max_occluded_frac = 0.02;  // of the model's interior pixels with valid depth (TPs: 95 % <= 0.01)
-  // The projection's edge pixels (the 1 px rim the interior leaves out),
-  // measured occluder_mm or more in front of the model: a neighbour lying on
-  // the object's rim (a ring 1-7 % hidden). Off (1) by default: a single
-  // Kinect v2 frame's edges jitter by ~1.6 px, and true free rings reach
-  // 0.075 (median 0.03; paper circular benchmark). On the median of 5 frames
-  // (pipeline/sources/temporal_fusion.hpp) they stay <= 0.04 (median 0.008,
-  // p95 0.023), and binpick bench sets 0.04 there.
-  double max_rim_occluded_frac = 1.0;
+  // The projection's edge pixels (the 1 px rim the interior leaves out)
+  // measured in front of the model by at least rim_occluder_height_frac x
+  // the model's height (or occluder_mm, whichever is more): a neighbour
+  // lying on the object's rim (a ring 1-7 % hidden), which is about a ring's
+  // height above the rim there. A free ring's rim shows some of its
+  // neighbours too, through the edge jitter of a Kinect v2 frame (~1.6 px),
+  // but only those higher than the bound. Held-out paper benchmarks (seeds
+  // 2-4, one frame), the picked rings' rim fraction: free hex rings p95
+  // 0.030 (bound 4 mm = 0.8 x 5 mm), free circular rings p95 0.052 at 4 mm
+  // and 0.019 at 8 mm (0.8 x 10 mm); the circular not-topmost picks 15 of
+  // 17 above 0.02 at 8 mm. Pick loop, seeds 1-4, TP with the check off ->
+  // on: hex 537 -> 548 of 598 picks, circular 374 -> 372 of 397 (its
+  // rejected rings leave more frames with no verified pose, whose picks are
+  // mostly FP). 1: off.
+  double max_rim_occluded_frac = 0.03;
+  double rim_occluder_height_frac = 0.8;
   // The registration's in-plane spread (RegisterResult::in_plane_spread_deg):
   // a hex ring whose silhouette hardly fixes its angle about the axis (a
   // single Kinect v2 frame's edges jitter by ~1.6 px, about 3 mm).
