@@ -250,6 +250,24 @@ TEST(PickScore, APoseOnATopmostRingInTheBoxIsThatRingsPick) {
   EXPECT_GT(outside, 0);
 }
 
+// The pick's pool: verified poses first, then poses that failed only a soft
+// check (rim, support, angle), then all.
+TEST(PickLoop, PoolPrefersVerifiedThenSoftFailures) {
+  const auto est = [](bool checked, const std::string& reason) {
+    ObjectEstimate e;
+    e.verify.checked = checked;
+    e.verify.pass = checked && reason.empty();
+    e.verify.reason = reason;
+    return e;
+  };
+  EXPECT_EQ(pick_pool({est(true, "box"), est(true, ""), est(true, "support"), est(true, "")}),
+            (std::vector<size_t>{1, 3}));
+  EXPECT_EQ(pick_pool({est(true, "box"), est(true, "rim"), est(true, "occluded"), est(true, "angle"), est(true, "support")}),
+            (std::vector<size_t>{1, 3, 4}));
+  EXPECT_EQ(pick_pool({est(true, "box"), est(true, "occluded"), est(false, "")}), (std::vector<size_t>{0, 1, 2}));
+  EXPECT_TRUE(pick_pool({}).empty());
+}
+
 TEST(PickLoop, BadInputIsAClearErrorAndWritesNothing) {
   const fs::path cfg = pile_config("hex_ring", 3, 1), out = temp("bad");
   BenchOptions o = oracle_options(cfg, out);

@@ -26,6 +26,21 @@
 
 namespace binpick {
 namespace fs = std::filesystem;
+
+std::vector<size_t> pick_pool(const std::vector<ObjectEstimate>& objects) {
+  std::vector<size_t> pool;
+  for (size_t j = 0; j < objects.size(); ++j)
+    if (objects[j].verify.checked && objects[j].verify.pass) pool.push_back(j);
+  if (pool.empty())
+    for (size_t j = 0; j < objects.size(); ++j) {
+      const VerifyResult& v = objects[j].verify;
+      if (v.checked && v.reason != "box" && v.reason != "occluded") pool.push_back(j);
+    }
+  if (pool.empty())
+    for (size_t j = 0; j < objects.size(); ++j) pool.push_back(j);
+  return pool;
+}
+
 using json = nlohmann::ordered_json;
 
 namespace {
@@ -320,13 +335,8 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
         tr.stop = "nothing detected";
         break;
       }
-      // One detected object at random (seeded): among the verified ones
-      // when there are any (pipeline/verify), else among all.
-      std::vector<size_t> pool;
-      for (size_t j = 0; j < r.objects.size(); ++j)
-        if (r.objects[j].verify.checked && r.objects[j].verify.pass) pool.push_back(j);
-      if (pool.empty())
-        for (size_t j = 0; j < r.objects.size(); ++j) pool.push_back(j);
+      // One detected object at random (seeded), from pick_pool.
+      const std::vector<size_t> pool = pick_pool(r.objects);
       Rng rng(mix_seed(seed, 200000 + static_cast<uint64_t>(k)));
       const size_t chosen = pool[std::min(pool.size() - 1, static_cast<size_t>(rng.uniform() * pool.size()))];
       Pick p = score_pick_with(r.objects[chosen], fr.gt, f, models.models, syms, spec.bench);

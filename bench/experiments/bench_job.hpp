@@ -83,6 +83,15 @@ struct PickScore {
 PickScore score_pick(const ObjectEstimate& estimate, const scene::FrameGroundTruth& gt, const Frame& frame,
                      const std::vector<ObjectModel>& models, const BenchSpec& bench);
 
+// The estimates a pick is drawn from (at random): the verified ones when
+// there are any (pipeline/verify); else those whose pose explains the
+// detector's box with nothing in front of its interior (failed only the
+// rim, support or angle check); else all. Paper benchmark, seeds 1-4, one
+// frame, TP without -> with the middle tier: circular 372 -> 382 of 397
+// (picks where nothing verified: 9 / 23 -> 15 / 19 TP), hex 548 -> 547 of
+// 598.
+std::vector<size_t> pick_pool(const std::vector<ObjectEstimate>& objects);
+
 struct BenchOptions {
   std::vector<std::filesystem::path> configs;
   std::filesystem::path out;
