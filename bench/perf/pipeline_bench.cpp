@@ -233,8 +233,9 @@ void BM_YoloForward(benchmark::State& state) {
 
 // Args: {method: 0 PclIcp, 1 PclIcpNormals, 2 Fast} x {0 hex, 1 circular}
 BENCHMARK(BM_Pose)->ArgsProduct({{0, 1, 2}, {0, 1}})->ArgNames({"method", "ring"})->Unit(benchmark::kMillisecond);
-// Args: {search: 0 Naive, 1 Fast} x ring x {detector: 0 geometric, 1 oracle, 2 shipped YOLO}
+// Args: {fast: 0 pcl::SACSegmentation, 1 binpick's inlier count} x ring
 BENCHMARK(BM_PlaneFit)->ArgsProduct({{0, 1}, {0, 1}})->ArgNames({"fast", "ring"})->Unit(benchmark::kMillisecond);
+// Args: {search: 0 Naive, 1 Fast} x ring x {detector: 0 geometric, 1 oracle, 2 shipped YOLO}
 BENCHMARK(BM_DepthFilter)->ArgsProduct({{0, 1}, {0, 1}, {0, 1, 2}})->ArgNames({"search", "ring", "detector"})->Iterations(12)->Unit(benchmark::kMillisecond)->UseRealTime();  // each frame twice
 BENCHMARK(BM_YoloForward)->Args({192, 160, 4})->Args({192, 160, 5})->Args({224, 192, 4})->Args({224, 192, 5})->Args({416, 352, 4})->ArgNames({"w", "h", "pools"})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_FrameToPose)->Arg(0)->Arg(1)->ArgNames({"ring"})->Iterations(30)->Unit(benchmark::kMillisecond)->UseRealTime();
