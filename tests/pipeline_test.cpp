@@ -76,7 +76,7 @@ const char* kConfigs[] = {"paper_hex.yaml", "paper_circular.yaml"};
 // What the Pipeline sets (fill_filter_guess).
 void set_guess(const Experiment& e, FilterParams& p) {
   std::vector<ModelCloud> clouds;
-  for (const ObjectModel& m : e.models.models) clouds.push_back(make_model_cloud(m, 20000));
+  for (const ObjectModel& m : e.models.models) clouds.push_back(make_model_cloud(m));  // the Pipeline's density
   std::vector<const ModelCloud*> ptrs;
   for (const auto& c : clouds) ptrs.push_back(&c);
   fill_filter_guess(p, ptrs);
@@ -123,9 +123,40 @@ TEST(DepthFilter, FastSearchEqualsNaiveWithFarFewerDetectorRuns) {
       }
       std::printf("%s, oracle, %s: detector runs naive %d, fast %d (%.1fx fewer)\n", cfg,
                   guess ? "guesses" : "coarse levels", naive_runs, fast_runs, double(naive_runs) / fast_runs);
-      // Measured at this commit: guesses 34.3x (hex) / 13.3x (round), coarse 11.2x / 8.0x.
+      // Measured at this commit: guesses 44.8x (hex) / 16.6x (round), coarse 11.2x / 8.0x.
       EXPECT_LT(fast_runs * (guess ? 10 : 5), naive_runs) << cfg;
     }
+}
+
+// The same with the shipped YOLO models, whose logit margin aims the fast
+// search (FilterParams::aim_logits_per_level): fast == naive on every
+// seeded frame. Not guaranteed for a trained net (it need not be monotone
+// in t), so this is a regression test of the shipped models and the search.
+TEST(DepthFilter, FastSearchEqualsNaiveWithTheShippedYoloModels) {
+  for (const char* cfg : kConfigs) {
+    const Experiment& e = experiment(cfg);
+    const auto det = YoloDetector::from_dir(fs::path(BINPICK_SOURCE_DIR) / "assets/detectors" /
+                                            (std::string(cfg) == kConfigs[0] ? "hex_ring" : "circular_ring"));
+    int naive_runs = 0, fast_runs = 0, unaimed_runs = 0;
+    for (const SimFrame& f : e.frames) {
+      const auto [naive, fast] = both_searches(e, f, *det);
+      ASSERT_TRUE(naive.found) << cfg;
+      EXPECT_EQ(fast.t_mm, naive.t_mm) << cfg;
+      EXPECT_TRUE(same(fast.detections, naive.detections)) << cfg;
+      const cv::Mat encoded = encode_frame(f.frame.depth_mm, f.frame.ir, e.enc);
+      FilterParams p;
+      set_guess(e, p);
+      p.aim_logits_per_level = 0;  // the margin ignored
+      const FilterResult unaimed = filtered_detect(encoded, f.frame, e.enc, *det, p);
+      EXPECT_EQ(unaimed.t_mm, naive.t_mm) << cfg;
+      naive_runs += naive.detector_runs;
+      fast_runs += fast.detector_runs;
+      unaimed_runs += unaimed.detector_runs;
+    }
+    std::printf("%s, shipped YOLO: detector runs naive %d, fast %d (%.1fx fewer), without the margin %d\n", cfg,
+                naive_runs, fast_runs, double(naive_runs) / fast_runs, unaimed_runs);
+    EXPECT_LE(fast_runs, unaimed_runs) << cfg;
+  }
 }
 
 namespace {
@@ -142,7 +173,86 @@ struct RevealDetector : Detector {
   }
   std::string name() const override { return "reveal"; }
 };
+
+// ... and says how near it is, as a YOLO net's objectness does: a logit
+// margin of `logits_per_px` per pixel short of `need`.
+struct MarginDetector : RevealDetector {
+  double logits_per_px = 0;
+  double margin = 0;
+  std::vector<Detection> detect(const cv::Mat& img, const Frame& f) override {
+    int shown = 0;
+    for (int v = area.y; v < area.br().y; ++v)
+      for (int u = area.x; u < area.br().x; ++u) shown += img.at<cv::Vec3b>(v, u)[2] > 0;
+    margin = logits_per_px * (shown - need);
+    return RevealDetector::detect(img, f);
+  }
+  double last_logit_margin() const override { return margin; }
+};
+
+// A thin strip (the rim) at 600 mm, and a disc of radius 20 px whose depth
+// rises 1 mm per pixel row from 650 mm.
+struct DiscFrame {
+  Frame f;
+  cv::Mat encoded = cv::Mat(120, 160, CV_8UC3, cv::Scalar(0, 0, 0));
+  EncodeParams enc;
+  cv::Rect disc;
+  DiscFrame() {
+    f.depth_mm = cv::Mat(120, 160, CV_32F, cv::Scalar(750));
+    for (int u = 5; u < 155; ++u)
+      for (int v = 5; v < 8; ++v) {  // 150 x 3 px strip
+        f.depth_mm.at<float>(v, u) = 600;
+        encoded.at<cv::Vec3b>(v, u) = cv::Vec3b(1, 1, 255);
+      }
+    const cv::Point c(80, 60);
+    const int R = 20;
+    for (int v = c.y - R; v <= c.y + R; ++v)
+      for (int u = c.x - R; u <= c.x + R; ++u)
+        if ((u - c.x) * (u - c.x) + (v - c.y) * (v - c.y) <= R * R) {
+          f.depth_mm.at<float>(v, u) = static_cast<float>(650 + (v - (c.y - R)));  // 650 .. 690
+          encoded.at<cv::Vec3b>(v, u) = cv::Vec3b(1, 1, 255);
+        }
+    enc.depth_min_mm = 590;
+    enc.depth_max_mm = 720;
+    disc = cv::Rect(c.x - R, c.y - R, 2 * R + 1, 2 * R + 1);
+  }
+  // Guess: 200 px at 650-ish mm in a region 10-60 px in both directions.
+  FilterParams fast() const {
+    const double mm_per_px = 655.0 / f.camera.fx;
+    FilterParams p;
+    p.guess_area_mm2 = 200 * mm_per_px * mm_per_px;
+    p.guess_min_extent_mm = 10 * mm_per_px;
+    p.guess_extent_mm = 60 * mm_per_px;
+    return p;
+  }
+};
 }  // namespace
+
+// Known answer for the margin: the detector fires once 700 disc pixels show
+// (the disc's first 23 rows: 672 mm), 13 levels past the first guess. Its
+// margin (0.015 logits per pixel short, ~0.6 per level at the disc's middle,
+// as aim_logits_per_level assumes) says nothing at the first guesses (more
+// than aim_max_logits short), then aims the probe at the level itself.
+TEST(DepthFilter, TheDetectorsMarginAimsTheNextLevel) {
+  const DiscFrame d;
+  MarginDetector det;
+  det.area = d.disc;
+  det.need = 700;
+  det.logits_per_px = 0.015;
+  FilterParams p;
+  p.search = FilterParams::Search::Naive;
+  const FilterResult naive = filtered_detect(d.encoded, d.f, d.enc, det, p);
+  ASSERT_TRUE(naive.found);
+  EXPECT_EQ(naive.t_mm, 672);
+  p = d.fast();
+  const FilterResult aimed = filtered_detect(d.encoded, d.f, d.enc, det, p);
+  p.aim_logits_per_level = 0;
+  const FilterResult unaimed = filtered_detect(d.encoded, d.f, d.enc, det, p);
+  EXPECT_EQ(aimed.t_mm, naive.t_mm);
+  EXPECT_EQ(unaimed.t_mm, naive.t_mm);
+  EXPECT_LT(aimed.detector_runs, unaimed.detector_runs);
+  std::printf("naive %d runs; fast %d runs aimed by the margin, %d without\n", naive.detector_runs,
+              aimed.detector_runs, unaimed.detector_runs);
+}
 
 // Known answer for the guesses: a thin strip (the rim) at 600 mm, and a disc
 // whose depth rises 1 mm per pixel row from 650 mm. The strip never looks
@@ -150,38 +260,18 @@ struct RevealDetector : Detector {
 // The detector fires once 300 disc pixels show (661 mm); fast finds the
 // naive loop's level in a handful of runs.
 TEST(DepthFilter, GuessesStartWhereARegionLooksLikeAnObject) {
-  Frame f;
-  f.depth_mm = cv::Mat(120, 160, CV_32F, cv::Scalar(750));
-  cv::Mat encoded(120, 160, CV_8UC3, cv::Scalar(0, 0, 0));
-  for (int u = 5; u < 155; ++u)
-    for (int v = 5; v < 8; ++v) {  // 150 x 3 px strip
-      f.depth_mm.at<float>(v, u) = 600;
-      encoded.at<cv::Vec3b>(v, u) = cv::Vec3b(1, 1, 255);
-    }
-  const cv::Point c(80, 60);
-  const int R = 20;
-  for (int v = c.y - R; v <= c.y + R; ++v)
-    for (int u = c.x - R; u <= c.x + R; ++u)
-      if ((u - c.x) * (u - c.x) + (v - c.y) * (v - c.y) <= R * R) {
-        f.depth_mm.at<float>(v, u) = static_cast<float>(650 + (v - (c.y - R)));  // 650 .. 690
-        encoded.at<cv::Vec3b>(v, u) = cv::Vec3b(1, 1, 255);
-      }
-  EncodeParams enc;
-  enc.depth_min_mm = 590;
-  enc.depth_max_mm = 720;
+  const DiscFrame d;
+  const Frame& f = d.f;
+  const cv::Mat& encoded = d.encoded;
+  const EncodeParams& enc = d.enc;
   RevealDetector det;
-  det.area = cv::Rect(c.x - R, c.y - R, 2 * R + 1, 2 * R + 1);
+  det.area = d.disc;
   det.need = 300;  // rows 0-10 of the disc (650-660 mm) hold 300-ish pixels
   FilterParams p;
   p.search = FilterParams::Search::Naive;
   const FilterResult naive = filtered_detect(encoded, f, enc, det, p);
   ASSERT_TRUE(naive.found);
-  // Guess: 200 px at 650-ish mm in a region 10-60 px in both directions.
-  const double mm_per_px = 655.0 / f.camera.fx;
-  p.search = FilterParams::Search::Fast;
-  p.guess_area_mm2 = 200 * mm_per_px * mm_per_px;
-  p.guess_min_extent_mm = 10 * mm_per_px;
-  p.guess_extent_mm = 60 * mm_per_px;
+  p = d.fast();
   const FilterResult fast = filtered_detect(encoded, f, enc, det, p);
   EXPECT_EQ(fast.t_mm, naive.t_mm);
   EXPECT_GT(fast.guess_t_mm, 650);  // not the strip at 600

@@ -3,6 +3,7 @@
 // encoded image. Implementations: YoloDetector (the paper's, Darknet cfg +
 // weights through OpenCV DNN), GeometricDetector (no training), and the
 // bench's oracle (ground truth; not part of the pipeline).
+#include <cmath>
 #include <opencv2/core.hpp>
 #include <string>
 #include <vector>
@@ -30,6 +31,11 @@ class Detector {
   // `frame` gives the raw depth and the camera for detectors that need them.
   // Must be deterministic: the depth filter search relies on it.
   virtual std::vector<Detection> detect(const cv::Mat& encoded, const Frame& frame) = 0;
+  // How near the last detect() came to the threshold: logit(best candidate's
+  // score before thresholding) - logit(threshold), so < 0 when nothing
+  // passed. NaN for a detector without such a score. The depth filter aims
+  // its next level with it; correctness never depends on it.
+  virtual double last_logit_margin() const { return std::nan(""); }
   virtual std::string name() const = 0;
 };
 

@@ -2,6 +2,7 @@
 #include "pipeline/detect/yolo_detector.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <fstream>
 #include <opencv2/dnn.hpp>
 #include <regex>
@@ -136,9 +137,11 @@ std::vector<Detection> YoloDetector::detect(const cv::Mat& encoded, const Frame&
   const int nc = static_cast<int>(names_.size());
   std::vector<std::vector<cv::Rect>> boxes(nc);
   std::vector<std::vector<float>> scores(nc);
+  float peak = 0;  // highest objectness
   for (const cv::Mat& o : outs)
     for (int r = 0; r < o.rows; ++r) {
       const float* row = o.ptr<float>(r);
+      peak = std::max(peak, row[4]);
       const int c = static_cast<int>(std::max_element(row + 5, row + 5 + nc) - (row + 5));
       const float s = row[5 + c];
       if (!(s >= p_.score_threshold)) continue;
@@ -148,6 +151,11 @@ std::vector<Detection> YoloDetector::detect(const cv::Mat& encoded, const Frame&
       boxes[c].push_back(b);
       scores[c].push_back(s);
     }
+  const auto logit = [](double x) {
+    x = std::clamp(x, 1e-6, 1 - 1e-6);
+    return std::log(x / (1 - x));
+  };
+  margin_ = logit(peak) - logit(p_.score_threshold);
   std::vector<Detection> out;
   for (int c = 0; c < nc; ++c) {
     std::vector<int> keep;

@@ -41,6 +41,11 @@ class YoloDetector : public Detector {
 
   std::vector<Detection> detect(const cv::Mat& encoded, const Frame& frame) override;
   std::string name() const override { return "yolo"; }
+  // From the highest objectness of any cell and anchor: a class score is at
+  // most its objectness, and OpenCV DNN's region layer returns class scores
+  // below its own threshold (0.2 here) as 0, so objectness is what still
+  // says how near a half-revealed ring is.
+  double last_logit_margin() const override { return margin_; }
   const std::vector<std::string>& class_names() const { return names_; }
   const cv::Rect& roi() const { return p_.roi; }
   cv::Size input_size() const { return input_; }
@@ -51,6 +56,7 @@ class YoloDetector : public Detector {
   std::vector<std::string> names_;
   YoloParams p_;
   cv::Size input_;
+  double margin_ = std::nan("");
 };
 
 }  // namespace binpick

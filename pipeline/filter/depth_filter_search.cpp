@@ -24,8 +24,11 @@ class LevelRunner {
     auto& slot = cache_[k];
     slot.first = det_.detect(img, frame_);
     slot.second = img;
+    margin_[k] = det_.last_logit_margin();
     return slot.first;
   }
+  // The detector's logit margin at level k (run(k) first); NaN if it has none.
+  double margin(int k) const { return margin_.at(k); }
   FilterResult result(int k, int levels) {
     FilterResult r;
     r.detector_runs = runs;
@@ -49,6 +52,7 @@ class LevelRunner {
   Detector& det_;
   double t0_, step_;
   std::map<int, std::pair<std::vector<Detection>, cv::Mat>> cache_;
+  std::map<int, double> margin_;
 };
 
 // The level of every ch3 pixel with valid depth: the first k with d <= t_k
@@ -185,48 +189,77 @@ FilterResult filtered_detect(const cv::Mat& encoded, const Frame& frame, const E
     return L.result(cand[static_cast<size_t>(hi)], levels);
   };
   if (!plan.guesses.empty()) {
-    // Probe the guesses in order: each one without detections raises the
-    // lower bound; the first with detections is bisected down to it.
     const long n = static_cast<long>(cand.size());
     const auto index = [&](int level) { return std::lower_bound(cand.begin(), cand.end(), level) - cand.begin(); };
-    long lo = -1;  // last candidate known to give no detections (-1: none yet)
-    FilterResult r;
-    bool done = false;
-    for (const int level : plan.guesses) {
-      const long g = index(level);
-      if (!found(static_cast<size_t>(g))) {
-        lo = g;
-        continue;
+    // Levels to go from candidate i (no detections) by the detector's margin
+    // there; 0 when it has none or is too far below to say how far.
+    const auto margin = [&](long i) { return L.margin(cand[static_cast<size_t>(i)]); };
+    const bool aiming = p.aim_logits_per_level > 0;
+    const auto aim = [&](long i) -> long {
+      const double m = margin(i);
+      if (!aiming || !(m >= -p.aim_max_logits) || m >= 0) return 0;
+      return std::max(1L, std::lround(-m / p.aim_logits_per_level));
+    };
+    // 1. Bracket: from the first guess up, until a level finds objects.
+    // After a level without, the next probe is the nearer of the level the
+    // margin aims at and the next guess above. Past the last guess, a
+    // margin too far below to aim jumps its reach (aim_max_logits /
+    // aim_logits_per_level levels, doubling); a detector without one
+    // gallops (1, 2, 4, ... levels).
+    long lo = -1, hi = index(plan.guesses.front()), gallop = 1;
+    long far = aiming ? std::max(1L, std::lround(p.aim_max_logits / p.aim_logits_per_level)) : 0;
+    size_t next_guess = 1;
+    while (!found(static_cast<size_t>(hi))) {
+      lo = hi;
+      if (lo == n - 1) {
+        FilterResult r = L.result(-1, levels);
+        r.detector_runs = L.runs;
+        r.guess_t_mm = L.t(plan.guesses.front());
+        return r;
       }
-      if (lo >= 0) {
-        r = bisect(lo, g);
-      } else {  // the first guess found objects: gallop down to bracket the first level
-        long hi = g, step = 1;
-        while (hi - step >= 0 && found(static_cast<size_t>(hi - step))) {
-          hi -= step;
-          step *= 2;
+      long step = aim(lo);
+      while (next_guess < plan.guesses.size() && index(plan.guesses[next_guess]) <= lo) ++next_guess;
+      if (next_guess < plan.guesses.size()) {
+        const long g = index(plan.guesses[next_guess]) - lo;
+        if (!step || g <= step) {
+          step = g;
+          ++next_guess;
         }
-        r = hi - step < 0 ? (found(0) ? L.result(cand[0], levels) : bisect(0, hi)) : bisect(hi - step, hi);
       }
-      done = true;
-      break;
+      if (!step && aiming && !std::isnan(margin(lo))) {
+        step = far;
+        far *= 2;
+      }
+      if (!step) {
+        step = gallop;
+        gallop *= 2;
+      }
+      hi = std::min(n - 1, lo + step);
     }
-    if (!done) {  // gallop up from the last guess
-      long step = 1;
-      while (true) {
-        const long hi = std::min(n - 1, lo + step);
-        if (hi <= lo) {
-          r = L.result(-1, levels);
+    // 2. The first probe found objects: walk down 1, 1, 2, 4, ... levels
+    // (the guess is most often right or one level late).
+    if (lo < 0) {
+      for (long step = 1, walked = 0;; step = walked++ ? 2 * step : 1) {
+        if (hi - step < 0) {
+          if (found(0)) hi = 0;
+          else lo = 0;
           break;
         }
-        if (found(static_cast<size_t>(hi))) {
-          r = bisect(lo, hi);
+        if (!found(static_cast<size_t>(hi - step))) {
+          lo = hi - step;
           break;
         }
-        lo = hi;
-        step *= 2;
+        hi -= step;
       }
     }
+    // 3. The first level with detections in (lo, hi]: aimed by the margin at
+    // lo where it says something, else bisected.
+    while (hi - lo > 1) {
+      const long a = lo >= 0 ? aim(lo) : 0;
+      const long mid = a ? std::min(hi - 1, lo + a) : lo + (hi - lo) / 2;
+      (found(static_cast<size_t>(mid)) ? hi : lo) = mid;
+    }
+    FilterResult r = L.result(cand[static_cast<size_t>(hi)], levels);
     r.detector_runs = L.runs;
     r.guess_t_mm = L.t(plan.guesses.front());
     return r;
@@ -246,3 +279,4 @@ FilterResult filtered_detect(const cv::Mat& encoded, const Frame& frame, const E
 }
 
 }  // namespace binpick
+

@@ -15,11 +15,15 @@
 //             between guess_min_extent_mm and guess_extent_mm (the bin's
 //             rim is thin or long; fill_filter_guess sets these from the
 //             models). A region qualifies again each time it grows 1.5x;
-//          3. the guesses are probed in order: each one without detections
-//             raises the lower bound, and the first with detections is
-//             bisected down to it. A first guess that already finds objects
-//             gallops down (1, 2, 4, ... levels); no guess with detections,
-//             gallops up from the last one.
+//          3. the first guess is probed. A level without detections raises
+//             the lower bound; the next probe is the nearer of the next
+//             guess above and the level that the detector's margin there
+//             aims at (Detector::last_logit_margin: a YOLO net's objectness
+//             rises level by level near its threshold). Past the last
+//             guess: a jump of the margin's reach (doubling), or without a
+//             margin a gallop (1, 2, 4, ... levels). A first guess that already finds objects walks
+//             down (1, 1, 2, 4, ... levels). The bracket is then closed by
+//             aimed probes where the margin speaks, by bisection otherwise.
 //          Without a guess (guess_area_mm2 <= 0) it visits levels coarse_mm
 //          apart from the first one, then bisects.
 //   Steps 2-3 assume that once objects are found they stay found within the
@@ -50,6 +54,14 @@ struct FilterParams {
   // ... and at least this wide and tall (the rim is thin). < 0: the Pipeline
   // sets half the smallest model's footprint width.
   double guess_min_extent_mm = -1;
+  // Fast: after a level without detections, probe round(-margin /
+  // aim_logits_per_level) levels on (at least 1), where the detector's
+  // logit margin is within aim_max_logits of its threshold. The shipped
+  // YOLO models' objectness rises by about 0.6 logits per level near it
+  // (40 + 40 seeded frames of both rings: circular 5.2 -> 3.9 runs per
+  // frame, hex 2.9 -> 2.7, results unchanged). 0: ignore the margin.
+  double aim_logits_per_level = 0.6;
+  double aim_max_logits = 3.5;
 };
 
 struct FilterResult {
