@@ -223,7 +223,10 @@ class Registration : public ::testing::TestWithParam<PathCase> {};
 // as DISABLED_ with what this commit measures (run with
 // --gtest_also_run_disabled_tests):
 //   exact points, PclIcp point-to-point: 0.12-0.18 mm, 1.7-3.0 deg (hex; PCL
-//   stops there with 40 or 300 iterations and a 100x smaller step threshold);
+//   stops there with 40 or 300 iterations and a 100x smaller step threshold:
+//   points stick to their nearest samples, so even from the true angle it
+//   ends 0.12 mm / 0.33 deg off, and with 2M samples a face-on view still
+//   0.14 mm; README.md, "Why PCL point-to-point ...");
 //   noisy points, hex ring: Fast 0.69-1.54 deg, PclIcpNormals 0.90-1.72 deg
 //   (translation < 1 mm and the round ring within 0.5 deg for all paths).
 class RegistrationAccuracy : public ::testing::TestWithParam<PathCase> {};
