@@ -250,6 +250,7 @@ TEST(DepthFilter, TheDetectorsMarginAimsTheNextLevel) {
   EXPECT_EQ(aimed.t_mm, naive.t_mm);
   EXPECT_EQ(unaimed.t_mm, naive.t_mm);
   EXPECT_LT(aimed.detector_runs, unaimed.detector_runs);
+  EXPECT_LE(aimed.detector_runs, 5);  // 5 at this commit, 8 without
   std::printf("naive %d runs; fast %d runs aimed by the margin, %d without\n", naive.detector_runs,
               aimed.detector_runs, unaimed.detector_runs);
 }

@@ -279,4 +279,3 @@ FilterResult filtered_detect(const cv::Mat& encoded, const Frame& frame, const E
 }
 
 }  // namespace binpick
-

@@ -21,9 +21,10 @@
 //             aims at (Detector::last_logit_margin: a YOLO net's objectness
 //             rises level by level near its threshold). Past the last
 //             guess: a jump of the margin's reach (doubling), or without a
-//             margin a gallop (1, 2, 4, ... levels). A first guess that already finds objects walks
-//             down (1, 1, 2, 4, ... levels). The bracket is then closed by
-//             aimed probes where the margin speaks, by bisection otherwise.
+//             margin a gallop (1, 2, 4, ... levels). A first guess that
+//             already finds objects walks down (1, 1, 2, 4, ... levels).
+//             The bracket is then closed by aimed probes where the margin
+//             speaks, by bisection otherwise.
 //          Without a guess (guess_area_mm2 <= 0) it visits levels coarse_mm
 //          apart from the first one, then bisects.
 //   Steps 2-3 assume that once objects are found they stay found within the
@@ -58,8 +59,9 @@ struct FilterParams {
   // aim_logits_per_level) levels on (at least 1), where the detector's
   // logit margin is within aim_max_logits of its threshold. The shipped
   // YOLO models' objectness rises by about 0.6 logits per level near it
-  // (40 + 40 seeded frames of both rings: circular 5.2 -> 3.9 runs per
-  // frame, hex 2.9 -> 2.7, results unchanged). 0: ignore the margin.
+  // (40 + 40 seeded frames: circular 5.25 -> 4.35 runs per frame, hex 2.93
+  // -> 2.58, the same levels; results/perf/pipeline.md). 0: ignore the
+  // margin (a detector without one is searched the same way).
   double aim_logits_per_level = 0.6;
   double aim_max_logits = 3.5;
 };
