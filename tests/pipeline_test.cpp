@@ -524,18 +524,29 @@ TEST(YoloDetector, MissingFilesAndMismatchedWeightsAreClearErrors) {
 
 // binpick's detector network (bench/train): the generated cfg and a weights
 // file of its parameter count load through the pipeline's YoloDetector.
+// With and without the passthrough (its route + reorg layers carry no weights).
 TEST(YoloDetector, BinpicksNetworkCfgLoadsWithItsParameterCount) {
   const fs::path d = temp_dir("binpick_net");
-  YoloNetSpec spec;
-  spec.classes = 2;
-  std::ofstream(d / "net.cfg") << yolo_cfg(spec);
-  write_random_yolo_weights(spec, d / "net.weights", 3);
-  std::ofstream(d / "net.names") << "hex_ring\ncircular_ring\n";
-  EXPECT_EQ(fs::file_size(d / "net.weights"), 20 + 4 * yolo_parameter_count(spec));
-  const auto det = YoloDetector::from_dir(d);
-  EXPECT_EQ(det->input_size(), cv::Size(spec.width, spec.height));
-  spec.width = 100;  // not a multiple of 32
-  EXPECT_THROW(yolo_cfg(spec), Error);
+  for (const bool passthrough : {false, true}) {
+    YoloNetSpec spec;
+    spec.classes = 2;
+    spec.passthrough = passthrough;
+    std::ofstream(d / "net.cfg") << yolo_cfg(spec);
+    write_random_yolo_weights(spec, d / "net.weights", 3);
+    std::ofstream(d / "net.names") << "hex_ring\ncircular_ring\n";
+    EXPECT_EQ(fs::file_size(d / "net.weights"), 20 + 4 * yolo_parameter_count(spec));
+    const auto det = YoloDetector::from_dir(d);
+    EXPECT_EQ(det->input_size(), cv::Size(spec.width, spec.height));
+    spec.width = 100;  // not a multiple of 32
+    EXPECT_THROW(yolo_cfg(spec), Error);
+  }
+  YoloNetSpec narrow;
+  narrow.passthrough = true;
+  const size_t with = yolo_parameter_count(narrow);
+  narrow.passthrough = false;
+  // The passthrough's 1x1 conv and the wider input of the last 3x3 conv:
+  // 128 x 32 + 4 x 32 (1x1 + batch norm), and 128 x 32 x 9 more inputs.
+  EXPECT_EQ(with - yolo_parameter_count(narrow), size_t(128 * 32 + 4 * 32 + 128 * 256 * 9));
 }
 
 namespace {

@@ -219,6 +219,8 @@ int main(int argc, char** argv) {
                  "Fine-tune: start from these weights (same network and --input), e.g. a shipped model's")
       ->check(CLI::ExistingFile);
   tr->add_option("--input", input, "Net input WxH, multiples of 32, or auto (the bin's working area, roi.txt)")->capture_default_str();
+  tr->add_flag("--passthrough", topt.net.passthrough,
+               "YOLOv2's passthrough: the stride-8 features, reorganised, join the head's (bench/train/darknet_cfg.hpp)");
 
   auto* de = app.add_subcommand("eval-detector", "AP@0.5 of a YOLO model folder on a binpick Darknet dataset split");
   std::filesystem::path de_model, de_dataset;

@@ -210,6 +210,7 @@ void BM_YoloForward(benchmark::State& state) {
   spec.width = static_cast<int>(state.range(0));
   spec.height = static_cast<int>(state.range(1));
   spec.pools = static_cast<int>(state.range(2));  // 4: output stride 16 (shipped), 5: stride 32
+  spec.passthrough = state.range(3) != 0;         // YOLOv2's passthrough (bench/train/darknet_cfg.hpp)
   const std::filesystem::path dir = std::filesystem::temp_directory_path() / "binpick_perf_yolo";
   std::filesystem::create_directories(dir);
   { std::ofstream(dir / "net.cfg") << yolo_cfg(spec); }
@@ -237,7 +238,7 @@ BENCHMARK(BM_Pose)->ArgsProduct({{0, 1, 2}, {0, 1}})->ArgNames({"method", "ring"
 BENCHMARK(BM_PlaneFit)->ArgsProduct({{0, 1}, {0, 1}})->ArgNames({"fast", "ring"})->Unit(benchmark::kMillisecond);
 // Args: {search: 0 Naive, 1 Fast} x ring x {detector: 0 geometric, 1 oracle, 2 shipped YOLO}
 BENCHMARK(BM_DepthFilter)->ArgsProduct({{0, 1}, {0, 1}, {0, 1, 2}})->ArgNames({"search", "ring", "detector"})->Iterations(12)->Unit(benchmark::kMillisecond)->UseRealTime();  // each frame twice
-BENCHMARK(BM_YoloForward)->Args({192, 160, 4})->Args({192, 160, 5})->Args({224, 192, 4})->Args({224, 192, 5})->Args({416, 352, 4})->ArgNames({"w", "h", "pools"})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_YoloForward)->Args({192, 160, 4, 0})->Args({192, 160, 4, 1})->Args({192, 160, 5, 0})->Args({224, 192, 4, 0})->Args({224, 192, 5, 0})->Args({416, 352, 4, 0})->ArgNames({"w", "h", "pools", "passthrough"})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_FrameToPose)->Arg(0)->Arg(1)->ArgNames({"ring"})->Iterations(30)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 BENCHMARK_MAIN();

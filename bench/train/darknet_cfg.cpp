@@ -24,7 +24,13 @@ std::vector<Conv> convs(const YoloNetSpec& s) {
     c.push_back({in, f, 3, true});
     in = f;
   }
-  c.push_back({in, in, 3, true});  // one more 3x3 at the output stride before the head
+  if (s.passthrough) {
+    const int fine = s.filters[static_cast<size_t>(s.pools) - 1];  // the conv before the last pool
+    c.push_back({fine, s.passthrough_filters, 1, true});
+    c.push_back({in + 4 * s.passthrough_filters, in, 3, true});  // over the route of both
+  } else {
+    c.push_back({in, in, 3, true});  // one more 3x3 at the output stride before the head
+  }
   c.push_back({in, static_cast<int>(s.anchors.size() / 2) * (5 + s.classes), 1, false});
   return c;
 }
@@ -41,6 +47,8 @@ std::string yolo_cfg(const YoloNetSpec& s) {
     throw make_error("yolo cfg", "learning rate must be in (0, 1]", "Use e.g. 0.001 (0.0002 to fine-tune)");
   if (s.classes < 1 || s.anchors.empty() || s.anchors.size() % 2)
     throw make_error("yolo cfg", "need >= 1 class and anchor pairs", "");
+  if (s.passthrough && (s.pools < 1 || s.pools >= static_cast<int>(s.filters.size()) || s.passthrough_filters < 1))
+    throw make_error("yolo cfg", "the passthrough needs a pool, a conv after the last pool and >= 1 filter", "");
   std::ostringstream o;
   o << "# binpick detector: YOLOv2-tiny-style backbone, [yolo] head (see bench/train/darknet_cfg.hpp)\n"
     << "[net]\nbatch=" << s.batch << "\nsubdivisions=1\nwidth=" << s.width << "\nheight=" << s.height << "\nchannels=3\n"
@@ -48,9 +56,20 @@ std::string yolo_cfg(const YoloNetSpec& s) {
     << "learning_rate=" << s.learning_rate << "\nburn_in=" << s.burn_in << "\nmax_batches=" << s.iterations << "\npolicy=steps\nsteps="
     << std::max(1, s.iterations * 8 / 10) << "," << std::max(1, s.iterations * 9 / 10) << "\nscales=.1,.1\n\n";
   const std::vector<Conv> c = convs(s);
-  for (size_t i = 0; i + 2 < c.size(); ++i) {
+  const size_t backbone = s.filters.size();
+  for (size_t i = 0; i < backbone; ++i) {
     o << "[convolutional]\nbatch_normalize=1\nfilters=" << c[i].out << "\nsize=3\nstride=1\npad=1\nactivation=leaky\n\n";
     if (static_cast<int>(i) < s.pools) o << "[maxpool]\nsize=2\nstride=2\n\n";
+  }
+  if (s.passthrough) {
+    // darknet layer indices: conv i is layer i + (pools before it).
+    const auto layer = [&](int i) { return i + std::min(i, s.pools); };
+    const int last = layer(static_cast<int>(backbone) - 1);
+    o << "[route]\nlayers=" << layer(s.pools - 1) << "\n\n"
+      << "[convolutional]\nbatch_normalize=1\nfilters=" << s.passthrough_filters
+      << "\nsize=1\nstride=1\npad=1\nactivation=leaky\n\n"
+      << "[reorg]\nstride=2\n\n"
+      << "[route]\nlayers=-1," << last << "\n\n";
   }
   o << "[convolutional]\nbatch_normalize=1\nfilters=" << c[c.size() - 2].out
     << "\nsize=3\nstride=1\npad=1\nactivation=leaky\n\n"

@@ -20,6 +20,13 @@ struct YoloNetSpec {
   // share a cell and anchor and darknet's [yolo] layer keeps only one of
   // them: 14 % of the hex training labels (1764 of 12619); at 16, 2 % (246).
   int pools = 4;
+  // YOLOv2's passthrough (its "reorg" layer): the features before the last
+  // pool, squeezed by a 1x1 conv to `passthrough_filters` and stacked 2x2
+  // into channels, join the last backbone features; one 3x3 conv over both
+  // (in place of the extra 3x3 conv) feeds the head. The finer grid carries
+  // the position of a ring within its cell, which a 16 px cell blurs.
+  bool passthrough = false;
+  int passthrough_filters = 32;
   // Anchors (w, h in net input pixels) for the one [yolo] scale: rings of
   // about 20-40 px, upright or tilted.
   std::vector<int> anchors = {18, 18, 26, 26, 36, 36};
