@@ -540,13 +540,16 @@ TEST(YoloDetector, BinpicksNetworkCfgLoadsWithItsParameterCount) {
     spec.width = 100;  // not a multiple of 32
     EXPECT_THROW(yolo_cfg(spec), Error);
   }
-  YoloNetSpec narrow;
-  narrow.passthrough = true;
-  const size_t with = yolo_parameter_count(narrow);
-  narrow.passthrough = false;
-  // The passthrough's 1x1 conv and the wider input of the last 3x3 conv:
-  // 128 x 32 + 4 x 32 (1x1 + batch norm), and 128 x 32 x 9 more inputs.
-  EXPECT_EQ(with - yolo_parameter_count(narrow), size_t(128 * 32 + 4 * 32 + 128 * 256 * 9));
+  YoloNetSpec spec;
+  spec.passthrough = true;
+  const size_t with = yolo_parameter_count(spec);
+  spec.pools = static_cast<int>(spec.filters.size());  // no conv after the last pool to join
+  EXPECT_THROW(yolo_cfg(spec), Error);
+  spec.pools = 4;
+  spec.passthrough = false;
+  // The passthrough's 1x1 conv (128 -> 32, with batch norm: 128 x 32 + 4 x 32)
+  // and the 4 x 32 = 128 more inputs of the last 3x3 conv (x 256 filters x 9).
+  EXPECT_EQ(with - yolo_parameter_count(spec), size_t(128 * 32 + 4 * 32 + 128 * 256 * 9));
 }
 
 namespace {
