@@ -217,22 +217,22 @@ void PrintTo(const PathCase& c, std::ostream* os) { *os << c.name; }
 class Registration : public ::testing::TestWithParam<PathCase> {};
 
 // Issue 4's accuracy targets, on dense model samples (150k: sparser samples
-// bias point-to-plane at the edges). Met: exact points with point-to-plane
-// (PCL and Fast), 0.02 mm / 0.03 deg; noisy points with PclIcp (with the
-// silhouette refinement of the in-plane pose). Not yet met, so instantiated
-// as DISABLED_ with what this commit measures (run with
-// --gtest_also_run_disabled_tests):
-//   exact points, PclIcp point-to-point: 0.12-0.18 mm, 1.7-3.0 deg (hex; PCL
-//   stops there with 40 or 300 iterations and a 100x smaller step threshold:
-//   points stick to their nearest samples, so even from the true angle it
-//   ends 0.12 mm / 0.33 deg off, and with 2M samples a face-on view still
-//   0.14 mm; README.md, "Why PCL point-to-point ...");
-//   noisy points, hex ring: Fast 0.69-1.54 deg, PclIcpNormals 0.90-1.72 deg
-//   (translation < 1 mm and the round ring within 0.5 deg for all paths).
+// bias point-to-plane at the edges), all three paths. Exact points: within
+// 0.03 mm / 0.04 deg (PclIcp through its closest points on the model's
+// triangles, RegisterParams::exact_iterations: PCL's point-to-point on
+// samples alone stuck at 0.12-0.18 mm / 1.7-3.0 deg). Noisy points, hex ring
+// (no edge jitter: the sharp hinge over every point, its mean angle, and
+// the axis refitted to the top face): 0.36-0.69 deg on these views, where
+// the hinge's first minimum and ICP's axis gave up to 1.72 deg. These
+// views are not the rule: on 40 other seeded views (a one-off check) 7 of
+// 40 are more than 1 deg off for each path, against 13-20 before (median
+// 0.70-0.74 deg; the axis alone 0.37-0.40 deg at the median, where a
+// least-squares plane through the true top-face pixels gives 0.41).
 class RegistrationAccuracy : public ::testing::TestWithParam<PathCase> {};
 class NoisyRegistrationAccuracy : public ::testing::TestWithParam<PathCase> {};
 
 TEST_P(RegistrationAccuracy, ExactPointsGiveTheKnownPose) {
+  double worst_t = 0, worst_r = 0;
   for (const RingParams& rp : {kHex, kCircular}) {
     RingRig rig(rp, sensor::ToFParams::exact());
     const Registrar reg(make_model_cloud(rig.model(), 150000, 5));
@@ -243,11 +243,15 @@ TEST_P(RegistrationAccuracy, ExactPointsGiveTheKnownPose) {
       const PlaneFitResult plane = fit_plane_and_select(v.points, PlaneFitParams{});
       const RegisterResult r = reg.register_points(plane.selected, plane, params);
       EXPECT_TRUE(r.converged) << GetParam().name;
-      EXPECT_LT((r.T_cam_obj.translation() - v.T_cam_obj.translation()).norm(), 0.1) << GetParam().name << " sides " << rp.sides;
-      EXPECT_LT(sym_rotation_error_deg(rig.model(), r.T_cam_obj.linear(), v.T_cam_obj.linear()), 0.1)
-          << GetParam().name << " sides " << rp.sides;
+      const double te = (r.T_cam_obj.translation() - v.T_cam_obj.translation()).norm();
+      const double re = sym_rotation_error_deg(rig.model(), r.T_cam_obj.linear(), v.T_cam_obj.linear());
+      EXPECT_LT(te, 0.1) << GetParam().name << " sides " << rp.sides;
+      EXPECT_LT(re, 0.1) << GetParam().name << " sides " << rp.sides;
+      worst_t = std::max(worst_t, te);
+      worst_r = std::max(worst_r, re);
     }
   }
+  std::printf("%s, exact points: worst %.4f mm, %.4f deg\n", GetParam().name, worst_t, worst_r);
 }
 
 TEST_P(NoisyRegistrationAccuracy, WithinOneMillimetreAndOneDegree) {
@@ -261,8 +265,11 @@ TEST_P(NoisyRegistrationAccuracy, WithinOneMillimetreAndOneDegree) {
       const View v = rig.view(ring_pose(-15, 10, 8 * double(seed), 23 * double(seed)), seed);
       const PlaneFitResult plane = fit_plane_and_select(v.points, PlaneFitParams{});
       const RegisterResult r = reg.register_points(plane.selected, plane, params);
-      EXPECT_LT((r.T_cam_obj.translation() - v.T_cam_obj.translation()).norm(), 1.0) << GetParam().name;
-      EXPECT_LT(sym_rotation_error_deg(rig.model(), r.T_cam_obj.linear(), v.T_cam_obj.linear()), 1.0) << GetParam().name;
+      const double te = (r.T_cam_obj.translation() - v.T_cam_obj.translation()).norm();
+      const double re = sym_rotation_error_deg(rig.model(), r.T_cam_obj.linear(), v.T_cam_obj.linear());
+      EXPECT_LT(te, 1.0) << GetParam().name << " sides " << rp.sides << " seed " << seed;
+      EXPECT_LT(re, 1.0) << GetParam().name << " sides " << rp.sides << " seed " << seed;
+      std::printf("%s sides %d seed %d: %.3f mm, %.3f deg\n", GetParam().name, rp.sides, int(seed), te, re);
     }
   }
 }
@@ -287,18 +294,14 @@ TEST_P(Registration, HexSectorIsRightIn98PercentOf200Trials) {
   EXPECT_GE(right, 196) << GetParam().name << ": " << right << " / 200";
 }
 
-INSTANTIATE_TEST_SUITE_P(PointToPlane, RegistrationAccuracy,
-                         ::testing::Values(PathCase{"PclIcpNormals", RegisterMethod::PclIcpNormals},
+INSTANTIATE_TEST_SUITE_P(Paths, RegistrationAccuracy,
+                         ::testing::Values(PathCase{"PclIcp", RegisterMethod::PclIcp},
+                                           PathCase{"PclIcpNormals", RegisterMethod::PclIcpNormals},
                                            PathCase{"Fast", RegisterMethod::Fast}),
                          [](const auto& info) { return std::string(info.param.name); });
-INSTANTIATE_TEST_SUITE_P(DISABLED_PointToPoint, RegistrationAccuracy,
-                         ::testing::Values(PathCase{"PclIcp", RegisterMethod::PclIcp}),
-                         [](const auto& info) { return std::string(info.param.name); });
-INSTANTIATE_TEST_SUITE_P(PointToPoint, NoisyRegistrationAccuracy,
-                         ::testing::Values(PathCase{"PclIcp", RegisterMethod::PclIcp}),
-                         [](const auto& info) { return std::string(info.param.name); });
-INSTANTIATE_TEST_SUITE_P(DISABLED_PointToPlane, NoisyRegistrationAccuracy,
-                         ::testing::Values(PathCase{"PclIcpNormals", RegisterMethod::PclIcpNormals},
+INSTANTIATE_TEST_SUITE_P(Paths, NoisyRegistrationAccuracy,
+                         ::testing::Values(PathCase{"PclIcp", RegisterMethod::PclIcp},
+                                           PathCase{"PclIcpNormals", RegisterMethod::PclIcpNormals},
                                            PathCase{"Fast", RegisterMethod::Fast}),
                          [](const auto& info) { return std::string(info.param.name); });
 INSTANTIATE_TEST_SUITE_P(Paths, Registration,

@@ -3,9 +3,13 @@
 
 #include <pcl/point_types.h>
 #include <pcl/registration/icp.h>
+#include <pcl/registration/transformation_estimation_svd.h>
 #include <pcl/search/kdtree.h>
 
 #include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <mutex>
@@ -82,6 +86,29 @@ struct ClosestPointGrid {
   }
 };
 
+// The point of triangle (a, b, c) closest to p (Ericson, Real-Time Collision
+// Detection, 5.1.5: by the Voronoi region of p).
+Eigen::Vector3f closest_on_triangle(const Eigen::Vector3f& p, const Eigen::Vector3f& a, const Eigen::Vector3f& b,
+                                    const Eigen::Vector3f& c) {
+  const Eigen::Vector3f ab = b - a, ac = c - a, ap = p - a;
+  const float d1 = ab.dot(ap), d2 = ac.dot(ap);
+  if (d1 <= 0 && d2 <= 0) return a;
+  const Eigen::Vector3f bp = p - b;
+  const float d3 = ab.dot(bp), d4 = ac.dot(bp);
+  if (d3 >= 0 && d4 <= d3) return b;
+  const float vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) return a + d1 / (d1 - d3) * ab;
+  const Eigen::Vector3f cp = p - c;
+  const float d5 = ab.dot(cp), d6 = ac.dot(cp);
+  if (d6 >= 0 && d5 <= d6) return c;
+  const float vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) return a + d2 / (d2 - d6) * ac;
+  const float va = d3 * d6 - d5 * d4;
+  if (va <= 0 && d4 - d3 >= 0 && d5 - d6 >= 0) return b + (d4 - d3) / ((d4 - d3) + (d5 - d6)) * (c - b);
+  const float den = 1 / (va + vb + vc);
+  return a + ab * (vb * den) + ac * (vc * den);
+}
+
 }  // namespace
 
 ModelCloud make_model_cloud(const ObjectModel& model, int n, uint64_t seed) {
@@ -94,14 +121,18 @@ ModelCloud make_model_cloud(const ObjectModel& model, int n, uint64_t seed) {
     cum.push_back(total);
   }
   ModelCloud c;
+  for (const auto& f : m.faces)
+    c.triangles.push_back({m.vertices[f[0]].cast<float>(), m.vertices[f[1]].cast<float>(), m.vertices[f[2]].cast<float>()});
   Rng rng(seed);
   for (int i = 0; i < n; ++i) {
     const size_t t = std::lower_bound(cum.begin(), cum.end(), rng.uniform() * total) - cum.begin();
-    const auto& f = m.faces[std::min(t, m.faces.size() - 1)];
+    const size_t ti = std::min(t, m.faces.size() - 1);
+    const auto& f = m.faces[ti];
     const Eigen::Vector3d a = m.vertices[f[0]], b = m.vertices[f[1]], cc = m.vertices[f[2]];
     const double r1 = std::sqrt(rng.uniform()), r2 = rng.uniform();
     c.points.push_back(((1 - r1) * a + r1 * (1 - r2) * b + r1 * r2 * cc).cast<float>());
     c.normals.push_back((b - a).cross(cc - a).normalized().cast<float>());
+    c.sample_triangle.push_back(static_cast<int32_t>(ti));
   }
   c.top_z_mm = static_cast<float>(mesh_bbox(m).max().z());
   c.bottom_z_mm = static_cast<float>(mesh_bbox(m).min().z());
@@ -184,6 +215,88 @@ struct Registrar::Impl {
     }
     tree->findNeighbors(rs, q.data(), nanoflann::SearchParams(10));
     return idx;
+  }
+
+  // The point of the model's surface closest to q: on the triangles of its
+  // nearest samples (near an edge the nearest sample can lie on the other
+  // face).
+  Eigen::Vector3f closest_on_surface(const Eigen::Vector3f& q) const {
+    constexpr size_t kK = 8;
+    size_t idx[kK];
+    float d2[kK];
+    nanoflann::KNNResultSet<float> rs(kK);
+    rs.init(idx, d2);
+    tree->findNeighbors(rs, q.data(), nanoflann::SearchParams(10));
+    Eigen::Vector3f best = model.points[idx[0]];
+    float best_d2 = std::numeric_limits<float>::infinity();
+    int32_t tried[kK];
+    size_t n_tried = 0;
+    for (size_t i = 0; i < rs.size(); ++i) {
+      const int32_t t = model.sample_triangle[idx[i]];
+      if (std::find(tried, tried + n_tried, t) != tried + n_tried) continue;
+      tried[n_tried++] = t;
+      const auto& tri = model.triangles[static_cast<size_t>(t)];
+      const Eigen::Vector3f c = closest_on_triangle(q, tri[0], tri[1], tri[2]);
+      const float d = (c - q).squaredNorm();
+      if (d < best_d2) best_d2 = d, best = c;
+    }
+    return best;
+  }
+
+  // Besl and McKay's ICP: point-to-point, each scene point paired with the
+  // closest point of the model's surface (its triangles) rather than of its
+  // samples, each step solved by PCL's SVD estimator (the one
+  // pcl::IterativeClosestPoint uses). With samples, a top-face point keeps
+  // its nearest sample, and the few side-wall points cannot pull the pose
+  // further than about sample spacing x (top points / side points): 1.7-3.0
+  // deg off on exact hex points with 150k samples. Point-to-point moves
+  // along a face by a few percent of the remaining error per step, so each
+  // step is then doubled while the cost falls (a line search along it).
+  Isometry3 exact_icp(const PointCloud& scene, Isometry3 T, const RegisterParams& p, int& its) const {
+    const double max2 = p.max_correspondence_mm * p.max_correspondence_mm;
+    pcl::PointCloud<pcl::PointXYZ> src, tgt;
+    // Truncated cost at T_; with `fill`, its pairs (within max_correspondence).
+    const auto pair_up = [&](const Isometry3& T_, bool fill) {
+      const Eigen::Matrix3f R = T_.linear().cast<float>();
+      const Eigen::Vector3f t = T_.translation().cast<float>();
+      if (fill) src.clear(), tgt.clear();
+      double cost = 0;
+      for (const auto& s : scene) {
+        const Eigen::Vector3f q = R * s + t, c = closest_on_surface(q);
+        const double d2 = (c - q).squaredNorm();
+        cost += std::min(d2, max2);
+        if (!fill || d2 > max2) continue;
+        src.push_back(pcl::PointXYZ(q.x(), q.y(), q.z()));
+        tgt.push_back(pcl::PointXYZ(c.x(), c.y(), c.z()));
+      }
+      return cost;
+    };
+    const pcl::registration::TransformationEstimationSVD<pcl::PointXYZ, pcl::PointXYZ, double> svd;
+    pair_up(T, true);
+    for (its = 0; its < p.exact_iterations && src.size() >= 3; ++its) {
+      Eigen::Matrix4d D;
+      svd.estimateRigidTransformation(src, tgt, D);
+      Isometry3 step = Isometry3::Identity();
+      step.matrix() = D;
+      const Eigen::AngleAxisd aa(step.linear());
+      Eigen::Matrix<double, 6, 1> x;
+      x << aa.angle() * aa.axis(), step.translation();
+      Isometry3 next = step * T;
+      double next_cost = pair_up(next, false);
+      for (double lambda = 2; lambda <= 1024; lambda *= 2) {
+        const Isometry3 further = exp_se3(x * (lambda - 1)) * next;
+        const double c = pair_up(further, false);
+        if (!(c < next_cost)) break;
+        next = further, next_cost = c;
+      }
+      // Done when a step moves the points less than convergence_mm (the
+      // rotation's move counted at a 30 mm radius).
+      const bool small = step.translation().norm() < p.convergence_mm && aa.angle() * 30 < p.convergence_mm;
+      T = next;
+      pair_up(T, true);
+      if (small) break;
+    }
+    return T;
   }
 
   // Truncated mean squared distance (lower is better), fitness and inlier RMSE
@@ -325,7 +438,10 @@ struct Registrar::Impl {
       }
       pts.push_back({(c + lambda * dir).head<2>(), w});
     };
-    const size_t ss = std::max<size_t>(1, plane.selected.size() / 200), sb = std::max<size_t>(1, plane.beyond.size() / 200);
+    // The likelihood takes about 200 of each (every second of K = 400); the
+    // sharp hinge every point, since only the few next to the edge count.
+    const size_t cap = likelihood ? 200 : std::numeric_limits<size_t>::max();
+    const size_t ss = std::max<size_t>(1, plane.selected.size() / cap), sb = std::max<size_t>(1, plane.beyond.size() / cap);
     for (size_t i = 0; i < plane.selected.size(); i += ss) add(plane.selected[i], true);
     for (size_t i = 0; i < plane.beyond.size(); i += sb) add(plane.beyond[i], false);
     const size_t n = pts.size();
@@ -397,11 +513,82 @@ struct Registrar::Impl {
       search(0, 1, 0.2, 0.1);
       if (angle) search(0.1 * deg, 0.05 * deg, 0, 1);
       if (!(best < 0.9 * base - 1e-3)) return T_cam_obj;
+      // The hinge is flat (to within the points' noise) over the angles the
+      // pixel-quantised outline allows, and its minimum lands anywhere in
+      // that interval. Take the mean angle under exp(-hinge sum / rmse) (the
+      // hinge as a Laplace likelihood whose scale is a point's noise), over
+      // +-5 deg of the minimum, each angle at its best shift near the
+      // minimum's. On 40 seeded views of a noisy hex ring (no edge jitter)
+      // more than 1 deg off: 13-20 of 40 -> 7 (with refit_axis).
+      if (angle) {
+        struct AtAngle {
+          double a, pen, x, y;
+        };
+        std::vector<AtAngle> profile;
+        double lowest = best;
+        for (int k = -20; k <= 20; ++k) {
+          AtAngle q{a + k * 0.25 * deg, std::numeric_limits<double>::infinity(), x, y};
+          for (int i = -3; i <= 3; ++i)
+            for (int j = -3; j <= 3; ++j) {
+              const double pen = penalty(q.a, x + 0.2 * i, y + 0.2 * j);
+              if (pen < q.pen) q.pen = pen, q.x = x + 0.2 * i, q.y = y + 0.2 * j;
+            }
+          profile.push_back(q);
+          lowest = std::min(lowest, q.pen);
+        }
+        const double scale = std::max(0.3, rmse_mm) / static_cast<double>(n);  // in mean-hinge units
+        double wsum = 0, asum = 0;
+        for (const AtAngle& q : profile) {
+          const double w = std::exp(-(q.pen - lowest) / scale);
+          wsum += w, asum += w * q.a;
+        }
+        const double mean = asum / wsum;
+        const AtAngle* nearest_q = &profile[0];
+        for (const AtAngle& q : profile)
+          if (std::abs(q.a - mean) < std::abs(nearest_q->a - mean)) nearest_q = &q;
+        a = mean, x = nearest_q->x, y = nearest_q->y;
+      }
     }
     Isometry3 M = Isometry3::Identity();
     M.linear() = Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ()).toRotationMatrix();
     M.translation() = Eigen::Vector3d(x, y, 0);
     return T_cam_obj * M;
+  }
+
+  // The object's axis from a least-squares plane through the points on its
+  // top face alone: inside the footprint (by margin_mm, at the pose's
+  // in-plane position) and within gate_mm of the pose's top plane, twice
+  // (the second time about the first plane). ICP's axis also answers to the
+  // side walls' and the edges' points, whose nearest model face flips
+  // between top and wall under noise. The pose keeps its in-plane position:
+  // the centroid of those points stays where it was in the object's xy.
+  Isometry3 refit_axis(const PointCloud& scene, const Isometry3& T_cam_obj, double margin_mm, double gate_mm) const {
+    Isometry3 T = T_cam_obj;
+    for (int pass = 0; pass < 2; ++pass) {
+      const Isometry3 T_obj_cam = T.inverse();
+      std::vector<Eigen::Vector3d> top;
+      for (const auto& p : scene) {
+        const Eigen::Vector3d q = T_obj_cam * p.cast<double>();
+        if (std::abs(q.z() - model.top_z_mm) <= gate_mm && footprint_distance(q) <= -margin_mm) top.push_back(p.cast<double>());
+      }
+      if (top.size() < 20) return T;
+      Eigen::Vector3d c = Eigen::Vector3d::Zero();
+      for (const auto& p : top) c += p;
+      c /= double(top.size());
+      Eigen::Matrix3d C = Eigen::Matrix3d::Zero();
+      for (const auto& p : top) C += (p - c) * (p - c).transpose();
+      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(C);
+      Eigen::Vector3d z = es.eigenvectors().col(0);
+      const Eigen::Vector3d z_old = T.linear().col(2);
+      if (z.dot(z_old) < 0) z = -z;
+      if (std::acos(std::min(1.0, z.dot(z_old))) > 5 * M_PI / 180) return T;  // not a refinement: keep the pose
+      const Eigen::Vector3d q_old = T_obj_cam * c;
+      Isometry3 Tn = Isometry3::Identity();
+      Tn.linear() = Eigen::Quaterniond::FromTwoVectors(z_old, z).toRotationMatrix() * T.linear();
+      Tn.translation() = c - Tn.linear() * Eigen::Vector3d(q_old.x(), q_old.y(), model.top_z_mm);
+      T = Tn;
+    }
+    return T;
   }
 
   // Truncated mean squared distance through the closest-point map (the fast
@@ -660,6 +847,13 @@ RegisterResult Registrar::register_points(const PointCloud& scene, const PlaneFi
       s.score(scene, best.T_cam_obj.inverse(), p.max_correspondence_mm, best.fitness, best.inlier_rmse_mm);
     }
   }
+  if (p.method == RegisterMethod::PclIcp && best.start >= 0 && best.inlier_rmse_mm < p.polish_below_rmse_mm &&
+      p.exact_iterations > 0) {
+    int its = 0;
+    best.T_cam_obj = s.exact_icp(scene, best.T_cam_obj.inverse(), p, its).inverse();
+    best.iterations += its;
+    s.score(scene, best.T_cam_obj.inverse(), p.max_correspondence_mm, best.fitness, best.inlier_rmse_mm);
+  }
   // The silhouette is pixel-quantised: it helps only where surface noise
   // dominates (inlier RMSE above the polish threshold), not on near-exact points.
   if (p.refine_in_plane && best.start >= 0 && !s.model.footprint_sdf.empty() &&
@@ -669,6 +863,10 @@ RegisterResult Registrar::register_points(const PointCloud& scene, const PlaneFi
                                                 &best.in_plane_spread_deg);
     if (refined.matrix() != best.T_cam_obj.matrix()) {  // re-score only a moved pose (kd-tree queries)
       best.T_cam_obj = refined;
+      s.score(scene, best.T_cam_obj.inverse(), p.max_correspondence_mm, best.fitness, best.inlier_rmse_mm);
+    }
+    if (p.refit_axis && p.silhouette_sigma_mm <= 0) {
+      best.T_cam_obj = s.refit_axis(scene, best.T_cam_obj, p.axis_margin_mm, 3 * best.inlier_rmse_mm);
       s.score(scene, best.T_cam_obj.inverse(), p.max_correspondence_mm, best.fitness, best.inlier_rmse_mm);
     }
   }

@@ -2,7 +2,9 @@
 // Section 3.2 of the paper: the 6-DoF pose of a detected object from its
 // selected points (pipeline/geometry) and the CAD model's point cloud.
 // Three paths, all from the same initial poses:
-//   PclIcp           PCL point-to-point ICP (the paper's method; the reference)
+//   PclIcp           PCL point-to-point ICP (the paper's method; the reference);
+//                    on near-exact points then point-to-point to the closest
+//                    points of the model's triangles (Besl and McKay)
 //   PclIcpNormals    PCL point-to-plane ICP (IterativeClosestPointWithNormals)
 //   Fast             binpick's point-to-plane Gauss-Newton (Levenberg-Marquardt
 //                    step control) on a precomputed closest-point voxel map
@@ -10,7 +12,9 @@
 //                    (checked against PclIcp)
 // The scene points are aligned to the model (each scene point finds its
 // nearest model point), which suits partial views of the top of a ring.
+#include <array>
 #include <cmath>
+#include <cstdint>
 #include <memory>
 #include <opencv2/core.hpp>
 #include <vector>
@@ -25,6 +29,10 @@ namespace binpick {
 struct ModelCloud {
   PointCloud points;
   std::vector<Eigen::Vector3f> normals;
+  // The mesh's triangles (vertices a, b, c) and, per sample, its triangle:
+  // closest points on the surface itself (RegisterParams::exact_iterations).
+  std::vector<std::array<Eigen::Vector3f, 3>> triangles;
+  std::vector<int32_t> sample_triangle;
   float top_z_mm = 0;              // highest model z: the top face the camera sees first
   float bottom_z_mm = 0;           // lowest model z
   double symmetry_period_rad = 0;  // in-plane rotation period about z (0 = continuous)
@@ -60,6 +68,10 @@ struct RegisterParams {
   // ~1.5 mm and gains nothing from it).
   int polish_iterations = 10;
   double polish_below_rmse_mm = 0.5;
+  // PclIcp path, on the same near-exact points: point-to-point iterations
+  // with closest points on the model's triangles instead of its samples
+  // (Besl and McKay's ICP), which PCL's sampled target cannot give.
+  int exact_iterations = 200;
   // After ICP: search the in-plane pose, the angle about the object's axis
   // (over the whole symmetry period; only for a discrete symmetry such as
   // the hex ring's) and the shift in its plane (+-1.6 mm), that best
@@ -75,9 +87,22 @@ struct RegisterParams {
   // at 0.7 m; mixed pixels widen it. Oracle pick loop, hex ring, 60 picks: TP
   // 50 / 52 / 53 / 53 at sigma 2 / 3 / 4.5 / 6 (26 of 60 with the hinge's
   // +-10 deg window). sigma <= 0: a sensor without lateral noise (sharp,
-  // pixel-quantised edges): the hinge within +-10 deg of the ICP pose, which
-  // is finer there (a lone noisy ring within 1 deg; the likelihood 1.1-2.2 deg).
+  // pixel-quantised edges): the hinge over every point within +-10 deg of
+  // the ICP pose, which is finer there (a lone noisy ring within 1 deg; the
+  // likelihood 1.1-2.2 deg), and the mean angle over its flat minimum.
   double silhouette_sigma_mm = 4.5;
+  // Sharp edges (silhouette_sigma_mm <= 0) only: after the silhouette, the
+  // axis refitted by least squares to the points on the top face alone
+  // (inside the footprint by axis_margin_mm, within 3 inlier RMSE of its
+  // plane). ICP's axis also answers to the points on the side walls and
+  // edges. Noisy hex ring without edge jitter, 40 seeded views: axis error
+  // median 0.52-0.54 -> 0.37-0.40 deg (a least-squares plane through the
+  // true top-face pixels: 0.41). Not with edge jitter: there the paper
+  // benchmark lost 0-11 hex TP per seed with it (seeds 1 and 2, before or
+  // after the silhouette, margin widened by the angle's spread or not), and
+  // the circular ring gained 4 TP on seed 1 and none on seeds 2-4.
+  bool refit_axis = true;
+  double axis_margin_mm = 0.5;
 };
 
 struct RegisterResult {
