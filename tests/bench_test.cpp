@@ -15,6 +15,7 @@
 #include "bench/experiments/render_job.hpp"
 #include "pipeline/types/atomic_file.hpp"
 #include "pipeline/types/error.hpp"
+#include "tests/scratch_dir.hpp"
 
 using namespace binpick;
 namespace fs = std::filesystem;
@@ -22,7 +23,7 @@ namespace fs = std::filesystem;
 namespace {
 
 fs::path temp(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("binpick_bench_" + std::to_string(::getpid()) + "_" + name);
+  const fs::path d = binpick::test::scratch_root("bench_test") / name;
   fs::remove_all(d);
   return d;
 }

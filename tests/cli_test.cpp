@@ -13,6 +13,7 @@
 
 #include "bench/train/darknet_cfg.hpp"
 #include "pipeline/types/atomic_file.hpp"
+#include "tests/scratch_dir.hpp"
 
 namespace fs = std::filesystem;
 
@@ -37,7 +38,7 @@ CmdResult run(const std::string& args) {
 }
 
 fs::path fresh(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("binpick_cli_" + std::to_string(::getpid()) + "_" + name);
+  const fs::path d = binpick::test::scratch_root("cli_test") / name;
   fs::remove_all(d);
   return d;
 }

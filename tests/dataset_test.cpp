@@ -20,6 +20,7 @@
 #include "pipeline/types/atomic_file.hpp"
 #include "pipeline/types/error.hpp"
 #include "pipeline/types/rng.hpp"
+#include "tests/scratch_dir.hpp"
 
 using namespace binpick;
 namespace fs = std::filesystem;
@@ -28,7 +29,7 @@ using json = nlohmann::json;
 namespace {
 
 fs::path temp(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("binpick_ds_" + std::to_string(::getpid()) + "_" + name);
+  const fs::path d = binpick::test::scratch_root("dataset_test") / name;
   fs::remove_all(d);
   return d;
 }

@@ -9,6 +9,7 @@
 
 #include "pipeline/model/object_model.hpp"
 #include "pipeline/types/error.hpp"
+#include "tests/scratch_dir.hpp"
 
 using namespace binpick;
 namespace fs = std::filesystem;
@@ -19,7 +20,7 @@ const RingParams kHex{45, 30, 5, 6, 0};
 const RingParams kCircular{70, 55, 10, 0, 0};
 
 fs::path temp_dir(const std::string& name) {
-  fs::path d = fs::temp_directory_path() / ("binpick_model_test_" + std::to_string(::getpid()) + "_" + name);
+  fs::path d = binpick::test::scratch_root("model_test") / name;
   fs::remove_all(d);
   fs::create_directories(d);
   return d;

@@ -23,6 +23,7 @@
 #include "pipeline/types/atomic_file.hpp"
 #include "pipeline/types/error.hpp"
 #include "pipeline/types/rng.hpp"
+#include "tests/scratch_dir.hpp"
 
 using namespace binpick;
 namespace fs = std::filesystem;
@@ -463,7 +464,7 @@ YoloNetSpec tiny_net(int classes, int filters) {
 }
 
 fs::path temp_dir(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("binpick_pipeline_test_" + std::to_string(getpid())) / name;
+  const fs::path d = binpick::test::scratch_root("pipeline_test") / name;
   fs::remove_all(d);
   fs::create_directories(d);
   return d;

@@ -16,6 +16,7 @@
 #include "pipeline/detect/yolo_detector.hpp"
 #include "pipeline/types/atomic_file.hpp"
 #include "pipeline/types/error.hpp"
+#include "tests/scratch_dir.hpp"
 
 using namespace binpick;
 namespace fs = std::filesystem;
@@ -23,7 +24,7 @@ namespace fs = std::filesystem;
 namespace {
 
 fs::path temp(const std::string& name) {
-  const fs::path d = fs::temp_directory_path() / ("binpick_train_test_" + std::to_string(getpid())) / name;
+  const fs::path d = binpick::test::scratch_root("train_test") / name;
   fs::remove_all(d);
   return d;
 }
