@@ -225,11 +225,14 @@ int main(int argc, char** argv) {
   auto* de = app.add_subcommand("eval-detector", "AP@0.5 of a YOLO model folder on a binpick Darknet dataset split");
   std::filesystem::path de_model, de_dataset;
   std::string de_list = "valid.txt";
-  double de_threshold = 0.25;
+  double de_threshold = 0.25, de_iou = 0.5;
   de->add_option("--model", de_model, "Model folder (NAME.cfg, NAME.weights, NAME.names), e.g. assets/detectors/hex_ring")->required();
   de->add_option("--dataset", de_dataset, "A binpick dataset made with --format darknet")->required();
   de->add_option("--list", de_list, "Image list inside the Darknet folder")->capture_default_str();
   de->add_option("--threshold", de_threshold, "Score threshold of the precision and recall")->capture_default_str();
+  de->add_option("--iou", de_iou, "Box IoU a detection needs to match a labelled ring (0.5: AP@0.5; 0.75: COCO's AP75)")
+      ->check(CLI::Range(0.05, 0.95))
+      ->capture_default_str();
 
   try {
     app.parse(argc, argv);
@@ -276,11 +279,11 @@ int main(int argc, char** argv) {
       yp.roi = cv::Rect(0, 0, 1 << 20, 1 << 20);  // the whole image: the dataset's images are already roi.txt's crop
       const std::unique_ptr<YoloDetector> det = YoloDetector::from_dir(de_model, yp);
       const std::filesystem::path dn = darknet_folder(de_dataset);
-      const DetectionEval e = evaluate_detector(*det, dn, de_list, static_cast<int>(det->class_names().size()), 0.5,
+      const DetectionEval e = evaluate_detector(*det, dn, de_list, static_cast<int>(det->class_names().size()), de_iou,
                                                 de_threshold);
-      std::printf("eval-detector %s on %s (%d images, %d boxes, %d don't care): AP@0.5 %.3f (strict %.3f), "
+      std::printf("eval-detector %s on %s (%d images, %d boxes, %d don't care): AP@%.2g %.3f (strict %.3f), "
                   "precision %.3f recall %.3f at %.2f (%d of its detections on don't-care boxes), %.1f ms per image\n",
-                  de_model.c_str(), (dn / de_list).c_str(), e.images, e.ground_truth, e.dont_care, e.ap, e.ap_strict,
+                  de_model.c_str(), (dn / de_list).c_str(), e.images, e.ground_truth, e.dont_care, de_iou, e.ap, e.ap_strict,
                   e.precision, e.recall, de_threshold, e.dont_care_matched, e.ms_per_image);
       return 0;
     }
