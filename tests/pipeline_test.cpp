@@ -639,6 +639,20 @@ TEST(DetectorEvaluation, KnownCasesGiveKnownApPrecisionAndRecall) {
   EXPECT_DOUBLE_EQ(evaluate_detector(wrong, d, "valid.txt", 2).ap, 0.0);
 }
 
+// eval-detector --iou: a box 4 px off the 20 x 20 label overlaps it by
+// 16 x 20 / (2 x 400 - 320) = 2/3: a hit at 0.5 and 0.6, a miss and an FP at 0.75.
+TEST(DetectorEvaluation, TheIouBoundDecidesWhatMatches) {
+  const fs::path d = tiny_darknet_split("eval_iou", "0 0.2 0.4 0.2 0.4\n");
+  ScriptedDetector s;
+  for (const double iou : {0.5, 0.6, 0.75}) {
+    s.next = 0;
+    s.per_image = {{{cv::Rect(14, 10, 20, 20), 0, 0.9f}}, {}};
+    const DetectionEval e = evaluate_detector(s, d, "valid.txt", 1, iou);
+    EXPECT_DOUBLE_EQ(e.ap, iou < 2.0 / 3 ? 1.0 : 0.0) << iou;
+    EXPECT_DOUBLE_EQ(e.precision, iou < 2.0 / 3 ? 1.0 : 0.0) << iou;
+  }
+}
+
 TEST(DetectorEvaluation, DontCareBoxesAreNeitherHitsNorFalsePositives) {
   // Box A is ground truth; C (x 40-50, y 0-10) is a "don't care" box.
   const fs::path d = tiny_darknet_split("eval_dont_care", "0 0.2 0.4 0.2 0.4\n");
