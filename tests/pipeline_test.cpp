@@ -653,6 +653,37 @@ TEST(DetectorEvaluation, TheIouBoundDecidesWhatMatches) {
   }
 }
 
+// The AP interval resamples whole piles (SCENE_FRAME.png): pile 0's two
+// frames are found, pile 1's are missed. Over all frames AP is 1/2; a
+// resample of pile 0 twice gives 1, of pile 1 twice 0, so the interval
+// spans 0-1. With both piles found it is 1-1.
+TEST(DetectorEvaluation, ApIntervalResamplesWholePiles) {
+  const fs::path d = temp_dir("eval_piles");
+  fs::create_directories(d / "images");
+  fs::create_directories(d / "labels");
+  std::string list;
+  for (const char* n : {"000000_000000", "000000_000001", "000001_000000", "000001_000001"}) {
+    cv::imwrite((d / "images" / (std::string(n) + ".png")).string(), cv::Mat(50, 100, CV_8UC3, cv::Scalar(0)));
+    std::ofstream(d / "labels" / (std::string(n) + ".txt")) << "0 0.2 0.4 0.2 0.4\n";
+    list += std::string("images/") + n + ".png\n";
+  }
+  std::ofstream(d / "valid.txt") << list;
+  const Detection A{cv::Rect(10, 10, 20, 20), 0, 0.9f};
+  ScriptedDetector half;
+  half.per_image = {{A}, {A}, {}, {}};
+  const DetectionEval h = evaluate_detector(half, d, "valid.txt", 1);
+  EXPECT_EQ(h.piles, 2);
+  EXPECT_DOUBLE_EQ(h.ap, 0.5);
+  EXPECT_DOUBLE_EQ(h.ap_lo, 0.0);
+  EXPECT_DOUBLE_EQ(h.ap_hi, 1.0);
+  ScriptedDetector all;
+  all.per_image = {{A}, {A}, {A}, {A}};
+  const DetectionEval a = evaluate_detector(all, d, "valid.txt", 1);
+  EXPECT_DOUBLE_EQ(a.ap, 1.0);
+  EXPECT_DOUBLE_EQ(a.ap_lo, 1.0);
+  EXPECT_DOUBLE_EQ(a.ap_hi, 1.0);
+}
+
 TEST(DetectorEvaluation, DontCareBoxesAreNeitherHitsNorFalsePositives) {
   // Box A is ground truth; C (x 40-50, y 0-10) is a "don't care" box.
   const fs::path d = tiny_darknet_split("eval_dont_care", "0 0.2 0.4 0.2 0.4\n");

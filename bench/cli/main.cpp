@@ -281,9 +281,11 @@ int main(int argc, char** argv) {
       const std::filesystem::path dn = darknet_folder(de_dataset);
       const DetectionEval e = evaluate_detector(*det, dn, de_list, static_cast<int>(det->class_names().size()), de_iou,
                                                 de_threshold);
-      std::printf("eval-detector %s on %s (%d images, %d boxes, %d don't care): AP@%.2g %.3f (strict %.3f), "
+      std::printf("eval-detector %s on %s (%d images of %d piles, %d boxes, %d don't care): AP@%.2g %.3f "
+                  "(95 %% CI %.3f-%.3f; strict %.3f), "
                   "precision %.3f recall %.3f at %.2f (%d of its detections on don't-care boxes), %.1f ms per image\n",
-                  de_model.c_str(), (dn / de_list).c_str(), e.images, e.ground_truth, e.dont_care, de_iou, e.ap, e.ap_strict,
+                  de_model.c_str(), (dn / de_list).c_str(), e.images, e.piles, e.ground_truth, e.dont_care, de_iou, e.ap,
+                  e.ap_lo, e.ap_hi, e.ap_strict,
                   e.precision, e.recall, de_threshold, e.dont_care_matched, e.ms_per_image);
       return 0;
     }

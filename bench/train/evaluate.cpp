@@ -3,10 +3,12 @@
 #include <algorithm>
 #include <chrono>
 #include <fstream>
+#include <map>
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
 
 #include "pipeline/types/error.hpp"
+#include "pipeline/types/rng.hpp"
 
 namespace binpick {
 namespace fs = std::filesystem;
@@ -51,47 +53,66 @@ int best_match(const Box& d, const std::vector<Box>& boxes, const std::vector<ch
   int best = -1;
   double best_iou = min_iou;
   for (size_t g = 0; g < boxes.size(); ++g)
-    if ((!used || !(*used)[g]) && boxes[g].image == d.image && boxes[g].cls == d.cls &&
-        box_iou(d.r, boxes[g].r) >= best_iou) {
+    if ((!used || !(*used)[g]) && boxes[g].cls == d.cls && box_iou(d.r, boxes[g].r) >= best_iou) {
       best_iou = box_iou(d.r, boxes[g].r);
       best = static_cast<int>(g);
     }
   return best;
 }
 
-// Greedy matching by score: +1 TP, 0 a "don't care" match (neither), -1 FP.
-std::vector<int> match(std::vector<Box>& dets, const std::vector<Box>& gts, const std::vector<Box>& dont_care,
-                       double min_iou) {
-  std::stable_sort(dets.begin(), dets.end(), [](const Box& a, const Box& b) { return a.score > b.score; });
+// A detection's outcome under greedy matching by score within its image
+// (matches never cross images, so this is the dataset-wide greedy match).
+struct Scored {
+  double score;
+  int outcome;   // +1 TP, 0 a "don't care" match (neither), -1 FP
+  size_t order;  // detection order over the dataset: ties keep it
+};
+
+// One image's boxes of one class.
+std::vector<Scored> match_image(std::vector<std::pair<Box, size_t>> dets, const std::vector<Box>& gts,
+                                const std::vector<Box>& dont_care, double min_iou) {
+  std::stable_sort(dets.begin(), dets.end(), [](const auto& a, const auto& b) { return a.first.score > b.first.score; });
   std::vector<char> used(gts.size(), 0);
-  std::vector<int> out;
-  for (const Box& d : dets) {
+  std::vector<Scored> out;
+  for (const auto& [d, order] : dets) {
     const int g = best_match(d, gts, &used, min_iou);
     if (g >= 0) used[g] = 1;
-    out.push_back(g >= 0 ? 1 : best_match(d, dont_care, nullptr, min_iou) >= 0 ? 0 : -1);
+    out.push_back({d.score, g >= 0 ? 1 : best_match(d, dont_care, nullptr, min_iou) >= 0 ? 0 : -1, order});
   }
   return out;
 }
 
-// All-point interpolated AP of one class.
-double average_precision(std::vector<Box> dets, const std::vector<Box>& gts, const std::vector<Box>& dont_care,
-                         double min_iou) {
-  if (gts.empty()) return 0;
+// All-point interpolated AP of one class from its detections' outcomes;
+// `strict`: a "don't care" match is an FP.
+double average_precision(std::vector<Scored> dets, int ground_truth, bool strict) {
+  if (ground_truth == 0) return 0;
+  std::sort(dets.begin(), dets.end(),
+            [](const Scored& a, const Scored& b) { return a.score != b.score ? a.score > b.score : a.order < b.order; });
   std::vector<double> prec, rec;
   int tp = 0, fp = 0;
-  for (const int m : match(dets, gts, dont_care, min_iou)) {
+  for (const Scored& d : dets) {
+    const int m = strict && d.outcome == 0 ? -1 : d.outcome;
     if (m == 0) continue;
     (m > 0 ? tp : fp) += 1;
     prec.push_back(double(tp) / (tp + fp));
-    rec.push_back(double(tp) / gts.size());
+    rec.push_back(double(tp) / ground_truth);
   }
+  // Interpolated precision: the best at this recall or beyond.
+  for (size_t i = prec.size(); i-- > 1;) prec[i - 1] = std::max(prec[i - 1], prec[i]);
   double ap = 0, prev_r = 0;
   for (size_t i = 0; i < prec.size(); ++i) {
-    const double p_max = *std::max_element(prec.begin() + i, prec.end());
-    ap += (rec[i] - prev_r) * p_max;
+    ap += (rec[i] - prev_r) * prec[i];
     prev_r = rec[i];
   }
   return ap;
+}
+
+// The pile an image comes from: binpick names them SCENE_FRAME[_tN].png.
+// Other names: each image on its own.
+std::string pile_of(const std::string& image) {
+  const std::string stem = fs::path(image).stem().string();
+  const size_t cut = stem.find('_');
+  return cut == std::string::npos || cut == 0 ? image : stem.substr(0, cut);
 }
 
 // DIR/images/X.png -> DIR/<folder>/X.txt
@@ -134,35 +155,80 @@ DetectionEval evaluate_detector(Detector& det, const fs::path& dataset, const st
   }
   ev.images = static_cast<int>(images.size());
   ev.ground_truth = static_cast<int>(gts.size());
+  ev.dont_care = static_cast<int>(dont_care.size());
   ev.ms_per_image = ms / images.size();
-  const auto of_class = [](const std::vector<Box>& v, int c) {
+  // Each image's outcomes per class, then AP over all images, and over
+  // resampled piles for its interval.
+  const auto on = [](const std::vector<Box>& v, int image, int c) {
     std::vector<Box> out;
     for (const Box& b : v)
-      if (b.cls == c) out.push_back(b);
+      if (b.image == image && b.cls == c) out.push_back(b);
     return out;
   };
-  int with_gt = 0;
-  for (int c = 0; c < classes; ++c) {
-    const std::vector<Box> gc = of_class(gts, c);
-    ev.ap_per_class.push_back(average_precision(of_class(dets, c), gc, of_class(dont_care, c), min_iou));
-    const double strict = average_precision(of_class(dets, c), gc, {}, min_iou);
-    if (!gc.empty()) {
-      ev.ap += ev.ap_per_class.back();
-      ev.ap_strict += strict;
-      ++with_gt;
+  std::vector<std::vector<std::vector<Scored>>> scored(images.size(), std::vector<std::vector<Scored>>(classes));
+  std::vector<std::vector<int>> gt_count(images.size(), std::vector<int>(classes, 0));
+  for (size_t i = 0; i < images.size(); ++i)
+    for (int c = 0; c < classes; ++c) {
+      std::vector<std::pair<Box, size_t>> di;
+      for (size_t k = 0; k < dets.size(); ++k)
+        if (dets[k].image == int(i) && dets[k].cls == c) di.emplace_back(dets[k], k);
+      const std::vector<Box> gi = on(gts, int(i), c);
+      gt_count[i][c] = static_cast<int>(gi.size());
+      scored[i][c] = match_image(std::move(di), gi, on(dont_care, int(i), c), min_iou);
     }
-  }
-  if (with_gt) ev.ap /= with_gt, ev.ap_strict /= with_gt;
-  ev.dont_care = static_cast<int>(dont_care.size());
-  // Precision and recall at the threshold (all classes together).
-  std::vector<Box> kept;
-  for (const Box& b : dets)
-    if (b.score >= threshold) kept.push_back(b);
+  // Mean AP over the classes with ground truth, of the images listed (with repeats).
+  const auto mean_ap = [&](const std::vector<size_t>& list, bool strict, std::vector<double>* per_class) {
+    double sum = 0;
+    int with_gt = 0;
+    for (int c = 0; c < classes; ++c) {
+      std::vector<Scored> all;
+      int n_gt = 0;
+      for (size_t copy = 0; copy < list.size(); ++copy) {
+        n_gt += gt_count[list[copy]][c];
+        for (Scored x : scored[list[copy]][c]) {
+          x.order += copy * dets.size();  // a repeated image ranks after the earlier copy at equal score
+          all.push_back(x);
+        }
+      }
+      const double ap = average_precision(std::move(all), n_gt, strict);
+      if (per_class) per_class->push_back(ap);
+      if (n_gt > 0) sum += ap, ++with_gt;
+    }
+    return with_gt ? sum / with_gt : 0.0;
+  };
+  std::vector<size_t> every(images.size());
+  for (size_t i = 0; i < every.size(); ++i) every[i] = i;
+  ev.ap = mean_ap(every, false, &ev.ap_per_class);
+  ev.ap_strict = mean_ap(every, true, nullptr);
+  // Precision and recall at the threshold (all classes together): a
+  // detection's greedy match depends only on those scored above it.
   int tp = 0, fp = 0;
-  for (const int m : match(kept, gts, dont_care, min_iou)) (m > 0 ? tp : m < 0 ? fp : ev.dont_care_matched) += 1;
-  ev.detections = static_cast<int>(kept.size());
+  for (const auto& per_image : scored)
+    for (const auto& per_class : per_image)
+      for (const Scored& x : per_class)
+        if (x.score >= threshold) (x.outcome > 0 ? tp : x.outcome < 0 ? fp : ev.dont_care_matched) += 1, ++ev.detections;
   ev.precision = tp + fp == 0 ? 0 : double(tp) / (tp + fp);
   ev.recall = gts.empty() ? 0 : double(tp) / gts.size();
+  // 95 % percentile bootstrap of AP over piles: the frames of one pile are
+  // alike, so whole piles are resampled (seeded: the same data gives the same interval).
+  std::map<std::string, std::vector<size_t>> piles;
+  for (size_t i = 0; i < images.size(); ++i) piles[pile_of(images[i])].push_back(i);
+  std::vector<const std::vector<size_t>*> pile_list;
+  for (const auto& [name, members] : piles) pile_list.push_back(&members);
+  ev.piles = static_cast<int>(pile_list.size());
+  Rng rng(0xA9B007);
+  std::vector<double> aps;
+  for (int b = 0; b < kApBootstrapResamples; ++b) {
+    std::vector<size_t> list;
+    for (size_t k = 0; k < pile_list.size(); ++k) {
+      const size_t pick = std::min(pile_list.size() - 1, static_cast<size_t>(rng.uniform() * pile_list.size()));
+      list.insert(list.end(), pile_list[pick]->begin(), pile_list[pick]->end());
+    }
+    aps.push_back(mean_ap(list, false, nullptr));
+  }
+  std::sort(aps.begin(), aps.end());
+  ev.ap_lo = aps[size_t(0.025 * aps.size())];
+  ev.ap_hi = aps[size_t(0.975 * aps.size()) - 1];
   return ev;
 }
 

@@ -17,9 +17,15 @@
 
 namespace binpick {
 
+inline constexpr int kApBootstrapResamples = 1000;
+
 struct DetectionEval {
   double ap = 0;                 // mean over classes with ground truth, "don't care" boxes ignored
   double ap_strict = 0;          // the same, every unmatched detection an FP
+  // 95 % interval of `ap`: percentile bootstrap over piles (images named
+  // SCENE_FRAME*.png; the frames of one pile are alike), seeded.
+  double ap_lo = 0, ap_hi = 0;
+  int piles = 0;
   std::vector<double> ap_per_class;
   double precision = 0, recall = 0;  // at `threshold`
   int images = 0, ground_truth = 0, detections = 0;

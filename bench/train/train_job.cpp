@@ -193,7 +193,7 @@ TrainReport run_training(const TrainOptions& o) {
       static const std::regex it_re(R"(_(\d+)$)");
       const int it = std::regex_search(stem, m, it_re) ? std::stoi(m[1]) : net.iterations;  // _final
       ev["checkpoints"].push_back({{"file", w.filename().string()}, {"iteration", it}, {"ap50", r.ap},
-                                   {"ap50_strict", r.ap_strict}, {"precision_at_0.25", r.precision}, {"recall_at_0.25", r.recall},
+                                   {"ap50_ci95", {r.ap_lo, r.ap_hi}}, {"ap50_strict", r.ap_strict}, {"precision_at_0.25", r.precision}, {"recall_at_0.25", r.recall},
                                    {"ms_per_image", r.ms_per_image}});
       if (r.ap > rep.best_ap || (r.ap == rep.best_ap && it > rep.best_iteration)) {
         rep.best_ap = r.ap;
