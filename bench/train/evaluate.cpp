@@ -206,7 +206,10 @@ DetectionEval evaluate_detector(Detector& det, const fs::path& dataset, const st
   for (const auto& per_image : scored)
     for (const auto& per_class : per_image)
       for (const Scored& x : per_class)
-        if (x.score >= threshold) (x.outcome > 0 ? tp : x.outcome < 0 ? fp : ev.dont_care_matched) += 1, ++ev.detections;
+        if (x.score >= threshold) {
+          ++ev.detections;
+          (x.outcome > 0 ? tp : x.outcome < 0 ? fp : ev.dont_care_matched) += 1;
+        }
   ev.precision = tp + fp == 0 ? 0 : double(tp) / (tp + fp);
   ev.recall = gts.empty() ? 0 : double(tp) / gts.size();
   // 95 % percentile bootstrap of AP over piles: the frames of one pile are
