@@ -81,9 +81,11 @@ TrainOptions tiny_options(const fs::path& dataset, const fs::path& out) {
 // (DatasetSpec::dont_care_band) and strict (every unmatched detection an
 // FP). Recorded 2026-12-17 over the whole precision-recall curve, once the
 // detector passed its own threshold to OpenCV's [yolo] layer (before, OpenCV
-// cut scores at 0.2: hex 0.993 / 0.915, circular 0.938 / 0.928).
+// cut scores at 0.2: hex 0.993 / 0.915, circular 0.938 / 0.928). The hex
+// model with YOLOv2's passthrough, shipped later that day: 1.000 / 0.978
+// (the one it replaced: 1.000 / 0.920).
 constexpr double kRecordedHexAp = 1.000, kRecordedCircularAp = 0.993;
-constexpr double kRecordedHexApStrict = 0.920, kRecordedCircularApStrict = 0.976;
+constexpr double kRecordedHexApStrict = 0.978, kRecordedCircularApStrict = 0.976;
 
 }  // namespace
 
