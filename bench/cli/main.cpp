@@ -222,7 +222,7 @@ int main(int argc, char** argv) {
   tr->add_flag("--passthrough", topt.net.passthrough,
                "YOLOv2's passthrough: the stride-8 features, reorganised, join the head's (bench/train/darknet_cfg.hpp)");
 
-  auto* de = app.add_subcommand("eval-detector", "AP@0.5 of a YOLO model folder on a binpick Darknet dataset split");
+  auto* de = app.add_subcommand("eval-detector", "AP (at box IoU 0.5 unless --iou), with its 95 % interval over piles, of a YOLO model folder on a binpick Darknet dataset split");
   std::filesystem::path de_model, de_dataset;
   std::string de_list = "valid.txt";
   double de_threshold = 0.25, de_iou = 0.5;
