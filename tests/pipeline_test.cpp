@@ -595,15 +595,25 @@ struct ScriptedDetector : Detector {
   std::string name() const override { return "scripted"; }
 };
 
-// A two-image Darknet split, 100 x 50 px: image 0 has boxes A and B of class 0.
-fs::path tiny_darknet_split(const std::string& name, const std::string& labels0) {
+// A Darknet split of black 100 x 50 px images, listed in order: (name, its
+// labels; empty: no label file).
+fs::path darknet_split(const std::string& name, const std::vector<std::pair<std::string, std::string>>& images) {
   const fs::path d = temp_dir(name);
   fs::create_directories(d / "images");
   fs::create_directories(d / "labels");
-  for (const char* n : {"a", "b"}) cv::imwrite((d / "images" / (std::string(n) + ".png")).string(), cv::Mat(50, 100, CV_8UC3, cv::Scalar(0)));
-  std::ofstream(d / "labels/a.txt") << labels0;
-  std::ofstream(d / "valid.txt") << "images/a.png\nimages/b.png\n";
+  std::string list;
+  for (const auto& [n, labels] : images) {
+    cv::imwrite((d / "images" / (n + ".png")).string(), cv::Mat(50, 100, CV_8UC3, cv::Scalar(0)));
+    if (!labels.empty()) std::ofstream(d / "labels" / (n + ".txt")) << labels;
+    list += "images/" + n + ".png\n";
+  }
+  std::ofstream(d / "valid.txt") << list;
   return d;
+}
+
+// A two-image split: image 0 (a.png) has `labels0`, image 1 none.
+fs::path tiny_darknet_split(const std::string& name, const std::string& labels0) {
+  return darknet_split(name, {{"a", labels0}, {"b", ""}});
 }
 
 }  // namespace
@@ -658,16 +668,9 @@ TEST(DetectorEvaluation, TheIouBoundDecidesWhatMatches) {
 // resample of pile 0 twice gives 1, of pile 1 twice 0, so the interval
 // spans 0-1. With both piles found it is 1-1.
 TEST(DetectorEvaluation, ApIntervalResamplesWholePiles) {
-  const fs::path d = temp_dir("eval_piles");
-  fs::create_directories(d / "images");
-  fs::create_directories(d / "labels");
-  std::string list;
-  for (const char* n : {"000000_000000", "000000_000001", "000001_000000", "000001_000001"}) {
-    cv::imwrite((d / "images" / (std::string(n) + ".png")).string(), cv::Mat(50, 100, CV_8UC3, cv::Scalar(0)));
-    std::ofstream(d / "labels" / (std::string(n) + ".txt")) << "0 0.2 0.4 0.2 0.4\n";
-    list += std::string("images/") + n + ".png\n";
-  }
-  std::ofstream(d / "valid.txt") << list;
+  const std::string box = "0 0.2 0.4 0.2 0.4\n";
+  const fs::path d = darknet_split("eval_piles", {{"000000_000000", box}, {"000000_000001", box},
+                                                  {"000001_000000", box}, {"000001_000001", box}});
   const Detection A{cv::Rect(10, 10, 20, 20), 0, 0.9f};
   ScriptedDetector half;
   half.per_image = {{A}, {A}, {}, {}};
