@@ -526,6 +526,43 @@ TEST(YoloDetector, ScoresBelowOpenCvsDefaultCutComeThrough) {
   }
 }
 
+// The NMS overlap: the model folder's nms.txt (binpick train chooses it on
+// the validation split), else darknet's 0.45; YoloParams::nms_iou wins over
+// both. No two kept boxes of one class overlap by more than it.
+TEST(YoloDetector, NmsOverlapComesFromTheModelFolder) {
+  const fs::path d = temp_dir("yolo_nms");
+  std::ofstream(d / "tiny.cfg") << yolo_cfg(tiny_net(1, 8));
+  write_random_yolo_weights(tiny_net(1, 8), d / "tiny.weights", 7);
+  std::ofstream(d / "tiny.names") << "hex_ring\n";
+  const Experiment& e = experiment("paper_hex.yaml");
+  const cv::Mat encoded = encode_frame(e.frames[0].frame.depth_mm, e.frames[0].frame.ir, e.enc);
+  YoloParams yp;
+  yp.score_threshold = 0.0f;  // random weights: every box, many overlapping
+  EXPECT_FLOAT_EQ(YoloDetector::from_dir(d, yp)->nms_iou(), kDefaultNmsIou);
+  std::ofstream(d / "nms.txt") << "0.70\n";
+  const auto loose = YoloDetector::from_dir(d, yp);
+  EXPECT_FLOAT_EQ(loose->nms_iou(), 0.70f);
+  yp.nms_iou = 0.3f;
+  const auto tight = YoloDetector::from_dir(d, yp);
+  EXPECT_FLOAT_EQ(tight->nms_iou(), 0.3f);
+  const std::vector<Detection> a = loose->detect(encoded, e.frames[0].frame), b = tight->detect(encoded, e.frames[0].frame);
+  EXPECT_GT(a.size(), b.size());
+  for (const auto& [dets, iou] : {std::pair{a, 0.70}, std::pair{b, 0.3}})
+    for (size_t i = 0; i < dets.size(); ++i)
+      for (size_t j = i + 1; j < dets.size(); ++j) EXPECT_LE(box_iou(dets[i].box, dets[j].box), iou + 1e-6);
+  // A bad nms.txt is an error naming it.
+  yp.nms_iou = -1;
+  for (const char* bad : {"1.5\n", "zero\n", "0.5 0.6\n"}) {
+    std::ofstream(d / "nms.txt") << bad;
+    try {
+      YoloDetector::from_dir(d, yp);
+      ADD_FAILURE() << "no error for nms.txt " << bad;
+    } catch (const Error& x) {
+      EXPECT_NE(std::string(x.what()).find("nms.txt"), std::string::npos) << x.what();
+    }
+  }
+}
+
 TEST(YoloDetector, MissingFilesAndMismatchedWeightsAreClearErrors) {
   const fs::path d = temp_dir("yolo_bad");
   std::ofstream(d / "tiny.cfg") << yolo_cfg(tiny_net(2, 8));

@@ -84,8 +84,14 @@ TrainOptions tiny_options(const fs::path& dataset, const fs::path& out) {
 // cut scores at 0.2: hex 0.993 / 0.915, circular 0.938 / 0.928). The hex
 // model with YOLOv2's passthrough, shipped later that day: 1.000 / 0.978
 // (the one it replaced: 1.000 / 0.920).
+// These are at darknet's NMS overlap, 0.45. Each model's own overlap
+// (nms.txt, chosen 2026-12-18 on its 240-pile valid split: hex 0.60,
+// circular 0.70) keeps more boxes of overlapping rings; on this one pile it
+// gives hex 0.999 / 0.975 and circular 0.980 / 0.954.
 constexpr double kRecordedHexAp = 1.000, kRecordedCircularAp = 0.993;
 constexpr double kRecordedHexApStrict = 0.978, kRecordedCircularApStrict = 0.976;
+constexpr double kRecordedHexApOwnNms = 0.999, kRecordedCircularApOwnNms = 0.980;
+constexpr double kRecordedHexApStrictOwnNms = 0.975, kRecordedCircularApStrictOwnNms = 0.954;
 
 }  // namespace
 
@@ -104,8 +110,18 @@ TEST(Train, TinyRunClosesTheLoop) {
   const auto ev = nlohmann::json::parse(read_file(out / "eval.json"));
   EXPECT_EQ(ev["checkpoints"].size(), static_cast<size_t>(r.checkpoints));
   EXPECT_EQ(ev["best"]["iteration"].get<int>(), r.best_iteration);
-  // The model folder loads as the pipeline's detector.
+  // The NMS overlap is chosen on the same split, over the whole grid, and
+  // written beside the weights.
+  ASSERT_EQ(ev["nms"].size(), kNmsGrid.size());
+  const float nms = read_nms_iou(out / "nms.txt");
+  EXPECT_FLOAT_EQ(nms, r.nms_iou);
+  EXPECT_NEAR(ev["best"]["nms_iou"].get<double>(), nms, 1e-6);
+  double best_ap = -1;
+  for (const auto& e : ev["nms"]) best_ap = std::max(best_ap, e["ap50"].get<double>());
+  EXPECT_DOUBLE_EQ(ev["best"]["ap50_at_nms_iou"].get<double>(), best_ap);
+  // The model folder loads as the pipeline's detector, with that overlap.
   const auto det = YoloDetector::from_dir(out);
+  EXPECT_FLOAT_EQ(det->nms_iou(), nms);
   EXPECT_EQ(det->class_names(), std::vector<std::string>{"hex_ring"});
   // ... fed the crop it was trained on, at the working area rounded up to 32.
   const cv::Rect roi = read_roi(tiny_dataset() / "darknet/roi.txt");
@@ -169,12 +185,17 @@ TEST(Train, BadInputIsAClearErrorAndWritesNothing) {
 // The shipped models (assets/detectors) on a fixed held-out set: their
 // training config with another seed (9001), one pile x 4 frames x 3 images
 // (unfiltered + 2 depth-filtered variants). AP@0.5 through the pipeline's
-// YoloDetector must not fall below what was recorded when they were shipped.
+// YoloDetector must not fall below what was recorded when they were shipped,
+// at darknet's NMS overlap and at each model's own (nms.txt).
 TEST(ShippedDetectors, LoadAndReachTheirRecordedAp) {
-  const std::map<std::string, std::pair<double, double>> recorded = {
-      {"hex_ring", {kRecordedHexAp, kRecordedHexApStrict}}, {"circular_ring", {kRecordedCircularAp, kRecordedCircularApStrict}}};
-  for (const auto& [ring, ap_pair] : recorded) {
-    const auto [ap_recorded, ap_strict_recorded] = ap_pair;
+  struct Recorded {
+    double ap, ap_strict, ap_own_nms, ap_strict_own_nms;
+  };
+  const std::map<std::string, Recorded> recorded = {
+      {"hex_ring", {kRecordedHexAp, kRecordedHexApStrict, kRecordedHexApOwnNms, kRecordedHexApStrictOwnNms}},
+      {"circular_ring",
+       {kRecordedCircularAp, kRecordedCircularApStrict, kRecordedCircularApOwnNms, kRecordedCircularApStrictOwnNms}}};
+  for (const auto& [ring, rec] : recorded) {
     const fs::path src = fs::path(BINPICK_SOURCE_DIR) / "assets/detectors" / ("train_" + ring + ".yaml");
     std::string yaml = read_file(src);
     const auto replace = [&](const std::string& from, const std::string& to) {
@@ -190,17 +211,24 @@ TEST(ShippedDetectors, LoadAndReachTheirRecordedAp) {
     make_darknet_set(cfg, ds, 1, 4);
     std::ofstream(ds / "darknet/all.txt") << read_file(ds / "darknet/train.txt") << read_file(ds / "darknet/valid.txt");
     const fs::path model = fs::path(BINPICK_SOURCE_DIR) / "assets/detectors" / ring;
-    YoloParams yp;
-    yp.score_threshold = 0.005f;  // AP needs the low scores too; the images are already the crop (no roi)
-    YoloDetector det(model / (ring + ".cfg"), model / (ring + ".weights"), {ring}, yp);
-    const DetectionEval ev = evaluate_detector(det, ds / "darknet", "all.txt", 1);
-    EXPECT_EQ(ev.images, 12);
-    EXPECT_GE(ev.ap, ap_recorded - 0.02) << ring;
-    EXPECT_GE(ev.ap_strict, ap_strict_recorded - 0.02) << ring;
-    EXPECT_GT(ev.dont_care, 0) << ring;
-    std::printf("%s: AP@0.5 %.3f (strict %.3f) on %d images (%d boxes, %d don't care), recorded %.3f (%.3f)\n",
-                ring.c_str(), ev.ap, ev.ap_strict, ev.images, ev.ground_truth, ev.dont_care, ap_recorded,
-                ap_strict_recorded);
+    for (const bool own_nms : {false, true}) {
+      YoloParams yp;
+      yp.score_threshold = 0.005f;  // AP needs the low scores too
+      yp.roi = cv::Rect(0, 0, 1 << 20, 1 << 20);  // the images are already the crop
+      if (!own_nms) yp.nms_iou = kDefaultNmsIou;
+      const auto det = YoloDetector::from_dir(model, yp);  // own_nms: with the model's nms.txt
+      if (own_nms) EXPECT_FLOAT_EQ(det->nms_iou(), read_nms_iou(model / "nms.txt")) << ring;
+      const DetectionEval ev = evaluate_detector(*det, ds / "darknet", "all.txt", 1);
+      const double ap_recorded = own_nms ? rec.ap_own_nms : rec.ap;
+      const double ap_strict_recorded = own_nms ? rec.ap_strict_own_nms : rec.ap_strict;
+      EXPECT_EQ(ev.images, 12);
+      EXPECT_GE(ev.ap, ap_recorded - 0.02) << ring << " NMS " << det->nms_iou();
+      EXPECT_GE(ev.ap_strict, ap_strict_recorded - 0.02) << ring << " NMS " << det->nms_iou();
+      EXPECT_GT(ev.dont_care, 0) << ring;
+      std::printf("%s, NMS %.2f: AP@0.5 %.3f (strict %.3f) on %d images (%d boxes, %d don't care), recorded %.3f (%.3f)\n",
+                  ring.c_str(), det->nms_iou(), ev.ap, ev.ap_strict, ev.images, ev.ground_truth, ev.dont_care,
+                  ap_recorded, ap_strict_recorded);
+    }
     fs::remove_all(ds);
   }
 }

@@ -233,6 +233,14 @@ int main(int argc, char** argv) {
   de->add_option("--iou", de_iou, "Box IoU a detection needs to match a labelled ring (0.5: AP@0.5; 0.75: COCO's AP75)")
       ->check(CLI::Range(0.05, 0.95))
       ->capture_default_str();
+  double de_nms = -1;
+  bool de_choose_nms = false;
+  auto* de_nms_opt = de->add_option("--nms", de_nms, "NMS overlap instead of the model's (its nms.txt, else 0.45)")
+                         ->check(CLI::Range(0.01, 0.99));
+  de->add_flag("--choose-nms", de_choose_nms,
+               "Try NMS overlaps 0.30-0.80 on this split and write the one with the best AP@0.5 to MODEL/nms.txt "
+               "(choose it on a validation split, not a test set)")
+      ->excludes(de_nms_opt);
 
   try {
     app.parse(argc, argv);
@@ -277,14 +285,27 @@ int main(int argc, char** argv) {
       YoloParams yp;
       yp.score_threshold = 0.005f;  // AP needs the low scores too
       yp.roi = cv::Rect(0, 0, 1 << 20, 1 << 20);  // the whole image: the dataset's images are already roi.txt's crop
-      const std::unique_ptr<YoloDetector> det = YoloDetector::from_dir(de_model, yp);
+      yp.nms_iou = static_cast<float>(de_nms);
+      if (de_choose_nms && de_iou != 0.5) throw make_error("--choose-nms", "chooses by AP@0.5", "Leave out --iou");
       const std::filesystem::path dn = darknet_folder(de_dataset);
+      if (de_choose_nms) {
+        const int classes = static_cast<int>(YoloDetector::from_dir(de_model, yp)->class_names().size());
+        const NmsChoice c = choose_nms_iou(de_model, yp, dn, de_list, classes);
+        for (const auto& [iou, e] : c.evals)
+          std::printf("nms %.2f: AP@0.5 %.3f (95 %% CI %.3f-%.3f; strict %.3f), precision %.3f recall %.3f at %.2f\n", iou,
+                      e.ap, e.ap_lo, e.ap_hi, e.ap_strict, e.precision, e.recall, de_threshold);
+        write_file_atomic(de_model / "nms.txt", nms_text(c.best));
+        std::printf("eval-detector: the best NMS overlap on %s is %.2f; wrote %s\n", (dn / de_list).c_str(), c.best,
+                    (de_model / "nms.txt").c_str());
+        return 0;
+      }
+      const std::unique_ptr<YoloDetector> det = YoloDetector::from_dir(de_model, yp);
       const DetectionEval e = evaluate_detector(*det, dn, de_list, static_cast<int>(det->class_names().size()), de_iou,
                                                 de_threshold);
-      std::printf("eval-detector %s on %s (%d images of %d piles, %d boxes, %d don't care): AP@%.2g %.3f "
+      std::printf("eval-detector %s (NMS %.2f) on %s (%d images of %d piles, %d boxes, %d don't care): AP@%.2g %.3f "
                   "(95 %% CI %.3f-%.3f; strict %.3f), "
                   "precision %.3f recall %.3f at %.2f (%d of its detections on don't-care boxes), %.1f ms per image\n",
-                  de_model.c_str(), (dn / de_list).c_str(), e.images, e.piles, e.ground_truth, e.dont_care, de_iou, e.ap,
+                  de_model.c_str(), det->nms_iou(), (dn / de_list).c_str(), e.images, e.piles, e.ground_truth, e.dont_care, de_iou, e.ap,
                   e.ap_lo, e.ap_hi, e.ap_strict,
                   e.precision, e.recall, de_threshold, e.dont_care_matched, e.ms_per_image);
       return 0;

@@ -235,4 +235,18 @@ DetectionEval evaluate_detector(Detector& det, const fs::path& dataset, const st
   return ev;
 }
 
+NmsChoice choose_nms_iou(const fs::path& model_dir, YoloParams base, const fs::path& dataset, const std::string& list,
+                         int classes, const std::vector<float>& grid) {
+  if (grid.empty()) throw make_error("NMS sweep", "no overlaps to try", "Pass at least one NMS overlap");
+  NmsChoice c;
+  double best_ap = -1;
+  for (const float iou : grid) {
+    base.nms_iou = iou;
+    const std::unique_ptr<YoloDetector> det = YoloDetector::from_dir(model_dir, base);
+    c.evals.emplace_back(iou, evaluate_detector(*det, dataset, list, classes));
+    if (c.evals.back().second.ap > best_ap) best_ap = c.evals.back().second.ap, c.best = iou;
+  }
+  return c;
+}
+
 }  // namespace binpick

@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "pipeline/detect/detector.hpp"
+#include "pipeline/detect/yolo_detector.hpp"
 
 namespace binpick {
 
@@ -38,5 +39,19 @@ struct DetectionEval {
 // an unreadable image, or a label outside [0, 1] or with an unknown class.
 DetectionEval evaluate_detector(Detector& detector, const std::filesystem::path& dataset, const std::string& list,
                                 int classes, double iou = 0.5, double threshold = 0.25);
+
+// The NMS overlap that gives a YOLO model folder its best AP on a
+// split. Rings in a pile overlap in the image, so at darknet's 0.45 a ring
+// can lose its box to a neighbour's (circular model, 240-pile valid split:
+// AP 0.932 at 0.45, 0.974 at 0.65). Each overlap of `grid` in turn, with
+// `base`'s other settings; ties go to the lower overlap.
+struct NmsChoice {
+  float best = kDefaultNmsIou;
+  std::vector<std::pair<float, DetectionEval>> evals;  // in grid order
+};
+inline const std::vector<float> kNmsGrid = {0.30f, 0.35f, 0.40f, 0.45f, 0.50f, 0.55f,
+                                            0.60f, 0.65f, 0.70f, 0.75f, 0.80f};
+NmsChoice choose_nms_iou(const std::filesystem::path& model_dir, YoloParams base, const std::filesystem::path& dataset,
+                         const std::string& list, int classes, const std::vector<float>& grid = kNmsGrid);
 
 }  // namespace binpick

@@ -68,6 +68,12 @@ std::vector<unsigned char> loss_plot(const std::vector<std::pair<int, double>>& 
 
 }  // namespace
 
+std::string nms_text(float nms_iou) {
+  char b[16];
+  std::snprintf(b, sizeof(b), "%.2f\n", nms_iou);
+  return b;
+}
+
 fs::path darknet_folder(const fs::path& dataset) {
   const fs::path d = fs::absolute(dataset);
   return fs::is_regular_file(d / "darknet" / "obj.names") ? d / "darknet" : d;
@@ -203,15 +209,30 @@ TrainReport run_training(const TrainOptions& o) {
       ++rep.checkpoints;
     }
     if (best.empty()) throw make_error("darknet", "wrote no weights", "Check its output in a manual run");
-    ev["best"] = {{"iteration", rep.best_iteration}, {"ap50", rep.best_ap}};
     fs::copy_file(best, out / (name + ".weights.tmp"), fs::copy_options::overwrite_existing);
     fs::rename(out / (name + ".weights.tmp"), out / (name + ".weights"));
+    // Then the NMS overlap for that checkpoint, on the same split (the
+    // checkpoints above are compared at darknet's 0.45).
+    YoloParams yp;
+    yp.score_threshold = 0.005f;
+    yp.roi = cv::Rect(0, 0, 1 << 20, 1 << 20);  // the dataset's images are already the crop
+    const NmsChoice nms = choose_nms_iou(out, yp, dataset, "valid.txt", net.classes);
+    ev["nms"] = nlohmann::ordered_json::array();
+    for (const auto& [iou, r] : nms.evals) {
+      ev["nms"].push_back({{"nms_iou", std::round(iou * 100) / 100.0}, {"ap50", r.ap}, {"ap50_ci95", {r.ap_lo, r.ap_hi}}, {"ap50_strict", r.ap_strict},
+                           {"precision_at_0.25", r.precision}, {"recall_at_0.25", r.recall}});
+      if (iou == nms.best) rep.best_ap_at_nms = r.ap;
+    }
+    rep.nms_iou = nms.best;
+    ev["best"] = {{"iteration", rep.best_iteration}, {"ap50", rep.best_ap}, {"nms_iou", std::round(rep.nms_iou * 100) / 100.0},
+                  {"ap50_at_nms_iou", rep.best_ap_at_nms}};
+    write_file_atomic(out / "nms.txt", nms_text(rep.nms_iou));
     write_file_atomic(out / "eval.json", ev.dump(2) + "\n");
     fs::remove_all(out / "backup");
     fs::remove(out / "train.data");
   } catch (...) {
     fs::remove_all(out / "backup", ec);
-    for (const char* f : {"train.data", "eval.json", "roi.txt"}) fs::remove(out / f, ec);
+    for (const char* f : {"train.data", "eval.json", "roi.txt", "nms.txt"}) fs::remove(out / f, ec);
     for (const char* f : {"train.log", "loss.png"}) fs::remove(out / f, ec);
     for (const std::string ext : {".cfg", ".names", ".weights", ".weights.tmp"}) fs::remove(out / (name + ext), ec);
     remove_created_directories(created);

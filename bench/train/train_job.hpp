@@ -5,6 +5,7 @@
 //   OUT/NAME.weights  the best checkpoint by AP@0.5 on the dataset's valid.txt
 //   OUT/NAME.names    the classes
 //   OUT/roi.txt       the working area the net sees (from the dataset; YoloDetector::from_dir reads it)
+//   OUT/nms.txt       the NMS overlap with the best AP for that checkpoint, on the same split (from_dir reads it)
 //   OUT/train.log     darknet's output, as it ran
 //   OUT/loss.png      the average loss per iteration
 //   OUT/eval.json     AP per checkpoint, the chosen one, the command
@@ -15,6 +16,7 @@
 #include <string>
 
 #include "bench/train/darknet_cfg.hpp"
+#include "pipeline/detect/yolo_detector.hpp"
 
 namespace binpick {
 
@@ -33,7 +35,9 @@ struct TrainReport {
   int iterations_run = 0;
   int checkpoints = 0;
   int best_iteration = 0;
-  double best_ap = 0;
+  double best_ap = 0;             // at darknet's NMS overlap, 0.45
+  float nms_iou = kDefaultNmsIou;  // then chosen on the same split
+  double best_ap_at_nms = 0;
   double final_loss = 0;
   double wall_s = 0;
 };
@@ -41,6 +45,9 @@ struct TrainReport {
 // The Darknet part of a binpick dataset: DIR/darknet, or DIR itself when it
 // holds obj.names (a bare Darknet split).
 std::filesystem::path darknet_folder(const std::filesystem::path& dataset);
+
+// nms.txt's text: the overlap to 2 decimals.
+std::string nms_text(float nms_iou);
 
 // Throws binpick::Error for a missing or empty dataset, labels outside
 // [0, 1], darknet not installed, or a darknet run that fails.

@@ -114,6 +114,10 @@ std::vector<char> read_bytes(const fs::path& p) {
 YoloDetector::YoloDetector(const fs::path& cfg, const fs::path& weights, std::vector<std::string> names,
                            YoloParams params)
     : impl_(std::make_unique<Impl>()), names_(std::move(names)), p_(params) {
+  if (p_.nms_iou < 0) p_.nms_iou = kDefaultNmsIou;
+  if (!(p_.nms_iou > 0 && p_.nms_iou < 1))
+    throw make_error(cfg.string(), "NMS overlap " + std::to_string(p_.nms_iou) + " is outside (0, 1)",
+                     "Give a box IoU such as 0.45");
   for (const auto& f : {cfg, weights})
     if (!fs::is_regular_file(f)) throw make_error(f.string(), "file not found", "Check the detector path");
   if (names_.empty()) throw make_error(cfg.string(), "no class names", "Give the *.names file one name per line");
@@ -156,6 +160,16 @@ cv::Rect read_roi(const fs::path& file) {
   return r;
 }
 
+float read_nms_iou(const fs::path& file) {
+  std::istringstream in(read_text(file, "NMS overlap"));
+  float v = 0;
+  std::string extra;
+  if (!(in >> v) || (in >> extra) || !(v > 0 && v < 1))
+    throw make_error(file.string(), "not an NMS overlap (expected one number in (0, 1), e.g. 0.45)",
+                     "Rewrite it with binpick eval-detector --choose-nms, or delete it for the default 0.45");
+  return v;
+}
+
 std::unique_ptr<YoloDetector> YoloDetector::from_dir(const fs::path& dir, YoloParams params) {
   if (!fs::is_directory(dir)) throw make_error(dir.string(), "detector folder not found", "Check the path");
   const fs::path names_file = one_file(dir, ".names");
@@ -164,6 +178,7 @@ std::unique_ptr<YoloDetector> YoloDetector::from_dir(const fs::path& dir, YoloPa
   for (std::string line; std::getline(in, line);)
     if (!line.empty()) names.push_back(line);
   if (params.roi.empty() && fs::is_regular_file(dir / "roi.txt")) params.roi = read_roi(dir / "roi.txt");
+  if (params.nms_iou < 0 && fs::is_regular_file(dir / "nms.txt")) params.nms_iou = read_nms_iou(dir / "nms.txt");
   return std::make_unique<YoloDetector>(one_file(dir, ".cfg"), one_file(dir, ".weights"), names, params);
 }
 

@@ -7,7 +7,10 @@
 // A model folder (assets/detectors/NAME) holds exactly one *.cfg, one
 // *.weights and one *.names (a class name per line, in class-id order), and
 // optionally roi.txt ("x y w h", pixels): the part of the frame the net was
-// trained on (the bin's working area), used unless YoloParams::roi is set.
+// trained on (the bin's working area), used unless YoloParams::roi is set,
+// and nms.txt (one number): the NMS overlap chosen for this model on its
+// validation split (`binpick train`, `binpick eval-detector --choose-nms`),
+// used unless YoloParams::nms_iou is set.
 #include <filesystem>
 #include <memory>
 #include <string>
@@ -19,11 +22,19 @@ namespace binpick {
 
 struct YoloParams {
   float score_threshold = 0.25f;
-  float nms_iou = 0.45f;
+  // Box IoU above which a lower-scoring box of the same class is dropped.
+  // < 0: the model folder's nms.txt, else kDefaultNmsIou (darknet's).
+  float nms_iou = -1;
   // Part of the image fed to the net (the bin's working area), resized to the
   // cfg's width x height. Empty: the whole image.
   cv::Rect roi;
 };
+
+inline constexpr float kDefaultNmsIou = 0.45f;
+
+// Reads nms.txt (one number in (0, 1)); throws binpick::Error naming the
+// file otherwise.
+float read_nms_iou(const std::filesystem::path& file);
 
 // Reads roi.txt ("x y w h", integers, positive size); throws binpick::Error
 // naming the file otherwise.
@@ -48,6 +59,7 @@ class YoloDetector : public Detector {
   double last_logit_margin() const override { return margin_; }
   const std::vector<std::string>& class_names() const { return names_; }
   const cv::Rect& roi() const { return p_.roi; }
+  float nms_iou() const { return p_.nms_iou; }
   cv::Size input_size() const { return input_; }
 
  private:
