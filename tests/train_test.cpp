@@ -217,7 +217,9 @@ TEST(ShippedDetectors, LoadAndReachTheirRecordedAp) {
       yp.roi = cv::Rect(0, 0, 1 << 20, 1 << 20);  // the images are already the crop
       if (!own_nms) yp.nms_iou = kDefaultNmsIou;
       const auto det = YoloDetector::from_dir(model, yp);  // own_nms: with the model's nms.txt
-      if (own_nms) EXPECT_FLOAT_EQ(det->nms_iou(), read_nms_iou(model / "nms.txt")) << ring;
+      if (own_nms) {
+        EXPECT_FLOAT_EQ(det->nms_iou(), read_nms_iou(model / "nms.txt")) << ring;
+      }
       const DetectionEval ev = evaluate_detector(*det, ds / "darknet", "all.txt", 1);
       const double ap_recorded = own_nms ? rec.ap_own_nms : rec.ap;
       const double ap_strict_recorded = own_nms ? rec.ap_strict_own_nms : rec.ap_strict;
