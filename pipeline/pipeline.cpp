@@ -171,7 +171,61 @@ bool any_verified(const std::vector<ObjectEstimate>& objects) {
     if (e.verify.checked && e.verify.pass) return true;
   return false;
 }
+
+// Detections of rings not posed yet (box IoU < 0.5 with every posed one).
+std::vector<Detection> fresh_detections(const std::vector<Detection>& dets, const std::vector<ObjectEstimate>& posed,
+                                        size_t classes) {
+  std::vector<Detection> fresh;
+  for (const Detection& d : dets) {
+    if (d.class_id < 0 || d.class_id >= static_cast<int>(classes)) continue;
+    bool seen_before = false;
+    for (const auto& e : posed) seen_before |= box_iou(e.detection.box, d.box) >= 0.5;
+    if (!seen_before) fresh.push_back(d);
+  }
+  std::stable_sort(fresh.begin(), fresh.end(), [](const Detection& a, const Detection& b) { return a.score > b.score; });
+  return fresh;
+}
 }  // namespace
+
+void Pipeline::fail_those_under(const Frame& frame, std::vector<ObjectEstimate>& objects) const {
+  const VerifyParams& v = p_.verify;
+  if (v.under_min_px <= 0) return;
+  struct Drawn {
+    size_t i;
+    cv::Rect box;
+  };
+  std::vector<Drawn> drawn;
+  for (size_t i = 0; i < objects.size(); ++i)
+    if (objects[i].verify.checked && objects[i].verify.pass)
+      drawn.push_back({i, model_box(models_[objects[i].detection.class_id], frame.camera, objects[i].reg.T_cam_obj, 0)});
+  // Decided on the verified set as it was, so the order does not matter.
+  std::vector<size_t> under;
+  for (const Drawn& a : drawn)
+    for (const Drawn& b : drawn) {
+      if (a.i == b.i) continue;
+      const cv::Rect box = a.box & b.box;
+      if (box.area() == 0) continue;
+      const ObjectEstimate &ea = objects[a.i], &eb = objects[b.i];
+      // Two poses of one ring (two boxes on it): not one on the other.
+      const double d = std::min(models_[ea.detection.class_id].diameter_mm, models_[eb.detection.class_id].diameter_mm);
+      if ((ea.reg.T_cam_obj.translation() - eb.reg.T_cam_obj.translation()).norm() < 0.25 * d) continue;
+      const cv::Mat za = model_depth(registrars_[ea.detection.class_id]->model(), frame.camera, ea.reg.T_cam_obj, box);
+      const cv::Mat zb = model_depth(registrars_[eb.detection.class_id]->model(), frame.camera, eb.reg.T_cam_obj, box);
+      int a_over_b = 0, b_over_a = 0;
+      for (int y = 0; y < box.height; ++y)
+        for (int x = 0; x < box.width; ++x) {
+          const float p = za.at<float>(y, x), q = zb.at<float>(y, x);
+          if (p <= 0 || q <= 0) continue;
+          a_over_b += p < q - v.under_mm;
+          b_over_a += q < p - v.under_mm;
+        }
+      if (a_over_b >= v.under_min_px && a_over_b > b_over_a) under.push_back(b.i);
+    }
+  for (const size_t i : under) {
+    objects[i].verify.pass = false;
+    objects[i].verify.reason = "under";
+  }
+}
 
 std::vector<ObjectEstimate> Pipeline::estimate_each(const Frame& frame, const std::vector<Detection>& dets,
                                                     StageTimes& times) const {
@@ -190,9 +244,15 @@ std::vector<ObjectEstimate> Pipeline::estimate_each(const Frame& frame, const st
 PipelineResult Pipeline::process(const Frame& frame) const {
   PipelineResult r = detect(frame);
   r.objects = estimate_each(frame, r.filter.detections, r.times);
+  if (!p_.verify.enabled) return r;
+  if (p_.filter.enabled && r.filter.found) look_past_the_level(frame, r);
+  fail_those_under(frame, r.objects);
+  return r;
+}
+
+void Pipeline::look_past_the_level(const Frame& frame, PipelineResult& r) const {
   // binpick: no pose verifies (each detection is off its ring, or of a ring
   // under another): raise t a little further and pose what appears there.
-  if (!p_.verify.enabled || !p_.filter.enabled || !r.filter.found || any_verified(r.objects)) return r;
   const cv::Mat seen = detector_view(r.encoded, p_.channels);
   for (const double dt : p_.verify.deeper_mm) {
     if (any_verified(r.objects)) break;
@@ -211,14 +271,7 @@ PipelineResult Pipeline::process(const Frame& frame) const {
     // pose). They are posed a batch of one per core at a time, and kept in
     // score order up to the first that verifies: the same objects as one by
     // one, whatever the thread count.
-    std::vector<Detection> fresh;
-    for (const Detection& d : dets) {
-      if (d.class_id < 0 || d.class_id >= static_cast<int>(models_.size())) continue;
-      bool seen_before = false;  // the same ring as a detection already posed
-      for (const auto& e : r.objects) seen_before |= box_iou(e.detection.box, d.box) >= 0.5;
-      if (!seen_before) fresh.push_back(d);
-    }
-    std::stable_sort(fresh.begin(), fresh.end(), [](const Detection& a, const Detection& b) { return a.score > b.score; });
+    const std::vector<Detection> fresh = fresh_detections(dets, r.objects, models_.size());
     const size_t batch = static_cast<size_t>(std::max(1, tbb::this_task_arena::max_concurrency()));
     for (size_t i = 0; i < fresh.size() && !any_verified(r.objects); i += batch) {
       const std::vector<Detection> some(fresh.begin() + i, fresh.begin() + std::min(fresh.size(), i + batch));
@@ -228,7 +281,25 @@ PipelineResult Pipeline::process(const Frame& frame) const {
       }
     }
   }
-  return r;
+  // binpick: the unfiltered image, for rings the level cut (a ring leaning
+  // from below the level onto the top layer shows only its upper part).
+  // Only new detections that reach above the level are posed.
+  if (p_.verify.relook) {
+    const double level = r.deeper_runs > 0 ? r.deeper_t_mm : r.filter.t_mm;
+    const auto t0 = std::chrono::steady_clock::now();
+    const std::vector<Detection> dets = detector_->detect(seen, frame);
+    ++r.relook_runs;
+    const double ms = ms_since(t0);
+    r.times.filter_detect += ms;
+    r.times.total += ms;
+    std::vector<Detection> reach;
+    for (const Detection& d : fresh_detections(dets, r.objects, models_.size())) {
+      const cv::Rect b = d.box & cv::Rect(0, 0, frame.depth_mm.cols, frame.depth_mm.rows);
+      const cv::Mat z = frame.depth_mm(b);
+      if (cv::countNonZero((z > 0) & (z < level)) >= p_.verify.relook_min_px) reach.push_back(d);
+    }
+    for (ObjectEstimate& e : estimate_each(frame, reach, r.times)) r.objects.push_back(std::move(e));
+  }
 }
 
 }  // namespace binpick

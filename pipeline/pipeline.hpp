@@ -75,6 +75,7 @@ struct PipelineResult {
   std::vector<ObjectEstimate> objects;  // one per detection, same order (then those found deeper)
   int deeper_runs = 0;                  // detector runs past the first level (verification found no pose)
   double deeper_t_mm = 0;               // the last such level (0: none)
+  int relook_runs = 0;                  // detector runs on the unfiltered image (VerifyParams::relook)
   StageTimes times;
 };
 
@@ -105,11 +106,17 @@ class Pipeline {
   std::vector<ObjectEstimate> estimate_each(const Frame& frame, const std::vector<Detection>& detections,
                                             StageTimes& times) const;
 
+  // Verified poses that another verified pose lies on fail verification
+  // ("under", VerifyParams::under_min_px); process() does this last.
+  void fail_those_under(const Frame& frame, std::vector<ObjectEstimate>& objects) const;
   const PipelineParams& params() const { return p_; }
   const std::vector<ObjectModel>& models() const { return models_; }
   Detector& detector() const { return *detector_; }
 
  private:
+  // When no pose of the filter's level verifies, deeper levels; then the
+  // relook (VerifyParams). New poses are appended to r.objects.
+  void look_past_the_level(const Frame& frame, PipelineResult& r) const;
   std::vector<ObjectModel> models_;
   std::shared_ptr<Detector> detector_;
   PipelineParams p_;

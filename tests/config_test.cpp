@@ -39,6 +39,9 @@ TEST(Experiment, PaperConfigsLoad) {
   const auto circ =
       load_experiment(std::filesystem::path(BINPICK_SOURCE_DIR) / "assets/experiments/paper_circular.yaml");
   EXPECT_EQ(circ.objects.at(0).count, 20);
+  // The relook (VerifyParams::relook) gains on round rings and loses on hex ones.
+  EXPECT_FALSE(hex.pipeline.relook);
+  EXPECT_TRUE(circ.pipeline.relook);
 }
 
 TEST(Experiment, UnknownKeyNamesFileLineAndPath) {
@@ -66,6 +69,8 @@ TEST(Experiment, WrongTypeAndRangeNameTheKey) {
             std::string::npos);
   EXPECT_NE(error_of("objects: 3\n").find("objects: expected a list"), std::string::npos);
   EXPECT_NE(error_of("bin: [1, 2\n").find("YAML syntax error"), std::string::npos);
+  const std::string relook = error_of(std::string(kMinimal) + "pipeline:\n  relook: maybe\n");
+  EXPECT_NE(relook.find("exp.yaml:5:11: pipeline.relook"), std::string::npos) << relook;
 }
 
 TEST(Experiment, ZeroObjectsIsAnError) {
@@ -76,6 +81,6 @@ TEST(Experiment, ZeroObjectsIsAnError) {
 
 TEST(Experiment, ResolvedConfigHasEveryDefault) {
   const std::string j = experiment_to_json(parse_experiment(kMinimal, "/cfg/exp.yaml"));
-  for (const char* key : {"\"wall_height_mm\"", "\"substep_hz\"", "\"rest_hold_s\"", "\"count\":3"})
+  for (const char* key : {"\"wall_height_mm\"", "\"substep_hz\"", "\"rest_hold_s\"", "\"count\":3", "\"relook\":false"})
     EXPECT_NE(j.find(key), std::string::npos) << key;
 }

@@ -416,6 +416,131 @@ TEST(Pipeline, ReboxingRecoversPosesFromShiftedBoxes) {
   EXPECT_GE(good[1], 0.8 * n);  // at this commit: 2 / 10 without, 9 / 10 with (4 passes)
 }
 
+namespace {
+// Finds each of its areas once a share of the area's pixels shows in ch3.
+struct AreasDetector : Detector {
+  struct Area {
+    cv::Rect box;
+    double need;  // share of the area's object pixels
+    int pixels;
+  };
+  std::vector<Area> areas;
+  std::vector<Detection> detect(const cv::Mat& img, const Frame&) override {
+    std::vector<Detection> out;
+    for (const Area& a : areas) {
+      int shown = 0;
+      for (int v = a.box.y; v < a.box.br().y; ++v)
+        for (int u = a.box.x; u < a.box.br().x; ++u) shown += img.at<cv::Vec3b>(v, u)[2] > 0;
+      if (shown >= a.need * a.pixels) out.push_back({a.box, 0, 1.0f});
+    }
+    return out;
+  }
+  std::string name() const override { return "areas"; }
+};
+
+bool has_box(const PipelineResult& r, const cv::Rect& b) {
+  for (const ObjectEstimate& e : r.objects)
+    if (e.detection.box == b) return true;
+  return false;
+}
+}  // namespace
+
+// Known answer for the relook (VerifyParams::relook): a flat top layer at
+// 660 mm, a ramp from 650 to 690 mm (a ring leaning from below the level
+// onto the top layer; its detector fires only once 99 % of it shows) and a
+// flat lower layer at 700 mm. The filter stops at 660 mm, where the ramp is
+// cut. The relook's run on the unfiltered image finds all three; it poses
+// the ramp, which reaches above the level, and not the lower layer.
+TEST(Pipeline, RelookPosesARingTheLevelCutsAndNotTheLayerBelow) {
+  Frame f;
+  f.camera.width = 160, f.camera.height = 120, f.camera.cx = 80, f.camera.cy = 60;
+  f.camera.k1 = f.camera.k2 = f.camera.k3 = 0;
+  f.depth_mm = cv::Mat(120, 160, CV_32F, cv::Scalar(750));
+  f.ir = cv::Mat(120, 160, CV_32F, cv::Scalar(0));  // the bin: background in ch3
+  auto det = std::make_shared<AreasDetector>();
+  const cv::Rect top(10, 45, 30, 30), below(120, 45, 30, 30);
+  for (const auto& [box, z] : {std::pair{top, 660.f}, std::pair{below, 700.f}}) {
+    f.depth_mm(box).setTo(z);
+    f.ir(box).setTo(20000);
+    det->areas.push_back({box, 0.9, box.area()});
+  }
+  const cv::Point c(80, 60);
+  const int R = 20;
+  int ramp_px = 0;
+  for (int v = c.y - R; v <= c.y + R; ++v)
+    for (int u = c.x - R; u <= c.x + R; ++u)
+      if ((u - c.x) * (u - c.x) + (v - c.y) * (v - c.y) <= R * R) {
+        f.depth_mm.at<float>(v, u) = static_cast<float>(650 + (v - (c.y - R)));  // 650 .. 690
+        f.ir.at<float>(v, u) = 20000;
+        ++ramp_px;
+      }
+  const cv::Rect ramp(c.x - R, c.y - R, 2 * R + 1, 2 * R + 1);
+  det->areas.push_back({ramp, 0.99, ramp_px});
+
+  PipelineParams pp;
+  pp.encode.depth_min_mm = 590;
+  pp.encode.depth_max_mm = 720;
+  pp.filter.search = FilterParams::Search::Naive;
+  pp.verify.deeper_mm.clear();  // no deeper levels: only the relook looks past 660 mm
+  pp.model_points = 20000;
+  const std::vector<ObjectModel> models = {make_ring_model("ring", RingParams{})};
+  pp.verify.relook = false;
+  const PipelineResult off = Pipeline(models, det, pp).process(f);
+  ASSERT_TRUE(off.filter.found);
+  EXPECT_EQ(off.filter.t_mm, 660);
+  EXPECT_EQ(off.relook_runs, 0);
+  EXPECT_TRUE(has_box(off, top));
+  EXPECT_FALSE(has_box(off, ramp));
+  pp.verify.relook = true;
+  const PipelineResult on = Pipeline(models, det, pp).process(f);
+  EXPECT_EQ(on.filter.t_mm, 660);
+  EXPECT_EQ(on.relook_runs, 1);
+  EXPECT_TRUE(has_box(on, top));
+  EXPECT_TRUE(has_box(on, ramp));
+  EXPECT_FALSE(has_box(on, below));
+  EXPECT_EQ(on.objects.size(), off.objects.size() + 1);
+}
+
+// Known answer for "under" (VerifyParams::under_min_px): a round ring lying
+// flat at 700 mm and another tilted 30 deg across its rim, nearer the
+// camera. Both verified: the flat one fails ("under"), in either order. Two
+// poses of one ring, or a pose that did not verify, change nothing.
+TEST(Pipeline, AVerifiedPoseOnAnotherFailsTheOneUnderIt) {
+  const std::vector<ObjectModel> models = {make_ring_model("circular_ring", RingParams{70, 55, 10, 0, 0})};
+  PipelineParams pp;
+  pp.model_points = 20000;
+  const Pipeline pipe(models, std::make_shared<AreasDetector>(), pp);
+  Frame f;  // only its camera is used
+  const auto estimate = [](const Eigen::Vector3d& t, double tilt_deg) {
+    ObjectEstimate e;
+    e.ok = true;
+    e.reg.T_cam_obj = Isometry3::Identity();
+    e.reg.T_cam_obj.linear() = Eigen::AngleAxisd(tilt_deg * M_PI / 180, Eigen::Vector3d::UnitX()).toRotationMatrix();
+    e.reg.T_cam_obj.translation() = t;
+    e.verify.checked = e.verify.pass = true;
+    return e;
+  };
+  const ObjectEstimate flat = estimate({0, 0, 700}, 0), leaning = estimate({0, 45, 690}, 30);
+  for (const bool flat_first : {true, false}) {
+    std::vector<ObjectEstimate> objects = flat_first ? std::vector{flat, leaning} : std::vector{leaning, flat};
+    pipe.fail_those_under(f, objects);
+    const ObjectEstimate& a = objects[flat_first ? 0 : 1];
+    const ObjectEstimate& b = objects[flat_first ? 1 : 0];
+    EXPECT_FALSE(a.verify.pass);
+    EXPECT_EQ(a.verify.reason, "under");
+    EXPECT_TRUE(b.verify.pass);
+  }
+  std::vector<ObjectEstimate> one_ring = {leaning, estimate({0, 45.5, 689.5}, 31)};
+  pipe.fail_those_under(f, one_ring);
+  EXPECT_TRUE(one_ring[0].verify.pass && one_ring[1].verify.pass);
+  std::vector<ObjectEstimate> unverified = {flat, leaning};
+  unverified[1].verify.pass = false;
+  unverified[1].verify.reason = "support";
+  pipe.fail_those_under(f, unverified);
+  EXPECT_TRUE(unverified[0].verify.pass);
+  EXPECT_EQ(unverified[1].verify.reason, "support");
+}
+
 TEST(Pipeline, BadInputGivesAClearErrorOrANotConvergedResult) {
   const Experiment& e = experiment("paper_hex.yaml");
   auto oracle = std::make_shared<OracleDetector>();

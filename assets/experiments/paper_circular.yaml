@@ -23,6 +23,14 @@ encode:
   # 0.3 at 690 mm), a ring's top face about 23400 (albedo 0.55), so this
   # threshold removes the bin and keeps ring faces tilted up to ~50 degrees.
   ir_threshold: 14000
+pipeline:
+  # A round ring leaning from below the depth filter's level onto the top
+  # layer shows only its upper part there, and the detector misses it; the
+  # ring it leans on is then picked, not topmost. relook: one detector run
+  # on the unfiltered image too (pipeline/verify/verify.hpp, VerifyParams::
+  # relook). Held-out seeds 9-16: 749 -> 758 TP; 18-21: 374 -> 378. The hex
+  # ring loses with it (1052 -> 1027), so paper_hex leaves it off.
+  relook: true
 bench:
   # The paper's experiment (4.1): 5 piles, each picked until nothing is detected.
   tests: 5

@@ -85,6 +85,8 @@ ExperimentSpec from_yaml(YamlMap y, const std::filesystem::path& file) {
   s.dataset.valid_fraction = ds.number("valid_fraction", s.dataset.valid_fraction, NumberRange::closed(0, 1));
   s.dataset.dont_care_band = ds.number("dont_care_band", s.dataset.dont_care_band, NumberRange::closed(0, 0.5));
   s.dataset.filter_variants = static_cast<int>(ds.integer("filter_variants", s.dataset.filter_variants, 0, 16));
+  YamlMap pl = y.map("pipeline");
+  s.pipeline.relook = pl.boolean("relook", s.pipeline.relook);
   YamlMap bn = y.map("bench");
   s.bench.tests = static_cast<int>(bn.integer("tests", s.bench.tests, 1, 1000));
   s.bench.detector = bn.string("detector", s.bench.detector);
@@ -153,6 +155,7 @@ std::string experiment_to_json(const ExperimentSpec& s) {
                   {"min_visib_fract", s.dataset.min_visib_fract}, {"valid_fraction", s.dataset.valid_fraction},
                   {"dont_care_band", s.dataset.dont_care_band},
                   {"filter_variants", s.dataset.filter_variants}};
+  j["pipeline"] = {{"relook", s.pipeline.relook}};
   j["bench"] = {{"tests", s.bench.tests}, {"detector", s.bench.detector}, {"mask_iou_min", s.bench.mask_iou_min},
                 {"mssd_max_frac", s.bench.mssd_max_frac}, {"max_picks", s.bench.max_picks},
                 {"capture_frames", s.bench.capture_frames}};

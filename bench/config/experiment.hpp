@@ -50,6 +50,11 @@ struct BenchSpec {
   int capture_frames = 1;
 };
 
+// Pipeline settings that depend on the objects (pipeline/verify/verify.hpp).
+struct PipelineSpec {
+  bool relook = false;  // VerifyParams::relook: a detector run on the unfiltered image
+};
+
 struct ExperimentSpec {
   std::filesystem::path config_file;
   std::string name;
@@ -67,6 +72,7 @@ struct ExperimentSpec {
   EncodeParams encode;
   bool encode_depth_range_auto = true;
   DatasetSpec dataset;
+  PipelineSpec pipeline;
   BenchSpec bench;
 };
 

@@ -270,6 +270,7 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
   PipelineParams pp = pipeline_params;
   pp.encode = encode_params_for(spec);
   pp.reg.silhouette_sigma_mm = silhouette_sigma_for(spec);
+  pp.verify.relook = spec.pipeline.relook;
   // Fused frames have little enough depth noise for a delta that follows
   // the ring's height (PipelineParams::delta_height_frac).
   if (capture_frames > 1 && pp.delta_height_frac <= 0) pp.delta_height_frac = 0.3;

@@ -140,6 +140,7 @@ RunReport run_pipeline_job(const RunOptions& o) {
   PipelineParams pp = o.pipeline;
   pp.encode = encode_params_for(spec);
   pp.reg.silhouette_sigma_mm = silhouette_sigma_for(spec);
+  pp.verify.relook = spec.pipeline.relook;
   OracleDetector* oracle = nullptr;
   const std::shared_ptr<Detector> detector = make_detector(o.detector, models, pp.encode, sim, &oracle);
   const Pipeline pipe(models.models, detector, pp);

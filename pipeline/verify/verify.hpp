@@ -56,12 +56,31 @@ struct VerifyParams {
   // circular benchmark: up to 10 mm, 87 / 99 TP and 7 picks among
   // unverified poses; up to 30 mm, 93 / 99 and 4 (hex unchanged).
   std::vector<double> deeper_mm = {3, 6, 10, 15, 20, 30};
+  // The filter's level can cut a ring that leans from below it onto the top
+  // layer: only its upper part shows, and the detector misses it. relook:
+  // after the levels above, the detector also runs once on the unfiltered
+  // image, and its new detections that reach above the level (at least
+  // relook_min_px pixels nearer than it) are posed and verified too.
+  // Held-out piles (seeds 9-16 judged it, 18-21 confirmed), TP with it off
+  // -> on: circular 749 -> 758 of ~790 picks and 374 -> 378 of ~398; hex
+  // 1052 -> 1027 of ~1190 (more rings of the layer below get posed, and some
+  // pass). So experiments turn it on per object (`pipeline: relook`).
+  bool relook = false;
+  int relook_min_px = 10;
+  // Two verified poses whose models overlap in the image: the one the other
+  // lies on (at least under_min_px pixels where the other's model is nearer
+  // by under_mm) is not free, and fails verification ("under"). Poses whose
+  // origins are within a quarter diameter are taken as one ring. Held-out
+  // seeds 9-16, TP off -> on: hex 1052 -> 1053, circular 749 -> 750 (two
+  // verified rings, one on the other, are rare without relook). 0: off.
+  int under_min_px = 3;
+  double under_mm = 1.0;
 };
 
 struct VerifyResult {
   bool checked = false;  // false: verification off or no pose
   bool pass = true;
-  std::string reason;    // "box", "occluded", "rim", "support", "angle" (the first that failed); empty when passed
+  std::string reason;    // "box", "occluded", "rim", "support", "angle", "under" (the first that failed); empty when passed
   double box_iou = 0;
   double occluded_frac = 0, support_frac = 0;
   double rim_occluded_frac = 0;  // of the projection's edge pixels (not interior) with valid depth
