@@ -72,7 +72,7 @@ struct ObjectEstimate {
 struct PipelineResult {
   cv::Mat encoded;  // before the depth filter
   FilterResult filter;
-  std::vector<ObjectEstimate> objects;  // one per detection, same order (then those found deeper)
+  std::vector<ObjectEstimate> objects;  // one per detection, same order (then those found deeper, then the relook's)
   int deeper_runs = 0;                  // detector runs past the first level (verification found no pose)
   double deeper_t_mm = 0;               // the last such level (0: none)
   int relook_runs = 0;                  // detector runs on the unfiltered image (VerifyParams::relook)

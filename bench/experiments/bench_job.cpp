@@ -327,7 +327,7 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
       const PipelineResult r = pipe.process(f);
       const double frame_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
       ++run.frames;
-      run.detector_runs += r.filter.detector_runs + r.deeper_runs;
+      run.detector_runs += r.filter.detector_runs + r.deeper_runs + r.relook_runs;
       for (double StageTimes::*m : {&StageTimes::encode, &StageTimes::filter_detect, &StageTimes::back_project,
                                     &StageTimes::plane, &StageTimes::reg, &StageTimes::verify, &StageTimes::total})
         run.time_ms.*m += r.times.*m;
@@ -512,7 +512,7 @@ Written summarise(const ConfigRun& run, const std::string& class_name, const Ben
   md << "| BOP AR (all estimates of all frames vs targets with visib_fract >= 0.1) | " << f3(run.ar.ar) << " (VSD "
      << f3(run.ar.ar_vsd) << ", MSSD " << f3(run.ar.ar_mssd) << ", MSPD " << f3(run.ar.ar_mspd) << "; "
      << run.ar.estimates << " estimates, " << run.ar.targets << " targets) |\n";
-  md << "| detector runs per frame (depth filter) | " << f1(run.detector_runs / n) << " |\n";
+  md << "| detector runs per frame (depth filter, deeper levels, relook) | " << f1(run.detector_runs / n) << " |\n";
   md << "| sensor frames per pick (per-pixel median; the paper: 1) | " << run.capture_frames << " |\n";
   char tm[256];
   std::snprintf(tm, sizeof(tm),
