@@ -199,10 +199,11 @@ void Pipeline::fail_those_under(const Frame& frame, std::vector<ObjectEstimate>&
     if (objects[i].verify.checked && objects[i].verify.pass)
       drawn.push_back({i, model_box(models_[objects[i].detection.class_id], frame.camera, objects[i].reg.T_cam_obj, 0)});
   // Decided on the verified set as it was, so the order does not matter.
+  // Each pair is drawn once, and either may lie on the other.
   std::vector<size_t> under;
-  for (const Drawn& a : drawn)
-    for (const Drawn& b : drawn) {
-      if (a.i == b.i) continue;
+  for (size_t ia = 0; ia < drawn.size(); ++ia)
+    for (size_t ib = ia + 1; ib < drawn.size(); ++ib) {
+      const Drawn &a = drawn[ia], &b = drawn[ib];
       const cv::Rect box = a.box & b.box;
       if (box.area() == 0) continue;
       const ObjectEstimate &ea = objects[a.i], &eb = objects[b.i];
@@ -220,6 +221,7 @@ void Pipeline::fail_those_under(const Frame& frame, std::vector<ObjectEstimate>&
           b_over_a += q < p - v.under_mm;
         }
       if (a_over_b >= v.under_min_px && a_over_b > b_over_a) under.push_back(b.i);
+      if (b_over_a >= v.under_min_px && b_over_a > a_over_b) under.push_back(a.i);
     }
   for (const size_t i : under) {
     objects[i].verify.pass = false;

@@ -267,10 +267,7 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
   const ExperimentModels models = load_models(spec);
   const int tests = o.tests > 0 ? o.tests : spec.bench.tests;
   const int capture_frames = capture_override > 0 ? capture_override : spec.bench.capture_frames;
-  PipelineParams pp = pipeline_params;
-  pp.encode = encode_params_for(spec);
-  pp.reg.silhouette_sigma_mm = silhouette_sigma_for(spec);
-  pp.verify.relook = spec.pipeline.relook;
+  PipelineParams pp = pipeline_params_for(spec, pipeline_params);
   // Fused frames have little enough depth noise for a delta that follows
   // the ring's height (PipelineParams::delta_height_frac).
   if (capture_frames > 1 && pp.delta_height_frac <= 0) pp.delta_height_frac = 0.3;

@@ -96,6 +96,13 @@ cv::Mat pipeline_overlay(const Frame& f, const cv::Mat& encoded, const PipelineR
   return img;
 }
 
+PipelineParams pipeline_params_for(const ExperimentSpec& spec, PipelineParams base) {
+  base.encode = encode_params_for(spec);
+  base.reg.silhouette_sigma_mm = silhouette_sigma_for(spec);
+  base.verify.relook = spec.pipeline.relook;
+  return base;
+}
+
 std::shared_ptr<Detector> make_detector(const std::string& name, const ExperimentModels& models,
                                         const EncodeParams& encode, bool has_ground_truth, OracleDetector** oracle) {
   if (name == "geometric") {
@@ -137,10 +144,7 @@ RunReport run_pipeline_job(const RunOptions& o) {
   if (o.scenes < 1 || o.frames_per_scene < 1)
     throw make_error("--scenes / --frames", "must be >= 1", "");
 
-  PipelineParams pp = o.pipeline;
-  pp.encode = encode_params_for(spec);
-  pp.reg.silhouette_sigma_mm = silhouette_sigma_for(spec);
-  pp.verify.relook = spec.pipeline.relook;
+  const PipelineParams pp = pipeline_params_for(spec, o.pipeline);
   OracleDetector* oracle = nullptr;
   const std::shared_ptr<Detector> detector = make_detector(o.detector, models, pp.encode, sim, &oracle);
   const Pipeline pipe(models.models, detector, pp);
@@ -154,7 +158,7 @@ RunReport run_pipeline_job(const RunOptions& o) {
     const PipelineResult r = pipe.process(f);
     const double image_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - ti).count();
     ++rep.frames;
-    rep.detector_runs += r.filter.detector_runs + r.deeper_runs;
+    rep.detector_runs += r.filter.detector_runs + r.deeper_runs + r.relook_runs;
     rep.time_ms.encode += r.times.encode;
     rep.time_ms.filter_detect += r.times.filter_detect;
     rep.time_ms.back_project += r.times.back_project;
@@ -164,6 +168,7 @@ RunReport run_pipeline_job(const RunOptions& o) {
     rep.time_ms.total += r.times.total;
     frames += json({{"scene_id", scene_id}, {"im_id", im_id}, {"source", f.source_id},
                     {"found", r.filter.found}, {"t_mm", r.filter.t_mm}, {"detector_runs", r.filter.detector_runs},
+                    {"deeper_runs", r.deeper_runs}, {"relook_runs", r.relook_runs},
                     {"filter_levels", r.filter.levels}, {"detections", r.objects.size()},
                     {"time_ms", times_json(r.times)}}).dump() + "\n";
     for (const ObjectEstimate& e : r.objects) {

@@ -35,6 +35,11 @@ struct RunReport {
 
 class OracleDetector;
 
+// The pipeline as an experiment config sets it: `base` with the config's
+// working area (encode), the silhouette's edge jitter for its sensor, and
+// its `pipeline:` keys. `binpick run` and `binpick bench` both use it.
+PipelineParams pipeline_params_for(const ExperimentSpec& spec, PipelineParams base);
+
 // A detector by name: yolo:MODEL_DIR | geometric | oracle (needs ground
 // truth; *oracle is set to it so that the caller can feed it each frame).
 std::shared_ptr<Detector> make_detector(const std::string& name, const ExperimentModels& models,

@@ -15,6 +15,12 @@
 //   BM_YoloForward/<w>/<h>     one YOLO run of binpick's network (OpenCV DNN)
 //   BM_FrameToPose/<ring>      encode -> filter -> detect -> one pose, with
 //                              the geometric detector
+//   BM_Process/<ring>          the whole Pipeline::process of a frame as
+//                              `binpick bench` runs it: the shipped YOLO
+//                              model, the config's pipeline keys (the
+//                              circular ring's relook), every detection
+//                              posed and verified; counters: detector runs,
+//                              detections and verified poses per frame
 // Run: build/bench/binpick_perf_pipeline
 #include <benchmark/benchmark.h>
 
@@ -27,6 +33,7 @@
 
 #include "bench/dataset/dataset_job.hpp"
 #include "bench/experiments/oracle_detector.hpp"
+#include "bench/experiments/run_job.hpp"
 #include "bench/experiments/sim_source.hpp"
 #include "bench/train/darknet_cfg.hpp"
 #include "pipeline/detect/geometric_detector.hpp"
@@ -200,6 +207,28 @@ void BM_FrameToPose(benchmark::State& state) {
   }
 }
 
+void BM_Process(benchmark::State& state) {
+  const std::string cfg = kCfg[state.range(0)];
+  const Data& d = data(cfg);
+  const Pipeline pipe(d.models.models, filter_detector(d, 2, cfg), pipeline_params_for(d.spec, PipelineParams{}));
+  // Untimed: what each frame does.
+  double runs = 0, detections = 0, verified = 0;
+  for (const auto& fg : d.frames) {
+    const PipelineResult r = pipe.process(fg.first);
+    runs += r.filter.detector_runs + r.deeper_runs + r.relook_runs;
+    detections += static_cast<double>(r.objects.size());
+    for (const ObjectEstimate& e : r.objects) verified += e.verify.checked && e.verify.pass;
+  }
+  size_t i = 0;
+  for (auto _ : state) benchmark::DoNotOptimize(pipe.process(d.frames[i++ % d.frames.size()].first));
+  const double n = static_cast<double>(d.frames.size());
+  state.counters["frames"] = n;
+  state.counters["detector_runs_per_frame"] = runs / n;
+  state.counters["detections_per_frame"] = detections / n;
+  state.counters["verified_per_frame"] = verified / n;
+  state.counters["relook"] = pipe.params().verify.relook;
+}
+
 // One YOLO run (OpenCV DNN, 2 cores) of binpick's detector network on the
 // bin's working area, with seeded random weights: the time does not depend
 // on the weights' values. Multiply by the filter's runs per frame for the
@@ -240,5 +269,6 @@ BENCHMARK(BM_PlaneFit)->ArgsProduct({{0, 1}, {0, 1}})->ArgNames({"fast", "ring"}
 BENCHMARK(BM_DepthFilter)->ArgsProduct({{0, 1}, {0, 1}, {0, 1, 2}})->ArgNames({"search", "ring", "detector"})->Iterations(12)->Unit(benchmark::kMillisecond)->UseRealTime();  // each frame twice
 BENCHMARK(BM_YoloForward)->Args({192, 160, 4, 0})->Args({192, 160, 4, 1})->Args({192, 160, 5, 0})->Args({224, 192, 4, 0})->Args({224, 192, 5, 0})->Args({416, 352, 4, 0})->ArgNames({"w", "h", "pools", "passthrough"})->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_FrameToPose)->Arg(0)->Arg(1)->ArgNames({"ring"})->Iterations(30)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Process)->Arg(0)->Arg(1)->ArgNames({"ring"})->Iterations(12)->Unit(benchmark::kMillisecond)->UseRealTime();  // each frame twice
 
 BENCHMARK_MAIN();
