@@ -13,6 +13,7 @@
 #include "bench/eval/eval_job.hpp"
 #include "bench/experiments/bench_job.hpp"
 #include "bench/experiments/render_job.hpp"
+#include "bench/experiments/run_job.hpp"
 #include "pipeline/types/atomic_file.hpp"
 #include "pipeline/types/error.hpp"
 #include "tests/scratch_dir.hpp"
@@ -85,6 +86,28 @@ ObjectEstimate true_pose_estimate(const scene::ObjectGroundTruth& g) {
 // Seed 4: six rings lying in the bin. (Seed 3 leans one steeply against a
 // wall, which the pipeline gets wrong even with oracle boxes: the report
 // of the full benchmark counts such picks.)
+// `binpick run` and `binpick bench` set the pipeline from the config in one
+// place: its working area, the silhouette's jitter for its sensor, its
+// `pipeline:` keys; everything else is the caller's.
+TEST(PipelineParamsFor, FollowTheConfigAndKeepTheRest) {
+  const std::filesystem::path dir = std::filesystem::path(BINPICK_SOURCE_DIR) / "assets/experiments";
+  ExperimentSpec circ = load_experiment(dir / "paper_circular.yaml");
+  PipelineParams base;
+  base.verify.max_in_plane_spread_deg = 7;
+  base.encode.depth_min_mm = 1;
+  const PipelineParams pc = pipeline_params_for(circ, base);
+  EXPECT_TRUE(pc.verify.relook);
+  EXPECT_EQ(pc.encode.depth_min_mm, encode_params_for(circ).depth_min_mm);
+  EXPECT_EQ(pc.encode.depth_max_mm, encode_params_for(circ).depth_max_mm);
+  EXPECT_NE(pc.encode.depth_min_mm, 1.0);
+  EXPECT_EQ(pc.reg.silhouette_sigma_mm, RegisterParams{}.silhouette_sigma_mm);  // the Kinect v2 profile's lateral noise
+  EXPECT_EQ(pc.verify.max_in_plane_spread_deg, 7.0);
+  EXPECT_FALSE(pipeline_params_for(load_experiment(dir / "paper_hex.yaml"), base).verify.relook);
+  // A sensor without lateral noise: sharp edges, sigma 0.
+  circ.sensor.lateral_noise.enabled = false;
+  EXPECT_EQ(pipeline_params_for(circ, base).reg.silhouette_sigma_mm, 0.0);
+}
+
 TEST(PickLoop, OracleOnASeededPileIsAllTruePositives) {
   const fs::path out = temp("oracle");
   const auto totals = run_bench(oracle_options(pile_config("circular_ring", 6, 4), out));
