@@ -307,6 +307,14 @@ TEST(PickLoop, BadInputIsAClearErrorAndWritesNothing) {
   EXPECT_NE(error_of(o).find("--capture-frames -2"), std::string::npos);
   EXPECT_FALSE(fs::exists(out));
   o = oracle_options(cfg, out);
+  o.tests = -1;
+  EXPECT_NE(error_of(o).find("--tests -1: must be >= 1"), std::string::npos) << error_of(o);
+  EXPECT_FALSE(fs::exists(out));
+  o = oracle_options(cfg, out);
+  o.overlays = -3;
+  EXPECT_NE(error_of(o).find("--overlays -3: must be >= 0"), std::string::npos) << error_of(o);
+  EXPECT_FALSE(fs::exists(out));
+  o = oracle_options(cfg, out);
   o.detector = "yolo:" + temp("no_model").string();
   EXPECT_NE(error_of(o).find("detector folder not found"), std::string::npos);
   EXPECT_FALSE(fs::exists(out));

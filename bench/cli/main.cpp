@@ -185,7 +185,7 @@ int main(int argc, char** argv) {
   bn->add_option("--config", bopt.configs, "Experiment YAML, once per object type (its bench: section)")->required();
   bn->add_option("--out", bopt.out, "Output folder (new or empty), e.g. results/paper_reproduction")->required();
   bn->add_option("--detector", bopt.detector, "yolo:MODEL_DIR, geometric or oracle (default: each config's)");
-  bn->add_option("--tests", bopt.tests, "Piles per config (default: each config's bench.tests)");
+  bn->add_option("--tests", bopt.tests, "Piles per config (default, or 0: each config's bench.tests)");
   bn->add_option("--seed", bopt.seed, "Seed of the piles (default: each config's seed); another one gives held-out piles");
   bn->add_option("--noise-scale", bopt.noise_scale, "x every sensor noise effect")->capture_default_str();
   bn->add_option("--sweep", bopt.sweep, "Ablations: all, or a comma list of default, depth_only, ir_only, "

@@ -658,6 +658,9 @@ std::vector<BenchTotals> run_bench(const BenchOptions& o) {
     throw make_error(o.out.string(), "output folder exists and is not empty", "Choose a new or empty --out");
   if (!(o.noise_scale >= 0)) throw make_error("--noise-scale", "must be >= 0", "");
   if (o.seed < -1) throw make_error("--seed " + std::to_string(o.seed), "must be >= 0", "Use e.g. 2");
+  if (o.tests < 0)
+    throw make_error("--tests " + std::to_string(o.tests), "must be >= 1 (0: each config's bench.tests)", "Use e.g. 5");
+  if (o.overlays < 0) throw make_error("--overlays " + std::to_string(o.overlays), "must be >= 0", "Use 0 for none");
   if (o.capture_frames < 0 || o.capture_frames > 100)
     throw make_error("--capture-frames " + std::to_string(o.capture_frames), "must be 1-100 (0: the config's)",
                      "Use e.g. 5");

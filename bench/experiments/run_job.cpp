@@ -143,6 +143,7 @@ RunReport run_pipeline_job(const RunOptions& o) {
     throw make_error(o.out.string(), "output folder exists and is not empty", "Choose a new or empty --out");
   if (o.scenes < 1 || o.frames_per_scene < 1)
     throw make_error("--scenes / --frames", "must be >= 1", "");
+  if (o.overlays < 0) throw make_error("--overlays " + std::to_string(o.overlays), "must be >= 0", "Use 0 for none");
 
   const PipelineParams pp = pipeline_params_for(spec, o.pipeline);
   OracleDetector* oracle = nullptr;
