@@ -93,6 +93,11 @@ struct BadCase {
 void PrintTo(const BadCase& c, std::ostream* os) { *os << c.name; }
 class CliBadInput : public ::testing::TestWithParam<BadCase> {};
 
+// An experiment config with two of the shipped hex rings and nothing else.
+std::string two_hex_rings() {
+  return "objects:\n  - model: " + std::string(BINPICK_SOURCE_DIR) + "/assets/objects/hex_ring\n    count: 2\n";
+}
+
 TEST_P(CliBadInput, ClearErrorNonZeroExitNoOutput) {
   BadCase c = GetParam();
   const fs::path base = fresh(std::string("bad_") + c.name);
@@ -139,19 +144,19 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"RunUnknownSource", "run --source camera:0 --out {OUT}", "", "unknown source"},
         BadCase{"RunFileNeedsConfig", "run --source file:{BASE} --out {OUT}", "", "needs the experiment config"},
         BadCase{"RunOracleNeedsGroundTruth", "run --source file:{BASE} --config {CFG} --detector oracle --out {OUT}",
-                "objects:\n  - model: " + std::string(BINPICK_SOURCE_DIR) + "/assets/objects/hex_ring\n    count: 2\n",
+                two_hex_rings(),
                 "needs ground truth"},
         BadCase{"RunMissingDetector", "run --source sim:{CFG} --detector yolo:{BASE}/nodet --out {OUT}",
-                "objects:\n  - model: " + std::string(BINPICK_SOURCE_DIR) + "/assets/objects/hex_ring\n    count: 2\n",
+                two_hex_rings(),
                 "detector folder not found"},
         BadCase{"RunNegativeOverlays", "run --source sim:{CFG} --detector oracle --overlays -1 --out {OUT}",
-                "objects:\n  - model: " + std::string(BINPICK_SOURCE_DIR) + "/assets/objects/hex_ring\n    count: 2\n",
+                two_hex_rings(),
                 "--overlays -1: must be >= 0"},
         BadCase{"BenchNegativeTests", "bench --config {CFG} --tests -2 --out {OUT}",
-                "objects:\n  - model: " + std::string(BINPICK_SOURCE_DIR) + "/assets/objects/hex_ring\n    count: 2\n",
+                two_hex_rings(),
                 "--tests -2: must be >= 1"},
         BadCase{"RunNoRecordedScene", "run --source file:{BASE}/cfg --config {CFG} --out {OUT}",
-                "objects:\n  - model: " + std::string(BINPICK_SOURCE_DIR) + "/assets/objects/hex_ring\n    count: 2\n",
+                two_hex_rings(),
                 "no BOP scene here"},
         BadCase{"TrainMissingDataset", "train --dataset {BASE}/nope --out {OUT}", "", "dataset folder not found"},
         BadCase{"TrainBadInput", "train --dataset {BASE} --out {OUT} --input 224", "", "not WxH"},
@@ -161,7 +166,7 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"EvalDetectorNmsOrChooseNms",
                 "eval-detector --model {BASE}/model --dataset {BASE}/ds --choose-nms --nms 0.5", "", "excludes"},
         BadCase{"DatasetBadFormat", "dataset --config {CFG} --scenes 1 --format bop,jpeg --out {OUT}",
-                "objects:\n  - model: " + std::string(BINPICK_SOURCE_DIR) + "/assets/objects/hex_ring\n    count: 2\n",
+                two_hex_rings(),
                 "unknown format 'jpeg'"}),
     [](const auto& info) { return std::string(info.param.name); });
 
