@@ -110,6 +110,34 @@ cv::Rect model_box(const ObjectModel& m, const CameraModel& cam, const Isometry3
   return b & cv::Rect(0, 0, cam.width, cam.height);
 }
 
+// Every pixel of the box, split by the top plane as Eq. 5 does (without K's
+// subsample), and the ring of pixels around it, out to the model's box at
+// the pose before grown by silhouette_margin_px: there deeper points are
+// free space, points near the plane doubtful. Points in front of the plane
+// (an occluder) say nothing about the outline.
+SilhouetteEvidence Pipeline::silhouette_evidence(const Frame& frame, const cv::Rect& box, int class_id,
+                                                 const PlaneFitResult& plane, const Isometry3& T_cam_obj) const {
+  const PlaneFitParams& pp = plane_[class_id];
+  SilhouetteEvidence ev;
+  ev.doubtful_trust = p_.silhouette_ring_trust;
+  const auto split = [&](const PointCloud& points, PointCloud& near_plane) {
+    for (const auto& q : points) {
+      const float sd = plane.normal.dot(q) + plane.d;
+      if (sd > pp.delta_mm) ev.deeper.push_back(q);
+      else if (sd >= -pp.above_mm) near_plane.push_back(q);
+    }
+  };
+  split(back_project(frame.depth_mm, frame.camera, box), ev.top);
+  const cv::Rect outer = model_box(models_[class_id], frame.camera, T_cam_obj, p_.silhouette_margin_px);
+  if (outer.area() > 0) {
+    cv::Mat ring(frame.depth_mm.size(), CV_8U, cv::Scalar(0));
+    ring(outer).setTo(255);
+    ring(box & outer).setTo(0);
+    split(back_project(frame.depth_mm, frame.camera, outer, ring), ev.doubtful);
+  }
+  return ev;
+}
+
 ObjectEstimate Pipeline::estimate(const Frame& frame, const Detection& det, StageTimes* add_to) const {
   ObjectEstimate e;
   e.detection = det;
@@ -138,8 +166,12 @@ ObjectEstimate Pipeline::estimate(const Frame& frame, const Detection& det, Stag
     // 3.2 Register against the model of the detected class.
     t = std::chrono::steady_clock::now();
     // Passes after the first start from the pose before: its sector is known.
+    SilhouetteEvidence evidence;
+    const bool ring = pass > 0 && p_.silhouette_margin_px > 0 && e.plane.ok;
+    if (ring) evidence = silhouette_evidence(frame, box, det.class_id, e.plane, last_ok.reg.T_cam_obj);
     e.reg = registrars_[det.class_id]->register_points(e.plane.selected, e.plane, p_.reg,
-                                                       pass > 0 ? &last_ok.reg.T_cam_obj : nullptr);
+                                                       pass > 0 ? &last_ok.reg.T_cam_obj : nullptr,
+                                                       ring ? &evidence : nullptr);
     e.times.reg += ms_since(t);
     e.ok = e.plane.ok && e.reg.converged;
     if (pass > 0 && !e.ok) {

@@ -50,6 +50,21 @@ struct PipelineParams {
   // Oracle boxes: 126 -> 128 of 149 (1 pass).
   int rebox_passes = 4;
   int rebox_margin_px = -2;
+  // Rebox passes: the silhouette (RegisterParams::refine_in_plane) reads
+  // every pixel of the box, and the ring of pixels around it out to the
+  // model's box grown by silhouette_margin_px.
+  // The shrunk box ends at the pose's own outline, so a corner of the true
+  // outline beyond it had no evidence against it, and the passes kept the
+  // angle they started from. In the ring, a deeper point is free space as
+  // anywhere; a point at the top face's height may be a neighbour's face
+  // touching this one, so it counts at silhouette_ring_trust of a top
+  // point's confidence (SilhouetteEvidence). Paper hex benchmark, held-out
+  // seeds 9-12 (598 picks), TP: 530 before; ring 4 px at trust 0 / 0.5 /
+  // 1: 532 / 543 / 489; at trust 0, ring 2 / 8 px: 539 / 525. 300 fixed
+  // frames, verified poses right: 310 of 336 before; trust 0.25 / 0.5 /
+  // 0.75 / 1: 308 / 337, 319 / 338, 326 / 348, 304 / 357. 0: off.
+  int silhouette_margin_px = 4;
+  double silhouette_ring_trust = 0.5;
   // After 3.2: check each pose against the depth image (pipeline/verify).
   // A pick loop picks among verified objects first.
   VerifyParams verify;
@@ -117,6 +132,9 @@ class Pipeline {
   // When no pose of the filter's level verifies, deeper levels; then the
   // relook (VerifyParams). New poses are appended to r.objects.
   void look_past_the_level(const Frame& frame, PipelineResult& r) const;
+  // A rebox pass's silhouette evidence (PipelineParams::silhouette_margin_px).
+  SilhouetteEvidence silhouette_evidence(const Frame& frame, const cv::Rect& box, int class_id,
+                                         const PlaneFitResult& plane, const Isometry3& T_cam_obj) const;
   std::vector<ObjectModel> models_;
   std::shared_ptr<Detector> detector_;
   PipelineParams p_;

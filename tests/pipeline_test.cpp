@@ -413,7 +413,7 @@ TEST(Pipeline, ReboxingRecoversPosesFromShiftedBoxes) {
   }
   std::printf("shifted oracle boxes, hex ring: %d / %d TP-grade poses without reboxing, %d with\n", good[0], n, good[1]);
   EXPECT_GT(good[1], good[0]);
-  EXPECT_GE(good[1], 0.8 * n);  // at this commit: 2 / 10 without, 9 / 10 with (4 passes)
+  EXPECT_GE(good[1], 0.8 * n);  // at this commit: 2 / 10 without, 10 / 10 with (4 passes)
 }
 
 namespace {

@@ -31,6 +31,7 @@ double sym_rotation_error_deg(const ObjectModel& m, const Eigen::Matrix3d& R_est
 
 struct View {
   Isometry3 T_cam_obj;
+  cv::Rect box;
   PointCloud points;  // back-projected detection box
 };
 
@@ -51,13 +52,17 @@ class RingRig {
     return world.render(seed);
   }
 
-  View view(const Isometry3& T_world_obj, uint64_t seed) {
+  // The ring's visible box grown by grow_px (negative shrinks it), back-projected.
+  View view(const Isometry3& T_world_obj, uint64_t seed, int grow_px = 0) {
     const scene::RenderedFrame f = render({T_world_obj}, seed);
     View v;
     v.T_cam_obj = f.gt.objects.at(0).T_cam_obj;
-    v.points = back_project(f.sensor.frame.depth_mm, sensor_.params().camera, f.gt.objects[0].bbox_visib);
+    const cv::Rect& b = f.gt.objects[0].bbox_visib;
+    v.box = cv::Rect(b.x - grow_px, b.y - grow_px, b.width + 2 * grow_px, b.height + 2 * grow_px);
+    v.points = back_project(f.sensor.frame.depth_mm, sensor_.params().camera, v.box);
     return v;
   }
+  const CameraModel& camera() const { return sensor_.params().camera; }
 
  private:
   std::vector<ObjectModel> models_;
@@ -316,8 +321,9 @@ INSTANTIATE_TEST_SUITE_P(Paths, Registration,
 // the edge lie near the plane stage's delta. Seeded views at random
 // in-plane angles; the rotation about the axis decides the pick's MSSD
 // (11.5 deg moves a corner by the 0.1 x diameter of the paper benchmark).
-// Measured: 10 of 100 views more than 10 deg off; 20 with the plane stage's
-// hard split of the points (before the depth-weighted likelihood).
+// Measured: 5 of 100 views more than 10 deg off (10 when the silhouette
+// read every second point); 20 with the plane stage's hard split of the
+// points (before the depth-weighted likelihood).
 TEST(Registration, SilhouetteFixesTheHexAngleOfARingOnTheFloor) {
   RingRig rig(kHex, sensor::ToFParams{});
   const Registrar reg(make_model_cloud(rig.model()));
@@ -333,9 +339,76 @@ TEST(Registration, SilhouetteFixesTheHexAngleOfARingOnTheFloor) {
     off += sym_rotation_error_deg(rig.model(), r.T_cam_obj.linear(), v.T_cam_obj.linear()) > 10;
     spread_known += std::isfinite(r.in_plane_spread_deg) && r.in_plane_spread_deg > 0;
   }
-  EXPECT_LE(off, 13) << off << " of 100 views more than 10 deg off";
+  EXPECT_LE(off, 8) << off << " of 100 views more than 10 deg off";
   EXPECT_EQ(spread_known, 100);  // the angle's spread is reported for every noisy view
   std::printf("hex on the floor, 1 Kinect frame: %d of 100 views > 10 deg off\n", off);
+}
+
+// SilhouetteEvidence: a doubtful point at trust 1 is a top point (the same
+// pose, bit for bit, as with it among the top points), and without evidence
+// the silhouette reads the plane stage's points.
+TEST(Registration, DoubtfulPointsAtTrustOneAreTopPoints) {
+  RingRig rig(kHex, sensor::ToFParams{});
+  const Registrar reg(make_model_cloud(rig.model()));
+  const RegisterParams params;
+  Isometry3 T = ring_pose(10, -5, 0, 17);
+  T.translation().z() = 2.5;
+  const View v = rig.view(T, 5);
+  const PlaneFitResult plane = fit_plane_and_select(v.points, PlaneFitParams{});
+  const size_t half = plane.selected.size() / 2;
+  const PointCloud first(plane.selected.begin(), plane.selected.begin() + static_cast<std::ptrdiff_t>(half)),
+      second(plane.selected.begin() + static_cast<std::ptrdiff_t>(half), plane.selected.end());
+  const SilhouetteEvidence as_top{plane.selected, plane.beyond, {}, 0.5}, trusted{first, plane.beyond, second, 1.0};
+  const RegisterResult a = reg.register_points(plane.selected, plane, params, nullptr, &as_top);
+  const RegisterResult b = reg.register_points(plane.selected, plane, params, nullptr, &trusted);
+  EXPECT_EQ(a.T_cam_obj.matrix(), b.T_cam_obj.matrix());
+  EXPECT_EQ(a.in_plane_spread_deg, b.in_plane_spread_deg);
+  // Without evidence the plane stage's points are read, as with as_top.
+  const RegisterResult c = reg.register_points(plane.selected, plane, params);
+  EXPECT_EQ(a.T_cam_obj.matrix(), c.T_cam_obj.matrix());
+}
+
+// The rebox passes' silhouette ring (PipelineParams::silhouette_margin_px),
+// on a lone hex ring on the floor: the box shrunk by 2 px, as the rebox
+// passes cut it, ends at the ring's own outline, so a corner beyond it has
+// no evidence against it. The ring of pixels out to 4 px beyond the box
+// gives it: views more than 10 deg off, without the ring and with it.
+TEST(Registration, SilhouetteRingFixesMoreHexAngles) {
+  RingRig rig(kHex, sensor::ToFParams{});
+  const Registrar reg(make_model_cloud(rig.model()));
+  const RegisterParams params;
+  const PlaneFitParams pp;
+  Rng rng(7);
+  int off[2] = {0, 0};
+  for (int i = 0; i < 100; ++i) {
+    Isometry3 T = ring_pose(rng.uniform(-40, 40), rng.uniform(-30, 30), 0, rng.uniform(0, 360));
+    T.translation().z() = 2.5;
+    const View v = rig.view(T, mix_seed(11, static_cast<uint64_t>(i)), -2);
+    const PlaneFitResult plane = fit_plane_and_select(v.points, pp);
+    const View outer = rig.view(T, mix_seed(11, static_cast<uint64_t>(i)), 4);
+    // The pipeline's split (Pipeline::silhouette_evidence): the box's points
+    // by the plane, the ring's near-plane points doubtful.
+    SilhouetteEvidence ev;
+    const auto split = [&](const PointCloud& points, PointCloud& near_plane, bool ring) {
+      for (const auto& q : points) {
+        const Eigen::Vector2d uv = rig.camera().project(q.cast<double>());
+        if (ring && v.box.contains(cv::Point(static_cast<int>(std::lround(uv.x())), static_cast<int>(std::lround(uv.y()))))) continue;
+        const float sd = plane.normal.dot(q) + plane.d;
+        if (sd > pp.delta_mm) ev.deeper.push_back(q);
+        else if (sd >= -pp.above_mm) near_plane.push_back(q);
+      }
+    };
+    split(v.points, ev.top, false);
+    split(outer.points, ev.doubtful, true);
+    const RegisterResult without = reg.register_points(plane.selected, plane, params);
+    const RegisterResult with = reg.register_points(plane.selected, plane, params, nullptr, &ev);
+    off[0] += sym_rotation_error_deg(rig.model(), without.T_cam_obj.linear(), v.T_cam_obj.linear()) > 10;
+    off[1] += sym_rotation_error_deg(rig.model(), with.T_cam_obj.linear(), v.T_cam_obj.linear()) > 10;
+  }
+  std::printf("hex on the floor, box shrunk by 2 px: %d of 100 views > 10 deg off without the ring, %d with\n", off[0],
+              off[1]);
+  EXPECT_LT(off[1], off[0]);
+  EXPECT_LE(off[1], 13);  // at this commit: 17 without, 11 with
 }
 
 // Pose verification (pipeline/verify) with known answers, exact sensor.

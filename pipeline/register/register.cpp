@@ -404,8 +404,11 @@ struct Registrar::Impl {
   // 2D: q' = R(a)^T (q - t).
   // spread_deg (discrete symmetry only): the circular standard deviation of
   // the angle under this likelihood at the chosen shift, over the period.
-  Isometry3 refine_in_plane(const PlaneFitResult& plane, const Isometry3& T_cam_obj, bool angle,
-                            double sigma_mm, double rmse_mm, double* spread_deg) const {
+  // The points: `top` and `deeper` (the plane stage's split), and
+  // `doubtful` (SilhouetteEvidence; likelihood only).
+  Isometry3 refine_in_plane(const PointCloud& top, const PointCloud& deeper, const PointCloud& doubtful,
+                            double doubtful_trust, const Isometry3& T_cam_obj, bool angle, double sigma_mm,
+                            double rmse_mm, double* spread_deg) const {
     const Isometry3 T_obj_cam = T_cam_obj.inverse();
     const Eigen::Vector3d c = T_obj_cam.translation();  // the camera in the object frame
     // sigma > 0: the capped negative log likelihood; sigma <= 0 (sharp
@@ -438,12 +441,18 @@ struct Registrar::Impl {
       }
       pts.push_back({(c + lambda * dir).head<2>(), w});
     };
-    // The likelihood takes about 200 of each (every second of K = 400); the
-    // sharp hinge every point, since only the few next to the edge count.
-    const size_t cap = likelihood ? 200 : std::numeric_limits<size_t>::max();
-    const size_t ss = std::max<size_t>(1, plane.selected.size() / cap), sb = std::max<size_t>(1, plane.beyond.size() / cap);
-    for (size_t i = 0; i < plane.selected.size(); i += ss) add(plane.selected[i], true);
-    for (size_t i = 0; i < plane.beyond.size(); i += sb) add(plane.beyond[i], false);
+    // Every point. (It took every second of the plane stage's K = 400 of
+    // each before; with every point, and on rebox passes the whole box and
+    // the ring around it, the hex paper benchmark on held-out seeds 9-12
+    // went from 530 to 543 TP of 598; README, "The silhouette's ring".)
+    for (const auto& p : top) add(p, true);
+    if (likelihood)
+      for (const auto& p : doubtful) {
+        const size_t before = pts.size();
+        add(p, true);
+        if (pts.size() > before) pts.back().w = static_cast<int>(std::lround(kW / 2.0 + (pts.back().w - kW / 2.0) * doubtful_trust));
+      }
+    for (const auto& p : deeper) add(p, false);
     const size_t n = pts.size();
     if (n == 0) return T_cam_obj;
     const std::shared_ptr<const std::vector<float>> table = likelihood ? silhouette_nll(sigma_mm) : nullptr;
@@ -792,7 +801,8 @@ Registrar::~Registrar() = default;
 const ModelCloud& Registrar::model() const { return impl_->model; }
 
 RegisterResult Registrar::register_points(const PointCloud& scene, const PlaneFitResult& plane,
-                                          const RegisterParams& p, const Isometry3* near) const {
+                                          const RegisterParams& p, const Isometry3* near,
+                                          const SilhouetteEvidence* evidence) const {
   RegisterResult best;
   if (scene.size() < 6 || !plane.ok) return best;  // not converged: nothing to align
   const Impl& s = *impl_;
@@ -859,8 +869,13 @@ RegisterResult Registrar::register_points(const PointCloud& scene, const PlaneFi
   if (p.refine_in_plane && best.start >= 0 && !s.model.footprint_sdf.empty() &&
       best.inlier_rmse_mm >= p.polish_below_rmse_mm) {
     const bool angle = s.model.symmetry_period_rad > 0;  // 0: continuous symmetry, the angle is free
-    const Isometry3 refined = s.refine_in_plane(plane, best.T_cam_obj, angle, p.silhouette_sigma_mm, best.inlier_rmse_mm,
-                                                &best.in_plane_spread_deg);
+    const PointCloud none;
+    const Isometry3 refined =
+        evidence ? s.refine_in_plane(evidence->top, evidence->deeper, evidence->doubtful, evidence->doubtful_trust,
+                                     best.T_cam_obj, angle, p.silhouette_sigma_mm, best.inlier_rmse_mm,
+                                     &best.in_plane_spread_deg)
+                 : s.refine_in_plane(plane.selected, plane.beyond, none, 0, best.T_cam_obj, angle,
+                                     p.silhouette_sigma_mm, best.inlier_rmse_mm, &best.in_plane_spread_deg);
     if (refined.matrix() != best.T_cam_obj.matrix()) {  // re-score only a moved pose (kd-tree queries)
       best.T_cam_obj = refined;
       s.score(scene, best.T_cam_obj.inverse(), p.max_correspondence_mm, best.fitness, best.inlier_rmse_mm);

@@ -119,6 +119,19 @@ struct RegisterResult {
   double in_plane_spread_deg = NAN;
 };
 
+// What the silhouette refinement (RegisterParams::refine_in_plane) reads, when
+// not the plane stage's own points: points near the top plane (the top
+// face's evidence), deeper points (free space: their rays passed the top
+// face), and near-plane points of doubtful origin, which may be a
+// neighbour's top face (the Pipeline takes them from a ring of pixels
+// around its region). A doubtful point's top-face confidence is pulled
+// towards "either way" by doubtful_trust (1: as sure as a top point, 0:
+// no evidence).
+struct SilhouetteEvidence {
+  PointCloud top, deeper, doubtful;
+  double doubtful_trust = 0.5;
+};
+
 class Registrar {
  public:
   explicit Registrar(ModelCloud model);
@@ -127,8 +140,11 @@ class Registrar {
   // = inlier centroid moved top_z deeper along the normal.
   // With `near`, one start only: its in-plane angle on the plane's axis
   // (e.g. the pose of a previous pass, whose sector is already resolved).
+  // With `evidence`, the silhouette reads it instead of plane.selected and
+  // plane.beyond.
   RegisterResult register_points(const PointCloud& scene_points, const PlaneFitResult& plane,
-                                 const RegisterParams& params, const Isometry3* near = nullptr) const;
+                                 const RegisterParams& params, const Isometry3* near = nullptr,
+                                 const SilhouetteEvidence* evidence = nullptr) const;
   const ModelCloud& model() const;
 
  private:
