@@ -371,8 +371,10 @@ TEST(Registration, DoubtfulPointsAtTrustOneAreTopPoints) {
 // The rebox passes' silhouette ring (PipelineParams::silhouette_margin_px),
 // on a lone hex ring on the floor: the box shrunk by 2 px, as the rebox
 // passes cut it, ends at the ring's own outline, so a corner beyond it has
-// no evidence against it. The ring of pixels out to 4 px beyond the box
-// gives it: views more than 10 deg off, without the ring and with it.
+// no evidence against it. The ring of pixels out to 4 px beyond the ring's
+// visible box (about the model's box at the true pose, as the pipeline
+// grows it) gives it: views more than 10 deg off, without the ring and
+// with it.
 TEST(Registration, SilhouetteRingFixesMoreHexAngles) {
   RingRig rig(kHex, sensor::ToFParams{});
   const Registrar reg(make_model_cloud(rig.model()));
