@@ -110,13 +110,15 @@ cv::Rect model_box(const ObjectModel& m, const CameraModel& cam, const Isometry3
   return b & cv::Rect(0, 0, cam.width, cam.height);
 }
 
-// Every pixel of the box, split by the top plane as Eq. 5 does (without K's
-// subsample), and the ring of pixels around it, out to the model's box at
-// the pose before grown by silhouette_margin_px: there deeper points are
-// free space, points near the plane doubtful. Points in front of the plane
-// (an occluder) say nothing about the outline.
-SilhouetteEvidence Pipeline::silhouette_evidence(const Frame& frame, const cv::Rect& box, int class_id,
-                                                 const PlaneFitResult& plane, const Isometry3& T_cam_obj) const {
+// Every pixel of the box (`region`, its back-projection), split by the top
+// plane as Eq. 5 does (without K's subsample), and the ring of pixels
+// around it, out to the model's box at the pose before grown by
+// silhouette_margin_px: there deeper points are free space, points near
+// the plane doubtful. Points in front of the plane (an occluder) say
+// nothing about the outline.
+SilhouetteEvidence Pipeline::silhouette_evidence(const Frame& frame, const cv::Rect& box, const PointCloud& region,
+                                                 int class_id, const PlaneFitResult& plane,
+                                                 const Isometry3& T_cam_obj) const {
   const PlaneFitParams& pp = plane_[class_id];
   SilhouetteEvidence ev;
   ev.doubtful_trust = p_.silhouette_ring_trust;
@@ -127,7 +129,7 @@ SilhouetteEvidence Pipeline::silhouette_evidence(const Frame& frame, const cv::R
       else if (sd >= -pp.above_mm) near_plane.push_back(q);
     }
   };
-  split(back_project(frame.depth_mm, frame.camera, box), ev.top);
+  split(region, ev.top);
   const cv::Rect outer = model_box(models_[class_id], frame.camera, T_cam_obj, p_.silhouette_margin_px);
   if (outer.area() > 0) {
     cv::Mat ring(frame.depth_mm.size(), CV_8U, cv::Scalar(0));
@@ -168,7 +170,7 @@ ObjectEstimate Pipeline::estimate(const Frame& frame, const Detection& det, Stag
     // Passes after the first start from the pose before: its sector is known.
     SilhouetteEvidence evidence;
     const bool ring = pass > 0 && p_.silhouette_margin_px > 0 && e.plane.ok;
-    if (ring) evidence = silhouette_evidence(frame, box, det.class_id, e.plane, last_ok.reg.T_cam_obj);
+    if (ring) evidence = silhouette_evidence(frame, box, region, det.class_id, e.plane, last_ok.reg.T_cam_obj);
     e.reg = registrars_[det.class_id]->register_points(e.plane.selected, e.plane, p_.reg,
                                                        pass > 0 ? &last_ok.reg.T_cam_obj : nullptr,
                                                        ring ? &evidence : nullptr);

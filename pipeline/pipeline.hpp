@@ -133,8 +133,8 @@ class Pipeline {
   // relook (VerifyParams). New poses are appended to r.objects.
   void look_past_the_level(const Frame& frame, PipelineResult& r) const;
   // A rebox pass's silhouette evidence (PipelineParams::silhouette_margin_px).
-  SilhouetteEvidence silhouette_evidence(const Frame& frame, const cv::Rect& box, int class_id,
-                                         const PlaneFitResult& plane, const Isometry3& T_cam_obj) const;
+  SilhouetteEvidence silhouette_evidence(const Frame& frame, const cv::Rect& box, const PointCloud& region,
+                                         int class_id, const PlaneFitResult& plane, const Isometry3& T_cam_obj) const;
   std::vector<ObjectModel> models_;
   std::shared_ptr<Detector> detector_;
   PipelineParams p_;
