@@ -275,7 +275,7 @@ TEST(PickScore, APoseOnATopmostRingInTheBoxIsThatRingsPick) {
 }
 
 // The pick's pool: verified poses first, then poses that failed only a soft
-// check (rim, support, angle), then all.
+// check (rim, support, behind, angle), then all.
 TEST(PickLoop, PoolPrefersVerifiedThenSoftFailures) {
   const auto est = [](bool checked, const std::string& reason) {
     ObjectEstimate e;
@@ -286,8 +286,9 @@ TEST(PickLoop, PoolPrefersVerifiedThenSoftFailures) {
   };
   EXPECT_EQ(pick_pool({est(true, "box"), est(true, ""), est(true, "support"), est(true, "")}),
             (std::vector<size_t>{1, 3}));
-  EXPECT_EQ(pick_pool({est(true, "box"), est(true, "rim"), est(true, "occluded"), est(true, "angle"), est(true, "support")}),
-            (std::vector<size_t>{1, 3, 4}));
+  EXPECT_EQ(pick_pool({est(true, "box"), est(true, "rim"), est(true, "occluded"), est(true, "angle"), est(true, "support"),
+                       est(true, "behind")}),
+            (std::vector<size_t>{1, 3, 4, 5}));
   EXPECT_EQ(pick_pool({est(true, "box"), est(true, "occluded"), est(false, "")}), (std::vector<size_t>{0, 1, 2}));
   EXPECT_TRUE(pick_pool({}).empty());
 }

@@ -519,6 +519,91 @@ TEST(Verify, RimCheckBoundFollowsTheRingsHeight) {
   EXPECT_GT(frac[1], vp.max_rim_occluded_frac);
 }
 
+// The behind check (VerifyParams::max_behind_patch_frac): a pose tilted
+// 8 deg up about one edge of a flat ring (as when the plane fit takes a
+// neighbour's face for the ring's) lifts its far side up to 6.3 mm off the
+// face, so a patch in one piece of its interior is measured behind it. The
+// same number of see-through pixels scattered over the face (edge jitter
+// shows what lies beyond a narrow face) passes.
+TEST(Verify, BehindCheckCatchesAPoseLiftedOffTheFace) {
+  RingRig rig(kHex, sensor::ToFParams::exact());
+  const ModelCloud cloud = make_model_cloud(rig.model(), 150000, 5);
+  const scene::RenderedFrame f = rig.render({ring_pose(0, 0, 0, 0)}, 1);
+  const CameraModel& cam = f.sensor.frame.camera;
+  const auto& g = f.gt.objects.at(0);
+  const VerifyParams vp;
+  const auto check = [&](const cv::Mat& depth, const Isometry3& T) {
+    return verify_pose(depth, cam, cloud, T, g.bbox_obj, g.bbox_obj, vp);
+  };
+  const VerifyResult truth = check(f.sensor.frame.depth_mm, g.T_cam_obj);
+  EXPECT_TRUE(truth.pass) << truth.reason;
+  EXPECT_EQ(truth.behind_patch_frac, 0.0);
+  // The hinge: the ring's edge at y = -22.5 mm (object frame; z, the axis, faces the camera).
+  const Isometry3 T_hinge = Eigen::Translation3d(0, -22.5, 0) * Eigen::AngleAxisd(8 * M_PI / 180, Eigen::Vector3d::UnitX()) *
+                            Eigen::Translation3d(0, 22.5, 0);
+  const VerifyResult lifted = check(f.sensor.frame.depth_mm, g.T_cam_obj * T_hinge);
+  EXPECT_EQ(lifted.reason, "behind");
+  EXPECT_EQ(lifted.occluded_frac, 0.0);
+  EXPECT_GE(lifted.support_frac, vp.min_support_frac);  // the support check alone would pass it
+  EXPECT_GT(lifted.behind_patch_frac, 0.2);
+  // Every second pixel of every second row 10 mm deeper: isolated see-through pixels.
+  cv::Mat scattered = f.sensor.frame.depth_mm.clone(), block = scattered.clone();
+  int n = 0;
+  for (int v = g.bbox_obj.y; v < g.bbox_obj.br().y; v += 2)
+    for (int u = g.bbox_obj.x; u < g.bbox_obj.br().x; u += 2) {
+      if (g.mask.at<uint8_t>(v, u) == 0) continue;
+      scattered.at<float>(v, u) += 10;
+      ++n;
+    }
+  const VerifyResult spots = check(scattered, g.T_cam_obj);
+  EXPECT_TRUE(spots.pass) << spots.reason;
+  EXPECT_EQ(spots.behind_patch_frac, 1.0 / spots.model_px);
+  // The same number of pixels in one piece: the ring's mask pixels in row order from the top.
+  for (int v = g.bbox_obj.y, left = n; v < g.bbox_obj.br().y && left > 0; ++v)
+    for (int u = g.bbox_obj.x; u < g.bbox_obj.br().x && left > 0; ++u)
+      if (g.mask.at<uint8_t>(v, u)) block.at<float>(v, u) += 10, --left;
+  const VerifyResult patch = check(block, g.T_cam_obj);
+  EXPECT_EQ(patch.reason, "behind");
+  EXPECT_GT(patch.behind_patch_frac, vp.max_behind_patch_frac);
+  std::printf("behind patch: lifted %.3f (support %.3f), %d scattered px %.4f, in one piece %.3f\n",
+              lifted.behind_patch_frac, lifted.support_frac, n, spots.behind_patch_frac, patch.behind_patch_frac);
+}
+
+// The behind check reads the model's flat faces only: a circular ring
+// tilted 40 deg shows a band of its 10 mm outer wall, and every wall pixel
+// measured 20 mm deeper (what edge jitter shows beyond a wall) does not
+// count; the face's pixels do.
+TEST(Verify, BehindCheckLeavesOutSideWalls) {
+  RingRig rig(kCircular, sensor::ToFParams::exact());
+  const ModelCloud cloud = make_model_cloud(rig.model(), 150000, 5);
+  const scene::RenderedFrame f = rig.render({ring_pose(0, 0, 40, 0)}, 1);
+  const CameraModel& cam = f.sensor.frame.camera;
+  const auto& g = f.gt.objects.at(0);
+  cv::Mat flat;
+  const cv::Mat z = model_depth(cloud, cam, g.T_cam_obj, g.bbox_obj, &flat);
+  const int wall_px = cv::countNonZero((z > 0) & (flat == 0)), face_px = cv::countNonZero(flat);
+  EXPECT_GT(wall_px, 0.1 * face_px);
+  // Measured 20 mm deeper on the wall's pixels only, then on the face's.
+  const auto deeper_on = [&](const cv::Mat& where) {
+    cv::Mat d = f.sensor.frame.depth_mm.clone(), roi = d(g.bbox_obj);
+    cv::add(roi, cv::Scalar(20), roi, where & (roi > 0));
+    return d;
+  };
+  VerifyParams vp;
+  vp.min_support_frac = 0;  // the moved pixels are no longer explained; only the behind check is tested here
+  const VerifyResult w =
+      verify_pose(deeper_on((z > 0) & (flat == 0)), cam, cloud, g.T_cam_obj, g.bbox_obj, g.bbox_obj, vp);
+  const VerifyResult as_is = verify_pose(f.sensor.frame.depth_mm, cam, cloud, g.T_cam_obj, g.bbox_obj, g.bbox_obj, vp);
+  EXPECT_TRUE(w.pass) << w.reason;
+  EXPECT_EQ(w.behind_patch_frac, as_is.behind_patch_frac);
+  EXPECT_LT(as_is.behind_patch_frac, 0.02);
+  const VerifyResult all = verify_pose(deeper_on(flat), cam, cloud, g.T_cam_obj, g.bbox_obj, g.bbox_obj, vp);
+  EXPECT_EQ(all.reason, "behind");
+  EXPECT_GT(all.behind_patch_frac, 0.5);
+  std::printf("tilted circular ring: %d wall px, %d face px; behind patch %.3f as rendered, %.3f walls deeper, %.3f all deeper\n",
+              wall_px, face_px, as_is.behind_patch_frac, w.behind_patch_frac, all.behind_patch_frac);
+}
+
 // The angle check (VerifyParams::max_in_plane_spread_deg): a pose whose
 // in-plane angle the silhouette hardly fixes fails with reason "angle",
 // after every other check; an unknown spread (NaN: a round ring) passes.

@@ -196,7 +196,8 @@ RunReport run_pipeline_job(const RunOptions& o) {
                               {"start", e.reg.start}, {"in_plane_spread_deg", e.reg.in_plane_spread_deg}}},
                 {"verify", {{"checked", e.verify.checked}, {"pass", e.verify.pass}, {"reason", e.verify.reason},
                             {"box_iou", e.verify.box_iou}, {"occluded_frac", e.verify.occluded_frac},
-                            {"rim_occluded_frac", e.verify.rim_occluded_frac}, {"support_frac", e.verify.support_frac}, {"model_px", e.verify.model_px}}},
+                            {"rim_occluded_frac", e.verify.rim_occluded_frac}, {"support_frac", e.verify.support_frac},
+                            {"behind_patch_frac", e.verify.behind_patch_frac}, {"model_px", e.verify.model_px}}},
                 {"t_mm", {t.x(), t.y(), t.z()}}, {"time_ms", times_json(e.times)}};
       if (gt) {  // the ground truth this box covers best
         const scene::ObjectGroundTruth* best = nullptr;

@@ -8,6 +8,8 @@
 //             lies on the object (it is not topmost) or the pose is inside
 //             another object;
 //   support   the measurement agrees with the model's surface;
+//   behind    a patch of the model's face, in one piece, is measured behind
+//             it: the pose lies over a surface that dips below it;
 // and the model's box at the pose is compared with the detector's box (a
 // pose on a neighbour of the boxed ring, after reboxing, does not explain
 // the detection). A pick loop picks verified objects first.
@@ -50,6 +52,21 @@ struct VerifyParams {
   double max_in_plane_spread_deg = 4.0;
   double support_mm = 4.0;          // |measured - model| within this: the pixel is explained
   double min_support_frac = 0.5;
+  // The largest 8-connected patch of interior pixels where the model's flat
+  // face (top or bottom) is nearest and the measurement lies more than
+  // support_mm behind it, as a share of the interior: the pose covers a
+  // surface below it. A ring tilted under a neighbour shows its high side
+  // and the neighbour's face at about one height; the plane fit takes both
+  // for its top face, the pose comes out flat (axis ~8 deg off), and the
+  // ring's own face dips behind it on the neighbour's side. Edge jitter
+  // shows what lies beyond a free ring's narrow face too, but in scattered
+  // pixels (and along its side walls, left out). Held-out seeds 9-12, the
+  // picked verified poses with the check off: hex TP p95 0.08, 6 of 528
+  // above 0.12, not topmost 18 of 25; circular TP 1 of 367 above.
+  // Pick loop, TP off -> on: hex seeds 9-12 543 -> 558 of 598 picks (not
+  // topmost 28 -> 14), fresh seeds 25-32 1069 -> 1088 of 1194; circular
+  // seeds 9-12 381 both ways, 25-28 374 -> 373 of 398. 1: off.
+  double max_behind_patch_frac = 0.12;
   // When no pose of the first level verifies, the filter goes on: t rises
   // by each of these (mm past the level found) in turn, and the new
   // detections there are posed and verified, until one passes. Paper
@@ -80,16 +97,20 @@ struct VerifyParams {
 struct VerifyResult {
   bool checked = false;  // false: verification off or no pose
   bool pass = true;
-  std::string reason;    // "box", "occluded", "rim", "support", "angle", "under" (the first that failed); empty when passed
+  std::string reason;    // "box", "occluded", "rim", "support", "behind", "angle", "under" (the first that failed); empty when passed
   double box_iou = 0;
   double occluded_frac = 0, support_frac = 0;
   double rim_occluded_frac = 0;  // of the projection's edge pixels (not interior) with valid depth
+  double behind_patch_frac = 0;  // of the interior pixels with valid depth (max_behind_patch_frac)
   int model_px = 0;      // interior pixels of the model's projection with valid measured depth
 };
 
 // The model's depth (mm, camera Z; 0 where it does not project) at T_cam_obj
-// inside `box`, from its point cloud (nearest point per pixel).
-cv::Mat model_depth(const ModelCloud& model, const CameraModel& cam, const Isometry3& T_cam_obj, const cv::Rect& box);
+// inside `box`, from its point cloud (nearest point per pixel). flat_face,
+// when given: CV_8U, 255 where that point lies on a flat face (its normal
+// within 25 deg of the axis), not on a side wall.
+cv::Mat model_depth(const ModelCloud& model, const CameraModel& cam, const Isometry3& T_cam_obj, const cv::Rect& box,
+                    cv::Mat* flat_face = nullptr);
 
 VerifyResult verify_pose(const cv::Mat& depth_mm, const CameraModel& cam, const ModelCloud& model,
                          const Isometry3& T_cam_obj, const cv::Rect& detection_box, const cv::Rect& model_box,
