@@ -115,7 +115,9 @@ cv::Rect model_box(const ObjectModel& m, const CameraModel& cam, const Isometry3
 // around it, out to the model's box at the pose before grown by
 // silhouette_margin_px: there deeper points are free space, points near
 // the plane doubtful. Points in front of the plane (an occluder) say
-// nothing about the outline.
+// nothing about the outline. With silhouette_ir_background, the pixels
+// darker than Eq. 2's IR threshold are the bin, free space whatever their
+// depth (PipelineParams::silhouette_ir_background).
 SilhouetteEvidence Pipeline::silhouette_evidence(const Frame& frame, const cv::Rect& box, const PointCloud& region,
                                                  int class_id, const PlaneFitResult& plane,
                                                  const Isometry3& T_cam_obj) const {
@@ -129,13 +131,34 @@ SilhouetteEvidence Pipeline::silhouette_evidence(const Frame& frame, const cv::R
       else if (sd >= -pp.above_mm) near_plane.push_back(q);
     }
   };
-  split(region, ev.top);
+  const auto background = [&](const PointCloud& points) {
+    for (const auto& q : points)
+      if (plane.normal.dot(q) + plane.d >= -pp.above_mm) ev.background.push_back(q);
+  };
   const cv::Rect outer = model_box(models_[class_id], frame.camera, T_cam_obj, p_.silhouette_margin_px);
+  const bool by_ir = p_.silhouette_ir_background && frame.ir.size() == frame.depth_mm.size();
+  cv::Mat bright, dark;  // Eq. 2: an object's face, or the bin (over the box and the ring only)
+  if (by_ir) {
+    const cv::Rect read = (box | outer) & cv::Rect(0, 0, frame.ir.cols, frame.ir.rows);
+    bright = cv::Mat::zeros(frame.ir.size(), CV_8U);
+    dark = cv::Mat::zeros(frame.ir.size(), CV_8U);
+    bright(read).setTo(255, frame.ir(read) >= p_.encode.ir_threshold);
+    dark(read).setTo(255, frame.ir(read) < p_.encode.ir_threshold);
+    split(back_project(frame.depth_mm, frame.camera, box, bright), ev.top);
+    background(back_project(frame.depth_mm, frame.camera, box, dark));
+  } else {
+    split(region, ev.top);
+  }
   if (outer.area() > 0) {
     cv::Mat ring(frame.depth_mm.size(), CV_8U, cv::Scalar(0));
     ring(outer).setTo(255);
     ring(box & outer).setTo(0);
-    split(back_project(frame.depth_mm, frame.camera, outer, ring), ev.doubtful);
+    if (by_ir) {
+      split(back_project(frame.depth_mm, frame.camera, outer, ring & bright), ev.doubtful);
+      background(back_project(frame.depth_mm, frame.camera, outer, ring & dark));
+    } else {
+      split(back_project(frame.depth_mm, frame.camera, outer, ring), ev.doubtful);
+    }
   }
   return ev;
 }

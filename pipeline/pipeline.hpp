@@ -65,6 +65,15 @@ struct PipelineParams {
   // 0.75 / 1: 308 / 337, 319 / 338, 326 / 348, 304 / 357. 0: off.
   int silhouette_margin_px = 4;
   double silhouette_ring_trust = 0.5;
+  // Rebox passes: the silhouette takes the pixels darker than Eq. 2's IR
+  // threshold (encode.ir_threshold, the bin) as free space whatever their
+  // depth, and only the brighter ones as the ring's face or a neighbour's.
+  // On one frame the bin floor 5 mm under a lying ring is within the
+  // depth's noise of its top face (axial sigma ~1.3 mm, and one-ray
+  // multipath spikes), but 10 000 IR units darker (shot noise ~600).
+  // Paper hex benchmark, 12 held-out seeds (9-12, 33-40), TP: 1655 of 1793
+  // picks without, 1676 of 1792 with. Off, or a frame without IR: depth alone.
+  bool silhouette_ir_background = true;
   // After 3.2: check each pose against the depth image (pipeline/verify).
   // A pick loop picks among verified objects first.
   VerifyParams verify;

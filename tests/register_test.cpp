@@ -2,6 +2,7 @@
 // at known poses by binpick's own sensor.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "pipeline/pipeline.hpp"
@@ -358,7 +359,7 @@ TEST(Registration, DoubtfulPointsAtTrustOneAreTopPoints) {
   const size_t half = plane.selected.size() / 2;
   const PointCloud first(plane.selected.begin(), plane.selected.begin() + static_cast<std::ptrdiff_t>(half)),
       second(plane.selected.begin() + static_cast<std::ptrdiff_t>(half), plane.selected.end());
-  const SilhouetteEvidence as_top{plane.selected, plane.beyond, {}, 0.5}, trusted{first, plane.beyond, second, 1.0};
+  const SilhouetteEvidence as_top{plane.selected, plane.beyond, {}, 0.5, {}}, trusted{first, plane.beyond, second, 1.0, {}};
   const RegisterResult a = reg.register_points(plane.selected, plane, params, nullptr, &as_top);
   const RegisterResult b = reg.register_points(plane.selected, plane, params, nullptr, &trusted);
   EXPECT_EQ(a.T_cam_obj.matrix(), b.T_cam_obj.matrix());
@@ -411,6 +412,89 @@ TEST(Registration, SilhouetteRingFixesMoreHexAngles) {
               off[1]);
   EXPECT_LT(off[1], off[0]);
   EXPECT_LE(off[1], 13);  // at this commit: 17 without, 11 with
+}
+
+namespace {
+// Pipeline::estimate reads no detector; the Pipeline still needs one.
+struct NoDetector : Detector {
+  std::vector<Detection> detect(const cv::Mat&, const Frame&) override { return {}; }
+  std::string name() const override { return "none"; }
+};
+}  // namespace
+
+// The rebox passes read the IR too (PipelineParams::silhouette_ir_background):
+// a pixel darker than Eq. 2's threshold is the bin, free space whatever its
+// depth. Hex rings on the floor, half of them against a wall (whose inner
+// face, seen at a grazing angle, is dark), posed by the whole pipeline
+// (3.1-3.2 with reboxing) from their visible boxes: with the IR the angle
+// about the axis is off by less at the median, and more views pass the
+// angle check (VerifyParams::max_in_plane_spread_deg) with the right angle.
+TEST(Registration, IrBackgroundFixesMoreHexAngles) {
+  RingRig rig(kHex, sensor::ToFParams{});
+  PipelineParams pp;
+  pp.encode.ir_threshold = 14000;  // the paper configs': the bin (albedo 0.3) is background
+  pp.verify.enabled = false;
+  const Pipeline with({rig.model()}, std::make_shared<NoDetector>(), pp);
+  pp.silhouette_ir_background = false;
+  const Pipeline without({rig.model()}, std::make_shared<NoDetector>(), pp);
+  const double max_spread = VerifyParams{}.max_in_plane_spread_deg;
+  Rng rng(7);
+  std::vector<double> err[2];
+  int passed_right[2] = {0, 0}, passed_wrong[2] = {0, 0};
+  for (int i = 0; i < 200; ++i) {
+    // Odd views: 0.5 mm clear of one of the four walls (BinSpec's 260 x
+    // 200 mm) whatever the angle (corner radius 26 mm); even: free.
+    const int wall = (i / 2) % 4;
+    const double along = rng.uniform(-60, 60), clear = (wall < 2 ? 130.0 : 100.0) - 26.5;
+    double x = wall < 2 ? (wall == 0 ? clear : -clear) : along, y = wall < 2 ? along : (wall == 2 ? clear : -clear);
+    if (i % 2 == 0) x = rng.uniform(-40, 40), y = rng.uniform(-30, 30);
+    Isometry3 T = ring_pose(x, y, 0, rng.uniform(0, 360));
+    T.translation().z() = 2.5;  // resting on the floor
+    const scene::RenderedFrame f = rig.render({T}, mix_seed(11, static_cast<uint64_t>(i)));
+    const scene::ObjectGroundTruth& g = f.gt.objects.at(0);
+    const Detection d{g.bbox_visib, 0, 1.0f};
+    const Pipeline* pipes[2] = {&without, &with};
+    for (int k = 0; k < 2; ++k) {
+      const ObjectEstimate e = pipes[k]->estimate(f.sensor.frame, d);
+      ASSERT_TRUE(e.ok);
+      const double er = sym_rotation_error_deg(rig.model(), e.reg.T_cam_obj.linear(), g.T_cam_obj.linear());
+      err[k].push_back(er);
+      if (e.reg.in_plane_spread_deg <= max_spread) ++(er <= 10 ? passed_right : passed_wrong)[k];
+    }
+  }
+  double median[2];
+  for (int k = 0; k < 2; ++k) {
+    std::nth_element(err[k].begin(), err[k].begin() + 100, err[k].end());
+    median[k] = err[k][100];
+  }
+  std::printf("hex on the floor (half at a wall), 200 views: median angle error %.2f deg by depth alone, %.2f with the "
+              "IR; within the angle check and right %d / %d, wrong %d / %d\n",
+              median[0], median[1], passed_right[0], passed_right[1], passed_wrong[0], passed_wrong[1]);
+  EXPECT_LT(median[1], median[0]);
+  EXPECT_GT(passed_right[1], passed_right[0]);
+  EXPECT_LE(passed_wrong[1], passed_wrong[0]);
+}
+
+// Where no pixel is darker than the threshold the IR changes nothing: the
+// same pose, bit for bit, as by depth alone.
+TEST(Registration, IrBackgroundWithoutDarkPixelsIsDepthAlone) {
+  RingRig rig(kHex, sensor::ToFParams{});
+  PipelineParams pp;
+  pp.encode.ir_threshold = 0;  // every pixel is an object's face
+  pp.verify.enabled = false;
+  const Pipeline with({rig.model()}, std::make_shared<NoDetector>(), pp);
+  pp.silhouette_ir_background = false;
+  const Pipeline without({rig.model()}, std::make_shared<NoDetector>(), pp);
+  for (int i = 0; i < 5; ++i) {
+    Isometry3 T = ring_pose(10.0 * i - 20, 5, 0, 13.0 * i);
+    T.translation().z() = 2.5;
+    const scene::RenderedFrame f = rig.render({T}, mix_seed(3, static_cast<uint64_t>(i)));
+    const Detection d{f.gt.objects.at(0).bbox_visib, 0, 1.0f};
+    const ObjectEstimate a = with.estimate(f.sensor.frame, d), b = without.estimate(f.sensor.frame, d);
+    ASSERT_TRUE(a.ok && b.ok);
+    EXPECT_EQ(a.reg.T_cam_obj.matrix(), b.reg.T_cam_obj.matrix());
+    EXPECT_EQ(a.reg.in_plane_spread_deg, b.reg.in_plane_spread_deg);
+  }
 }
 
 // Pose verification (pipeline/verify) with known answers, exact sensor.

@@ -407,7 +407,7 @@ struct Registrar::Impl {
   // The points: `top` and `deeper` (the plane stage's split), and
   // `doubtful` (SilhouetteEvidence; likelihood only).
   Isometry3 refine_in_plane(const PointCloud& top, const PointCloud& deeper, const PointCloud& doubtful,
-                            double doubtful_trust, const Isometry3& T_cam_obj, bool angle, double sigma_mm,
+                            const PointCloud& background, double doubtful_trust, const Isometry3& T_cam_obj, bool angle, double sigma_mm,
                             double rmse_mm, double* spread_deg) const {
     const Isometry3 T_obj_cam = T_cam_obj.inverse();
     const Eigen::Vector3d c = T_obj_cam.translation();  // the camera in the object frame
@@ -453,6 +453,11 @@ struct Registrar::Impl {
         if (pts.size() > before) pts.back().w = static_cast<int>(std::lround(kW / 2.0 + (pts.back().w - kW / 2.0) * doubtful_trust));
       }
     for (const auto& p : deeper) add(p, false);
+    for (const auto& p : background) {
+      const size_t before = pts.size();
+      add(p, false);
+      if (pts.size() > before) pts.back().w = 0;
+    }
     const size_t n = pts.size();
     if (n == 0) return T_cam_obj;
     const std::shared_ptr<const std::vector<float>> table = likelihood ? silhouette_nll(sigma_mm) : nullptr;
@@ -871,10 +876,11 @@ RegisterResult Registrar::register_points(const PointCloud& scene, const PlaneFi
     const bool angle = s.model.symmetry_period_rad > 0;  // 0: continuous symmetry, the angle is free
     const PointCloud none;
     const Isometry3 refined =
-        evidence ? s.refine_in_plane(evidence->top, evidence->deeper, evidence->doubtful, evidence->doubtful_trust,
+        evidence ? s.refine_in_plane(evidence->top, evidence->deeper, evidence->doubtful, evidence->background,
+                                     evidence->doubtful_trust,
                                      best.T_cam_obj, angle, p.silhouette_sigma_mm, best.inlier_rmse_mm,
                                      &best.in_plane_spread_deg)
-                 : s.refine_in_plane(plane.selected, plane.beyond, none, 0, best.T_cam_obj, angle,
+                 : s.refine_in_plane(plane.selected, plane.beyond, none, none, 0, best.T_cam_obj, angle,
                                      p.silhouette_sigma_mm, best.inlier_rmse_mm, &best.in_plane_spread_deg);
     if (refined.matrix() != best.T_cam_obj.matrix()) {  // re-score only a moved pose (kd-tree queries)
       best.T_cam_obj = refined;

@@ -126,10 +126,13 @@ struct RegisterResult {
 // neighbour's top face (the Pipeline takes them from a ring of pixels
 // around its region). A doubtful point's top-face confidence is pulled
 // towards "either way" by doubtful_trust (1: as sure as a top point, 0:
-// no evidence).
+// no evidence). Background points are what the IR says is not an object's
+// face (PipelineParams::silhouette_ir_background): free space, whatever
+// their depth.
 struct SilhouetteEvidence {
   PointCloud top, deeper, doubtful;
   double doubtful_trust = 0.5;
+  PointCloud background;
 };
 
 class Registrar {
