@@ -131,34 +131,40 @@ SilhouetteEvidence Pipeline::silhouette_evidence(const Frame& frame, const cv::R
       else if (sd >= -pp.above_mm) near_plane.push_back(q);
     }
   };
-  const auto background = [&](const PointCloud& points) {
-    for (const auto& q : points)
-      if (plane.normal.dot(q) + plane.d >= -pp.above_mm) ev.background.push_back(q);
-  };
   const cv::Rect outer = model_box(models_[class_id], frame.camera, T_cam_obj, p_.silhouette_margin_px);
-  const bool by_ir = p_.silhouette_ir_background && frame.ir.size() == frame.depth_mm.size();
-  cv::Mat bright, dark;  // Eq. 2: an object's face, or the bin (over the box and the ring only)
-  if (by_ir) {
-    const cv::Rect read = (box | outer) & cv::Rect(0, 0, frame.ir.cols, frame.ir.rows);
-    bright = cv::Mat::zeros(frame.ir.size(), CV_8U);
-    dark = cv::Mat::zeros(frame.ir.size(), CV_8U);
-    bright(read).setTo(255, frame.ir(read) >= p_.encode.ir_threshold);
-    dark(read).setTo(255, frame.ir(read) < p_.encode.ir_threshold);
-    split(back_project(frame.depth_mm, frame.camera, box, bright), ev.top);
-    background(back_project(frame.depth_mm, frame.camera, box, dark));
-  } else {
-    split(region, ev.top);
+  if (p_.silhouette_ir_background && frame.ir.size() == frame.depth_mm.size()) {
+    // The box's pixels, then the ring's, each row by row (back_project's
+    // order, so the box's k-th valid pixel is region[k]), split by their IR
+    // first (Eq. 2: the bin, or an object's face).
+    const auto collect = [&](const cv::Rect& rect, bool ring, PointCloud& near_plane) {
+      const cv::Rect r = rect & cv::Rect(0, 0, frame.depth_mm.cols, frame.depth_mm.rows);
+      size_t k = 0;
+      for (int v = r.y; v < r.y + r.height; ++v)
+        for (int u = r.x; u < r.x + r.width; ++u) {
+          const float z = frame.depth_mm.at<float>(v, u);
+          if (!(z > 0) || (ring && box.contains(cv::Point(u, v)))) continue;
+          const Eigen::Vector3f q =
+              ring ? frame.camera.back_project(Eigen::Vector2d(u, v), z).cast<float>() : region.at(k++);
+          const float sd = plane.normal.dot(q) + plane.d;
+          if (frame.ir.at<float>(v, u) < p_.encode.ir_threshold) {
+            if (sd >= -pp.above_mm) ev.background.push_back(q);
+          } else if (sd > pp.delta_mm) {
+            ev.deeper.push_back(q);
+          } else if (sd >= -pp.above_mm) {
+            near_plane.push_back(q);
+          }
+        }
+    };
+    collect(box, false, ev.top);
+    if (outer.area() > 0) collect(outer, true, ev.doubtful);
+    return ev;
   }
+  split(region, ev.top);
   if (outer.area() > 0) {
     cv::Mat ring(frame.depth_mm.size(), CV_8U, cv::Scalar(0));
     ring(outer).setTo(255);
     ring(box & outer).setTo(0);
-    if (by_ir) {
-      split(back_project(frame.depth_mm, frame.camera, outer, ring & bright), ev.doubtful);
-      background(back_project(frame.depth_mm, frame.camera, outer, ring & dark));
-    } else {
-      split(back_project(frame.depth_mm, frame.camera, outer, ring), ev.doubtful);
-    }
+    split(back_project(frame.depth_mm, frame.camera, outer, ring), ev.doubtful);
   }
   return ev;
 }

@@ -71,8 +71,11 @@ struct PipelineParams {
   // On one frame the bin floor 5 mm under a lying ring is within the
   // depth's noise of its top face (axial sigma ~1.3 mm, and one-ray
   // multipath spikes), but 10 000 IR units darker (shot noise ~600).
-  // Paper hex benchmark, 12 held-out seeds (9-12, 33-40), TP: 1655 of 1793
-  // picks without, 1676 of 1792 with. Off, or a frame without IR: depth alone.
+  // Paper hex benchmark, hex TP: seeds 9-12 and 33-40 (which judged it)
+  // 1655 of 1793 picks without, 1676 of 1792 with; seeds 41-48 1092 / 1194
+  // and 1090 / 1193 (level); the 100 piles of seeds 5-21 2744 / 2984 and
+  // 2761 / 2983 (README, "The IR background"). Off, or a frame without IR:
+  // depth alone.
   bool silhouette_ir_background = true;
   // After 3.2: check each pose against the depth image (pipeline/verify).
   // A pick loop picks among verified objects first.
@@ -141,7 +144,8 @@ class Pipeline {
   // When no pose of the filter's level verifies, deeper levels; then the
   // relook (VerifyParams). New poses are appended to r.objects.
   void look_past_the_level(const Frame& frame, PipelineResult& r) const;
-  // A rebox pass's silhouette evidence (PipelineParams::silhouette_margin_px).
+  // A rebox pass's silhouette evidence (PipelineParams::silhouette_margin_px);
+  // `region` is back_project(frame.depth_mm, frame.camera, box).
   SilhouetteEvidence silhouette_evidence(const Frame& frame, const cv::Rect& box, const PointCloud& region,
                                          int class_id, const PlaneFitResult& plane, const Isometry3& T_cam_obj) const;
   std::vector<ObjectModel> models_;

@@ -404,11 +404,12 @@ struct Registrar::Impl {
   // 2D: q' = R(a)^T (q - t).
   // spread_deg (discrete symmetry only): the circular standard deviation of
   // the angle under this likelihood at the chosen shift, over the period.
-  // The points: `top` and `deeper` (the plane stage's split), and
-  // `doubtful` (SilhouetteEvidence; likelihood only).
+  // The points: `top` and `deeper` (the plane stage's split), `doubtful`
+  // (SilhouetteEvidence; likelihood only), and `background` (the IR's bin:
+  // outside the footprint, w = 0, whatever their depth).
   Isometry3 refine_in_plane(const PointCloud& top, const PointCloud& deeper, const PointCloud& doubtful,
-                            const PointCloud& background, double doubtful_trust, const Isometry3& T_cam_obj, bool angle, double sigma_mm,
-                            double rmse_mm, double* spread_deg) const {
+                            const PointCloud& background, double doubtful_trust, const Isometry3& T_cam_obj,
+                            bool angle, double sigma_mm, double rmse_mm, double* spread_deg) const {
     const Isometry3 T_obj_cam = T_cam_obj.inverse();
     const Eigen::Vector3d c = T_obj_cam.translation();  // the camera in the object frame
     // sigma > 0: the capped negative log likelihood; sigma <= 0 (sharp
@@ -877,9 +878,8 @@ RegisterResult Registrar::register_points(const PointCloud& scene, const PlaneFi
     const PointCloud none;
     const Isometry3 refined =
         evidence ? s.refine_in_plane(evidence->top, evidence->deeper, evidence->doubtful, evidence->background,
-                                     evidence->doubtful_trust,
-                                     best.T_cam_obj, angle, p.silhouette_sigma_mm, best.inlier_rmse_mm,
-                                     &best.in_plane_spread_deg)
+                                     evidence->doubtful_trust, best.T_cam_obj, angle, p.silhouette_sigma_mm,
+                                     best.inlier_rmse_mm, &best.in_plane_spread_deg)
                  : s.refine_in_plane(plane.selected, plane.beyond, none, none, 0, best.T_cam_obj, angle,
                                      p.silhouette_sigma_mm, best.inlier_rmse_mm, &best.in_plane_spread_deg);
     if (refined.matrix() != best.T_cam_obj.matrix()) {  // re-score only a moved pose (kd-tree queries)
