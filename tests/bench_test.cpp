@@ -276,6 +276,33 @@ TEST(PickScore, APoseOnATopmostRingInTheBoxIsThatRingsPick) {
 
 // The pick's pool: verified poses first, then poses that failed only a soft
 // check (rim, support, behind, angle), then all.
+// A ring's level neighbour, from the noise-free ids and depth: the pixels of
+// another object within 2 px of the ring's visible mask and 3 mm of its depth.
+TEST(PickScore, LevelContactCountsNeighboursAtTheRingsHeightOnly) {
+  scene::FrameGroundTruth gt;
+  gt.instance_ids = cv::Mat(20, 20, CV_32S, cv::Scalar(render::kStaticHit));
+  cv::Mat z(20, 20, CV_32F, cv::Scalar(720));  // the bin floor
+  const auto put = [&](int id, const cv::Rect& r, float depth) {
+    gt.instance_ids(r).setTo(id);
+    z(r).setTo(depth);
+    scene::ObjectGroundTruth o;
+    o.id = id;
+    o.px_count_visib = r.area();
+    o.bbox_visib = r;
+    gt.objects.push_back(o);
+  };
+  put(0, cv::Rect(5, 5, 5, 5), 700);     // the ring: columns 5-9, rows 5-9
+  put(1, cv::Rect(10, 5, 4, 5), 701.5);  // touching its right side, level: 2 columns x 5 rows within 2 px
+  put(2, cv::Rect(5, 10, 5, 3), 710);    // touching its bottom, 10 mm deeper: not level
+  EXPECT_EQ(level_contact_px(gt, z, 0), 10);
+  EXPECT_EQ(level_contact_px(gt, z, 0, 1), 5);       // 1 px: one column
+  EXPECT_EQ(level_contact_px(gt, z, 0, 2, 1.0), 0);  // 1.5 mm apart is not within 1 mm
+  // Ring 2 within 12 mm: ring 0's rows 8-9 (10 px) and ring 1's corner (rows 8-9, columns 10-11).
+  EXPECT_EQ(level_contact_px(gt, z, 2, 2, 12.0), 14);
+  EXPECT_EQ(level_contact_px(gt, z, 7), 0);  // no such object
+  EXPECT_THROW(level_contact_px(gt, cv::Mat(), 0), Error);
+}
+
 TEST(PickLoop, PoolPrefersVerifiedThenSoftFailures) {
   const auto est = [](bool checked, const std::string& reason) {
     ObjectEstimate e;

@@ -41,11 +41,43 @@ std::vector<size_t> pick_pool(const std::vector<ObjectEstimate>& objects) {
   return pool;
 }
 
+int level_contact_px(const scene::FrameGroundTruth& gt, const cv::Mat& depth_exact_mm, int id, int radius_px,
+                     double level_mm) {
+  const cv::Mat& ids = gt.instance_ids;
+  if (ids.empty() || ids.size() != depth_exact_mm.size())
+    throw make_error("level_contact_px", "ids and exact depth differ in size or are empty",
+                     "Pass the RenderedFrame's gt.instance_ids and sensor.depth_exact_mm");
+  const auto it = std::find_if(gt.objects.begin(), gt.objects.end(), [&](const auto& o) { return o.id == id; });
+  if (it == gt.objects.end() || it->px_count_visib == 0) return 0;
+  const cv::Rect image(0, 0, ids.cols, ids.rows);
+  const cv::Rect& b = it->bbox_visib;
+  const cv::Rect around = cv::Rect(b.x - radius_px, b.y - radius_px, b.width + 2 * radius_px, b.height + 2 * radius_px) & image;
+  int n = 0;
+  for (int v = around.y; v < around.y + around.height; ++v)
+    for (int u = around.x; u < around.x + around.width; ++u) {
+      const int other = ids.at<int>(v, u);
+      if (other < 0 || other == id) continue;  // the bin, no hit, or the object itself
+      const float z = depth_exact_mm.at<float>(v, u);
+      bool level = false;
+      for (int dv = -radius_px; dv <= radius_px && !level; ++dv)
+        for (int du = -radius_px; du <= radius_px && !level; ++du) {
+          const cv::Point q(u + du, v + dv);
+          level = image.contains(q) && ids.at<int>(q) == id && std::abs(depth_exact_mm.at<float>(q) - z) <= level_mm;
+        }
+      n += level;
+    }
+  return n;
+}
+
 using json = nlohmann::ordered_json;
 
 namespace {
 
 constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
+// A level neighbour along the outline, for the report: about one hex side's
+// length (14 px at 0.7 m) times the 2 px band. Held-out seeds 9-12, hex:
+// wrong poses 18 of 216 picks at or above it, 5 of 382 below.
+constexpr int kLevelContactPx = 20;
 
 using Pick = PickScore;
 
@@ -346,6 +378,7 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
       p.behind_patch_frac = r.objects[chosen].verify.behind_patch_frac;
       p.det_model_box_iou = r.objects[chosen].verify.box_iou;
       p.in_plane_spread_deg = r.objects[chosen].reg.in_plane_spread_deg;
+      if (p.gt_id >= 0) p.level_contact_px = level_contact_px(fr.gt, fr.sensor.depth_exact_mm, p.gt_id);
       p.test = test + 1;
       p.pick = k + 1;
       p.detections = static_cast<int>(r.objects.size());
@@ -448,7 +481,7 @@ Written summarise(const ConfigRun& run, const std::string& class_name, const Ben
 
   std::ostringstream csv;
   csv << "config,test,pick,detections,t_filter_mm,gt_id,topmost,visib_fract,box_iou,pose_ok,mask_iou,te_mm,re_deg,"
-         "adds_mm,mssd_mm,mspd_px,result,reason,verified,verify_reason,occluded_frac,rim_occluded_frac,support_frac,behind_patch_frac,det_model_box_iou,axis_deg,in_plane_spread_deg,box_gt_id,box_result\n";
+         "adds_mm,mssd_mm,mspd_px,result,reason,verified,verify_reason,occluded_frac,rim_occluded_frac,support_frac,behind_patch_frac,det_model_box_iou,axis_deg,in_plane_spread_deg,box_gt_id,box_result,level_contact_px\n";
   for (const Pick* p : all)
     csv << run.name << "," << p->test << "," << p->pick << "," << p->detections << "," << f3(p->t_filter_mm) << ","
         << p->gt_id << "," << p->topmost << "," << f3(p->visib_fract) << "," << f3(p->box_iou) << "," << p->pose_ok
@@ -457,7 +490,7 @@ Written summarise(const ConfigRun& run, const std::string& class_name, const Ben
         << p->verified << "," << p->verify_reason << "," << f3(p->occluded_frac) << "," << f3(p->rim_occluded_frac)
         << "," << f3(p->support_frac) << "," << f3(p->behind_patch_frac) << ","
         << f3(p->det_model_box_iou) << "," << f3(p->axis_deg) << "," << f3(p->in_plane_spread_deg) << ","
-        << p->box_gt_id << "," << p->box_reason << "\n";
+        << p->box_gt_id << "," << p->box_reason << "," << p->level_contact_px << "\n";
   w.csv = csv.str();
 
   const double n = std::max(1, run.frames);
@@ -558,7 +591,21 @@ Written summarise(const ConfigRun& run, const std::string& class_name, const Ben
     }
     md << ".\n";
   }
-  if (!reasons.empty()) md << "\n";
+  if (!reasons.empty()) {  // wrong poses against a level neighbour along the outline (ground truth)
+    int with = 0, with_wrong = 0, without = 0, without_wrong = 0;
+    for (const Pick* p : all) {
+      if (p->level_contact_px < 0) continue;
+      const bool level = p->level_contact_px >= kLevelContactPx;
+      (level ? with : without) += 1;
+      (level ? with_wrong : without_wrong) += p->reason == "wrong_pose";
+    }
+    md << "- wrong poses by what touches the ring (level_contact_px: pixels of another ring within 2 px of its visible "
+       << "mask and 3 mm of its depth, noise-free): " << with_wrong << " of the " << with << " picks with >= "
+       << kLevelContactPx << " such pixels (" << f1(100.0 * with_wrong / std::max(1, with)) << " %), " << without_wrong
+       << " of the " << without << " others (" << f1(100.0 * without_wrong / std::max(1, without))
+       << " %). Where a neighbour's face meets the ring's at its height, the depth shows no edge between the two.\n";
+    md << "\n";
+  }
 
   const std::string prefix = run.name + "_";
   std::vector<std::string> labels;

@@ -77,7 +77,19 @@ struct PickScore {
   std::string verify_reason;
   double occluded_frac = NAN, rim_occluded_frac = NAN, support_frac = NAN, behind_patch_frac = NAN, det_model_box_iou = NAN;
   double in_plane_spread_deg = NAN;
+  // Ground truth of the object's surroundings, for the FP reasons' "why"
+  // (level_contact_px below); -1 when the pick corresponds to no object.
+  int level_contact_px = -1;
 };
+
+// Pixels of other objects' visible masks within radius_px of object `id`'s
+// visible mask whose exact depth is within level_mm of the nearest such
+// pixel of `id`: a neighbour's surface touching this object's outline in
+// the image at its own height. There a one-frame silhouette cannot tell the
+// two faces apart (README, "What the hex FPs look like"). From the
+// noise-free ids (gt.instance_ids) and depth (SensorFrame::depth_exact_mm).
+int level_contact_px(const scene::FrameGroundTruth& gt, const cv::Mat& depth_exact_mm, int id, int radius_px = 2,
+                     double level_mm = 3.0);
 
 // Scores one picked estimate against the frame's ground truth, as the pick loop does.
 PickScore score_pick(const ObjectEstimate& estimate, const scene::FrameGroundTruth& gt, const Frame& frame,
