@@ -274,8 +274,6 @@ TEST(PickScore, APoseOnATopmostRingInTheBoxIsThatRingsPick) {
   EXPECT_GT(outside, 0);
 }
 
-// The pick's pool: verified poses first, then poses that failed only a soft
-// check (rim, support, behind, angle), then all.
 // A ring's level neighbour, from the noise-free ids and depth: the pixels of
 // another object within 2 px of the ring's visible mask and 3 mm of its depth.
 TEST(PickScore, LevelContactCountsNeighboursAtTheRingsHeightOnly) {
@@ -303,6 +301,8 @@ TEST(PickScore, LevelContactCountsNeighboursAtTheRingsHeightOnly) {
   EXPECT_THROW(level_contact_px(gt, cv::Mat(), 0), Error);
 }
 
+// The pick's pool: verified poses first, then poses that failed only a soft
+// check (rim, support, behind, angle), then all.
 TEST(PickLoop, PoolPrefersVerifiedThenSoftFailures) {
   const auto est = [](bool checked, const std::string& reason) {
     ObjectEstimate e;
