@@ -36,7 +36,9 @@ struct PipelineParams {
   // benchmark, TP of 149 at delta 3 / 1.5 mm: one frame, YOLO 118 / 124 and
   // oracle boxes 134 / 122; 5 fused frames (median), YOLO 125 / 132 and
   // oracle 140 / 138. Circular ring, one frame, YOLO: 93 / 91 of 99. Off by
-  // default; binpick bench sets 0.3 with fused frames.
+  // default. (binpick bench set 0.3 with fused frames until 2026-12-19; with
+  // today's pipeline, 5 fused frames, hex TP on three held-out pile sets:
+  // 1685 of 1795 at 3 mm against 1664 at 1.5 mm; README "Fused captures".)
   double delta_height_frac = 0;
   RegisterParams reg;
   int model_points = 150000;  // samples of each model's point cloud

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -29,14 +30,17 @@ fs::path temp(const std::string& name) {
   return d;
 }
 
-// A small pile of `count` rings of `model` with the committed Kinect v2 profile.
-fs::path pile_config(const std::string& model, int count, int seed, const std::string& extra = "") {
+const fs::path kKinectV2 = fs::path(BINPICK_SOURCE_DIR) / "assets/sensors/kinect_v2.yaml";
+
+// A small pile of `count` rings of `model` with the committed Kinect v2 profile
+// (or `sensor`).
+fs::path pile_config(const std::string& model, int count, int seed, const std::string& extra = "",
+                     const fs::path& sensor = kKinectV2) {
   const fs::path cfg = temp("cfg_" + model + std::to_string(count) + "_" + std::to_string(seed)) / "pile.yaml";
   fs::create_directories(cfg.parent_path());
   std::ofstream(cfg) << "name: small_" << model << "\nseed: " << seed << "\nobjects:\n  - model: " << BINPICK_SOURCE_DIR
-                     << "/assets/objects/" << model << "\n    count: " << count << "\nsensor: " << BINPICK_SOURCE_DIR
-                     << "/assets/sensors/kinect_v2.yaml\nencode:\n  ir_threshold: 14000\n"
-                     << extra;
+                     << "/assets/objects/" << model << "\n    count: " << count << "\nsensor: " << sensor.string()
+                     << "\nencode:\n  ir_threshold: 14000\n" << extra;
   return cfg;
 }
 
@@ -176,6 +180,34 @@ TEST(PickLoop, FusedCapturesKeepTheOraclePileAllTrueAndDeterministic) {
   EXPECT_EQ(read_file(a / "per_pick.csv"), read_file(b / "per_pick.csv"));
   fs::remove_all(a);
   fs::remove_all(b);
+}
+
+// Known answer: without sensor noise every fused frame is the same frame, and
+// their median is that frame, so the pipeline must see exactly what one frame
+// gives it. Fails if fused captures change a pipeline parameter (they set the
+// hex ring's Eq. 5 delta to 1.5 mm until 2026-12-19).
+TEST(PickLoop, FusedNoiseFreeFramesPickExactlyAsOneFrame) {
+  // --noise-scale 0 leaves the multipath, which the default profile draws
+  // per frame; the static kind is the same in every frame.
+  std::string profile = read_file(kKinectV2);
+  const size_t at = profile.find("static: false");
+  ASSERT_NE(at, std::string::npos);
+  profile.replace(at, 13, "static: true");
+  const fs::path sensor = temp("fused_sensor") / "kinect_v2_static.yaml";
+  fs::create_directories(sensor.parent_path());
+  std::ofstream(sensor) << profile;
+  const fs::path cfg = pile_config("hex_ring", 6, 5, "", sensor), a = temp("fused_one"), b = temp("fused_three");
+  BenchOptions o = oracle_options(cfg, a);
+  o.noise_scale = 0;
+  o.capture_frames = 1;
+  run_bench(o);
+  o.out = b;
+  o.capture_frames = 3;
+  run_bench(o);
+  const std::string one = read_file(a / "per_pick.csv");
+  EXPECT_GT(std::count(one.begin(), one.end(), '\n'), 3);
+  EXPECT_EQ(one, read_file(b / "per_pick.csv"));
+  for (const auto& d : {a, b, sensor.parent_path()}) fs::remove_all(d);
 }
 
 TEST(PickScore, WrongPoseIsFalsePositiveButASymmetricTurnIsNot) {

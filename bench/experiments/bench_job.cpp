@@ -300,9 +300,9 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
   const int tests = o.tests > 0 ? o.tests : spec.bench.tests;
   const int capture_frames = capture_override > 0 ? capture_override : spec.bench.capture_frames;
   PipelineParams pp = pipeline_params_for(spec, pipeline_params);
-  // Fused frames have little enough depth noise for a delta that follows
-  // the ring's height (PipelineParams::delta_height_frac).
-  if (capture_frames > 1 && pp.delta_height_frac <= 0) pp.delta_height_frac = 0.3;
+  // Fused frames keep one frame's delta (3 mm): 0.3 x the ring's height
+  // (PipelineParams::delta_height_frac; 1.5 mm for the hex ring) lost hex TP
+  // (README, "Fused captures").
   ConfigRun run;
   run.name = spec.name;
   run.seed = spec.seed;

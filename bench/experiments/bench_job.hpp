@@ -9,8 +9,7 @@
 //   bin is empty, or max_picks.
 // With capture_frames N > 1 (binpick's extension), step 1 renders N frames
 // of the unchanged bin with their own noise and the pipeline sees their
-// per-pixel median (pipeline/sources/temporal_fusion.hpp), and Eq. 5's
-// delta follows the ring's height (PipelineParams::delta_height_frac 0.3).
+// per-pixel median (pipeline/sources/temporal_fusion.hpp).
 //
 // TP, as the paper defines it: the model projected at the estimated pose
 // matches the object's image (IoU of the projected visible silhouette with
