@@ -378,13 +378,47 @@ TEST(PickLoop, BadInputIsAClearErrorAndWritesNothing) {
   o.detector = "yolo:" + temp("no_model").string();
   EXPECT_NE(error_of(o).find("detector folder not found"), std::string::npos);
   EXPECT_FALSE(fs::exists(out));
+  // An --out that cannot be made (under a file) fails before the configs
+  // are even read, not after the run; nothing is left behind.
+  const fs::path file = temp("a_file");
+  std::ofstream(file) << "x";
+  o = oracle_options(cfg, file / "sub" / "out");
+  o.configs = {temp("none") / "missing.yaml"};
+  std::string m = error_of(o);
+  EXPECT_NE(m.find((file / "sub").string() + ": cannot create folder"), std::string::npos) << m;
+  EXPECT_EQ(read_file(file), "x");
+  EXPECT_NE(error_of(oracle_options(cfg, file)).find("exists and is not a folder"), std::string::npos);
+  EXPECT_EQ(read_file(file), "x");
+  // A check that passes leaves nothing either: the run still writes nothing
+  // on a later error.
+  o = oracle_options(cfg, out / "deeper");
+  o.noise_scale = -1;
+  EXPECT_NE(error_of(o).find("--noise-scale"), std::string::npos);
+  EXPECT_FALSE(fs::exists(out));
+  // binpick run and binpick eval check their --out the same way, first.
+  RunOptions r;
+  r.source = "sim:" + cfg.string();
+  r.out = file / "run";
+  try {
+    run_pipeline_job(r);
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("cannot create folder"), std::string::npos) << e.what();
+  }
+  try {
+    run_eval({temp("no_dataset"), temp("no.csv"), file / "eval"});
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("cannot create folder"), std::string::npos) << e.what();
+  }
+  fs::remove(file);
   fs::create_directories(out);
   std::ofstream(out / "keep.txt") << "x";
   EXPECT_NE(error_of(oracle_options(cfg, out)).find("not empty"), std::string::npos);
   EXPECT_EQ(read_file(out / "keep.txt"), "x");
   // A typo in the bench section names the file and the key.
   const fs::path typo = pile_config("hex_ring", 3, 2, "bench:\n  testz: 3\n");
-  const std::string m = error_of(oracle_options(typo, temp("typo")));
+  m = error_of(oracle_options(typo, temp("typo")));
   EXPECT_NE(m.find("pile.yaml"), std::string::npos) << m;
   EXPECT_NE(m.find("bench.testz"), std::string::npos) << m;
   fs::remove_all(out);

@@ -113,9 +113,8 @@ fs::path scene_folder(const fs::path& dataset, int scene) {
 
 metrics::ArScores run_eval(const EvalOptions& o) {
   if (o.out.empty()) throw make_error("--out", "missing", "Pass an output folder");
+  check_new_output_folder(o.out);  // before any work: a run must not fail only at its end
   std::error_code ec;
-  if (fs::exists(o.out, ec) && !(fs::is_directory(o.out, ec) && fs::is_empty(o.out, ec)))
-    throw make_error(o.out.string(), "output folder exists and is not empty", "Choose a new or empty --out");
   if (!fs::is_directory(o.dataset)) throw make_error(o.dataset.string(), "dataset folder not found", "Check --dataset");
   const auto models = load_bop_models(o.dataset / "models");
   const auto estimates = read_estimates(o.estimates);

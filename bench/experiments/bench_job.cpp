@@ -701,9 +701,7 @@ std::vector<BenchVariant> bench_variants() {
 std::vector<BenchTotals> run_bench(const BenchOptions& o) {
   if (o.configs.empty()) throw make_error("--config", "missing", "Pass at least one experiment config");
   if (o.out.empty()) throw make_error("--out", "missing", "Pass an output folder");
-  std::error_code ec;
-  if (fs::exists(o.out, ec) && !(fs::is_directory(o.out, ec) && fs::is_empty(o.out, ec)))
-    throw make_error(o.out.string(), "output folder exists and is not empty", "Choose a new or empty --out");
+  check_new_output_folder(o.out);  // before any work: a run must not fail only at its end
   if (!(o.noise_scale >= 0)) throw make_error("--noise-scale", "must be >= 0", "");
   if (o.seed < -1) throw make_error("--seed " + std::to_string(o.seed), "must be >= 0", "Use e.g. 2");
   if (o.tests < 0)

@@ -138,9 +138,8 @@ RunReport run_pipeline_job(const RunOptions& o) {
   const ExperimentSpec spec = load_experiment(sim ? src_path : o.config);
   const ExperimentModels models = load_models(spec);
   if (o.out.empty()) throw make_error("--out", "missing", "Pass an output folder");
+  check_new_output_folder(o.out);  // before any work: a run must not fail only at its end
   std::error_code ec;
-  if (fs::exists(o.out, ec) && !(fs::is_directory(o.out, ec) && fs::is_empty(o.out, ec)))
-    throw make_error(o.out.string(), "output folder exists and is not empty", "Choose a new or empty --out");
   if (o.scenes < 1 || o.frames_per_scene < 1)
     throw make_error("--scenes / --frames", "must be >= 1", "");
   if (o.overlays < 0) throw make_error("--overlays " + std::to_string(o.overlays), "must be >= 0", "Use 0 for none");

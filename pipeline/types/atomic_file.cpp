@@ -81,6 +81,25 @@ void remove_created_directories(const std::vector<fs::path>& created) {
   }
 }
 
+void check_new_output_folder(const fs::path& dir) {
+  std::error_code ec;
+  if (fs::exists(dir, ec)) {
+    if (!fs::is_directory(dir, ec))
+      throw make_error(dir.string(), "output path exists and is not a folder", "Choose a new or empty --out");
+    if (!fs::is_empty(dir, ec))
+      throw make_error(dir.string(), "output folder exists and is not empty", "Choose a new or empty --out");
+  }
+  const auto created = create_directories_tracked(dir);
+  try {
+    write_file_atomic(dir / ".binpick_write_check", std::string_view(), false);
+  } catch (...) {
+    remove_created_directories(created);
+    throw;
+  }
+  fs::remove(dir / ".binpick_write_check", ec);
+  remove_created_directories(created);
+}
+
 std::string read_file(const fs::path& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw make_error(path.string(), "cannot open file", "Check the path");

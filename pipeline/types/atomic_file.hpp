@@ -25,6 +25,13 @@ std::vector<std::filesystem::path> create_directories_tracked(const std::filesys
 // only if they are empty. Used on failure to leave nothing behind.
 void remove_created_directories(const std::vector<std::filesystem::path>& created);
 
+// For a command that writes its output at the end: fails now, with the
+// path and the reason, if `dir` exists and is not an empty folder, or if it
+// cannot be made or written (under a file, a read-only filesystem). It
+// makes `dir` and a probe file in it, then removes what it made, so a long
+// run cannot fail only at its end, and a failed check leaves nothing.
+void check_new_output_folder(const std::filesystem::path& dir);
+
 std::string read_file(const std::filesystem::path& path);
 
 }  // namespace binpick
