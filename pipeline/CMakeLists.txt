@@ -32,10 +32,23 @@ target_include_directories(binpick_register SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 # GCC 12 false -Warray-bounds from Eigen inside PCL ICP (TOOLCHAIN.md): this file only.
 set_source_files_properties(register/register.cpp PROPERTIES COMPILE_OPTIONS "-Wno-array-bounds")
 
-# pipeline/sources: frame sources (recorded BOP folders; live Kinect later) and
+# pipeline/sources: frame sources (recorded BOP folders, a live Kinect v2) and
 # the temporal fusion of a static scene's frames.
-add_library(binpick_sources sources/file_source.cpp sources/temporal_fusion.cpp)
+add_library(binpick_sources sources/file_source.cpp sources/freenect2_source.cpp sources/temporal_fusion.cpp)
 target_link_libraries(binpick_sources PUBLIC binpick_types PRIVATE nlohmann_json::nlohmann_json opencv_imgcodecs)
+# libfreenect2 is not a Debian package: the live source is built only when
+# its CMake config is found (-Dfreenect2_DIR=PREFIX/lib/cmake/freenect2); it
+# sets freenect2_LIBRARIES / freenect2_INCLUDE_DIRS, no imported target
+# (TOOLCHAIN.md). Only freenect2_source.cpp sees its headers.
+find_package(freenect2 CONFIG QUIET)
+if(freenect2_FOUND)
+  message(STATUS "binpick: live Kinect v2 source with libfreenect2 ${freenect2_VERSION} (${freenect2_DIR})")
+  set_source_files_properties(sources/freenect2_source.cpp PROPERTIES COMPILE_DEFINITIONS BINPICK_HAVE_FREENECT2)
+  target_include_directories(binpick_sources SYSTEM PRIVATE ${freenect2_INCLUDE_DIRS})
+  target_link_libraries(binpick_sources PRIVATE ${freenect2_LIBRARIES})
+else()
+  message(STATUS "binpick: no libfreenect2 (freenect2_DIR unset): the live Kinect v2 source is off")
+endif()
 
 # pipeline/detect: the Detector interface, YOLO through OpenCV DNN (2.3) and
 # the geometric baseline. OpenCV DNN appears only in yolo_detector.cpp.

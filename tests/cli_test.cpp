@@ -143,6 +143,12 @@ INSTANTIATE_TEST_SUITE_P(
                 "the camera looks away from the bin"},
         BadCase{"RunUnknownSource", "run --source camera:0 --out {OUT}", "", "unknown source"},
         BadCase{"RunFileNeedsConfig", "run --source file:{BASE} --out {OUT}", "", "needs the experiment config"},
+        BadCase{"RunKinectNeedsConfig", "run --source kinect --out {OUT}", "", "needs the experiment config"},
+        // No Kinect v2 here: built without libfreenect2, or with it and no device.
+        BadCase{"RunKinectWithoutDevice", "run --source kinect --config {CFG} --out {OUT}", two_hex_rings(),
+                "Kinect v2: "},
+        BadCase{"CaptureWithoutDevice", "capture --frames 3 --out {OUT}", "", "Kinect v2: "},
+        BadCase{"CaptureZeroFrames", "capture --frames 0 --out {OUT}", "", "--frames 0: must be >= 1"},
         BadCase{"RunOracleNeedsGroundTruth", "run --source file:{BASE} --config {CFG} --detector oracle --out {OUT}",
                 two_hex_rings(),
                 "needs ground truth"},

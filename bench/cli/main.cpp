@@ -9,6 +9,7 @@
 #include <optional>
 
 #include "bench/dataset/dataset_job.hpp"
+#include "bench/experiments/capture_job.hpp"
 #include "bench/experiments/render_job.hpp"
 #include "bench/experiments/run_job.hpp"
 #include "bench/eval/eval_job.hpp"
@@ -164,12 +165,17 @@ int main(int argc, char** argv) {
   RunOptions ropt;
   std::string search = "fast", method = "fast", channels = "all";
   bool no_filter = false, no_plane = false, no_verify = false;
-  run->add_option("--source", ropt.source, "file:DIR (BOP scene or dataset folder) or sim:CONFIG.yaml")->required();
+  run->add_option("--source", ropt.source,
+                  "file:DIR (BOP scene or dataset folder), sim:CONFIG.yaml or kinect[:SERIAL] (live Kinect v2)")
+      ->required();
   run->add_option("--detector", ropt.detector, "yolo:MODEL_DIR, geometric or oracle (sim only)")->capture_default_str();
   run->add_option("--config", ropt.config, "Experiment YAML for file sources (objects, working area)");
   run->add_option("--out", ropt.out, "Output folder (new or empty)")->required();
   run->add_option("--scenes", ropt.scenes, "sim: number of piles")->capture_default_str();
-  run->add_option("--frames", ropt.frames_per_scene, "sim: frames per pile, along a pick sequence")->capture_default_str();
+  run->add_option("--frames", ropt.frames_per_scene, "sim: frames per pile, along a pick sequence; kinect: live frames")
+      ->capture_default_str();
+  run->add_option("--kinect-pipeline", ropt.kinect.pipeline, "kinect: libfreenect2's depth decoding, cpu | opengl | opencl | cuda")
+      ->capture_default_str();
   run->add_option("--overlays", ropt.overlays, "Overlay PNGs for the first N frames")->capture_default_str();
   run->add_option("--search", search, "Depth filter search: fast or naive (the paper's loop)")->capture_default_str();
   run->add_flag("--no-filter", no_filter, "Ablation: one detector run on the unfiltered image");
@@ -177,6 +183,16 @@ int main(int argc, char** argv) {
   run->add_flag("--no-verify", no_verify, "Ablation: no pose verification against the depth image");
   run->add_option("--register", method, "fast, pcl (point-to-point, the paper's) or pcl-normals")->capture_default_str();
   run->add_option("--channels", channels, "Ablation of the encoding: all, depth or ir")->capture_default_str();
+
+  auto* cap = app.add_subcommand("capture", "Record live Kinect v2 depth + IR frames as a BOP scene folder (replay: run --source file:DIR)");
+  CaptureOptions copt;
+  bool keep_mirror = false;
+  cap->add_option("--out", copt.out, "Output folder (new or empty)")->required();
+  cap->add_option("--frames", copt.frames, "Consecutive frames")->capture_default_str();
+  cap->add_option("--serial", copt.kinect.serial, "Device serial number (default: the first Kinect v2)");
+  cap->add_option("--pipeline", copt.kinect.pipeline, "libfreenect2's depth decoding: cpu | opengl | opencl | cuda")
+      ->capture_default_str();
+  cap->add_flag("--keep-mirror", keep_mirror, "Keep libfreenect2's mirrored images (binpick flips them back by default)");
 
   auto* bn = app.add_subcommand("bench", "The paper's pick loop on simulated piles, scored (Tables 2-3, BOP, ablations)");
   BenchOptions bopt;
@@ -262,6 +278,15 @@ int main(int argc, char** argv) {
                   r.detector_runs / n, r.time_ms.encode / n, r.time_ms.filter_detect / n, r.time_ms.back_project / n,
                   r.time_ms.plane / n, r.time_ms.reg / n, r.time_ms.verify / n, r.time_ms.total / n);
       std::printf("  wrote estimates.csv (BOP), detections.jsonl, frames.jsonl and overlays/\n");
+      return 0;
+    }
+    if (cap->parsed()) {
+      copt.kinect.unmirror = !keep_mirror;
+      const CaptureReport r = run_capture(copt);
+      std::printf("capture %s: %d frames from Kinect v2 %s, %.1f s\n", copt.out.c_str(), r.frames, r.serial.c_str(),
+                  r.wall_s);
+      std::printf("  wrote scene_camera.json, depth/ and ir/ (replay: binpick run --source file:%s --config CFG)\n",
+                  copt.out.c_str());
       return 0;
     }
     if (ev->parsed()) {

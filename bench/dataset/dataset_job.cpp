@@ -13,6 +13,7 @@
 #include "bench/dataset/coco_rle.hpp"
 #include "bench/experiments/render_job.hpp"
 #include "pipeline/register/register.hpp"
+#include "pipeline/sources/file_source.hpp"
 #include "pipeline/types/atomic_file.hpp"
 #include "pipeline/types/error.hpp"
 #include "pipeline/types/rng.hpp"
@@ -148,12 +149,9 @@ json write_frame(const Layout& L, const DatasetOptions& o, const ExperimentSpec&
   std::vector<std::pair<fs::path, std::vector<unsigned char>>> files;
   std::vector<std::pair<fs::path, cv::Mat>> images;  // PNG-encoded in parallel below
   if (o.bop) {
-    cv::Mat d16(depth.size(), CV_16U), ir16;
-    for (int v = 0; v < depth.rows; ++v)
-      for (int u = 0; u < depth.cols; ++u)
-        d16.at<uint16_t>(v, u) = static_cast<uint16_t>(std::lround(std::min(depth.at<float>(v, u) / kDepthScale, 65535.0)));
+    cv::Mat ir16;
     f.sensor.frame.ir.convertTo(ir16, CV_16U);  // saturating round, IR is already in [0, 65535]
-    images.emplace_back(sd / "depth" / (id6(frame) + ".png"), d16);
+    images.emplace_back(sd / "depth" / (id6(frame) + ".png"), bop_depth16(depth, kDepthScale));
     images.emplace_back(sd / "ir" / (id6(frame) + ".png"), ir16);
   }
   json coco_anns = json::array();

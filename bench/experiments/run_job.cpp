@@ -13,6 +13,7 @@
 #include "pipeline/detect/geometric_detector.hpp"
 #include "pipeline/detect/yolo_detector.hpp"
 #include "pipeline/sources/file_source.hpp"
+#include "pipeline/sources/freenect2_source.hpp"
 #include "pipeline/types/atomic_file.hpp"
 #include "pipeline/types/error.hpp"
 
@@ -130,10 +131,12 @@ std::shared_ptr<Detector> make_detector(const std::string& name, const Experimen
 RunReport run_pipeline_job(const RunOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   const bool sim = o.source.rfind("sim:", 0) == 0, file = o.source.rfind("file:", 0) == 0;
-  if (!sim && !file) throw make_error("--source " + o.source, "unknown source", "Use file:DIR or sim:CONFIG.yaml");
-  const fs::path src_path = o.source.substr(sim ? 4 : 5);
-  if (file && o.config.empty())
-    throw make_error("--source " + o.source, "a recorded source needs the experiment config",
+  const bool kinect = o.source == "kinect" || o.source.rfind("kinect:", 0) == 0;
+  if (!sim && !file && !kinect)
+    throw make_error("--source " + o.source, "unknown source", "Use file:DIR, sim:CONFIG.yaml or kinect[:SERIAL]");
+  const fs::path src_path = sim ? o.source.substr(4) : file ? o.source.substr(5) : "";
+  if ((file || kinect) && o.config.empty())
+    throw make_error("--source " + o.source, "a recorded or live source needs the experiment config",
                      "Pass --config CFG (its objects and working area)");
   const ExperimentSpec spec = load_experiment(sim ? src_path : o.config);
   const ExperimentModels models = load_models(spec);
@@ -143,6 +146,12 @@ RunReport run_pipeline_job(const RunOptions& o) {
   if (o.scenes < 1 || o.frames_per_scene < 1)
     throw make_error("--scenes / --frames", "must be >= 1", "");
   if (o.overlays < 0) throw make_error("--overlays " + std::to_string(o.overlays), "must be >= 0", "Use 0 for none");
+  std::unique_ptr<Freenect2Source> live;
+  if (kinect) {
+    Freenect2Params kp = o.kinect;
+    if (o.source.size() > 7) kp.serial = o.source.substr(7);
+    live = std::make_unique<Freenect2Source>(kp);  // a clear error if there is none, before the detector loads
+  }
 
   const PipelineParams pp = pipeline_params_for(spec, o.pipeline);
   OracleDetector* oracle = nullptr;
@@ -227,6 +236,9 @@ RunReport run_pipeline_job(const RunOptions& o) {
     Frame f;
     scene::FrameGroundTruth gt;
     while (src.next(f, gt)) process(src.scene_index(), src.frame_index(), f, &gt);
+  } else if (live) {
+    // Live frames as they come, one after another (scene 0).
+    for (int k = 0; k < o.frames_per_scene; ++k) process(0, k, live->next(), nullptr);
   } else {
     const std::vector<fs::path> scenes = scene_folders(src_path);
     for (size_t s = 0; s < scenes.size(); ++s) {

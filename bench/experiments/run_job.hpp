@@ -13,16 +13,18 @@
 
 #include "bench/experiments/render_job.hpp"
 #include "pipeline/pipeline.hpp"
+#include "pipeline/sources/freenect2_source.hpp"
 
 namespace binpick {
 
 struct RunOptions {
-  std::string source;                  // file:DIR (a BOP scene folder or a dataset) | sim:CFG
+  std::string source;                  // file:DIR (a BOP scene folder or a dataset) | sim:CFG | kinect[:SERIAL]
   std::string detector = "geometric";  // yolo:MODEL_DIR | geometric | oracle (sim only)
   std::filesystem::path config;        // file sources: the experiment (objects, working area)
   std::filesystem::path out;
   int scenes = 1;            // sim: piles
-  int frames_per_scene = 5;  // sim: frames along a pick sequence
+  int frames_per_scene = 5;  // sim: frames along a pick sequence; kinect: live frames
+  Freenect2Params kinect;    // kinect: the device (a serial in --source wins)
   int overlays = 5;          // overlay PNGs for the first frames
   PipelineParams pipeline;   // encode is replaced by the experiment's
 };

@@ -1,5 +1,7 @@
 #include "pipeline/sources/file_source.hpp"
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -83,6 +85,47 @@ Frame FileSource::read(int im_id) const {
   f.timestamp_s = im_id / 30.0;  // Kinect v2 frame rate; BOP stores no time stamps
   f.source_id = dir_.string() + "#" + std::to_string(im_id);
   return f;
+}
+
+cv::Mat bop_depth16(const cv::Mat& depth_mm, double depth_scale) {
+  cv::Mat d16(depth_mm.size(), CV_16U);
+  for (int v = 0; v < depth_mm.rows; ++v)
+    for (int u = 0; u < depth_mm.cols; ++u)
+      d16.at<uint16_t>(v, u) =
+          static_cast<uint16_t>(std::lround(std::clamp(depth_mm.at<float>(v, u) / depth_scale, 0.0, 65535.0)));
+  return d16;
+}
+
+std::vector<std::pair<std::string, std::vector<unsigned char>>> bop_scene_files(const std::vector<Frame>& frames,
+                                                                                 double depth_scale) {
+  if (frames.empty()) throw make_error("recording", "no frames", "Record at least one frame");
+  if (!(depth_scale > 0)) throw make_error("recording", "depth_scale must be > 0", "");
+  std::vector<std::pair<std::string, std::vector<unsigned char>>> files;
+  nlohmann::ordered_json cams;
+  for (size_t i = 0; i < frames.size(); ++i) {
+    const Frame& f = frames[i];
+    if (f.depth_mm.type() != CV_32F || f.ir.type() != CV_32F || f.depth_mm.size() != f.ir.size() ||
+        f.depth_mm.empty())
+      throw make_error("recording frame " + std::to_string(i), "depth and IR must be CV_32F images of one size",
+                       "Pass frames as a source gives them");
+    const CameraModel& c = f.camera;
+    cams[std::to_string(i)] = {{"cam_K", {c.fx, 0.0, c.cx, 0.0, c.fy, c.cy, 0.0, 0.0, 1.0}},
+                               {"depth_scale", depth_scale},
+                               {"cam_dist", {c.k1, c.k2, c.p1, c.p2, c.k3}}};
+    char name[32];
+    std::snprintf(name, sizeof(name), "%06zu.png", i);
+    cv::Mat ir16;
+    f.ir.convertTo(ir16, CV_16U);  // saturating round
+    for (const auto& [folder, img] : {std::pair<const char*, cv::Mat>{"depth/", bop_depth16(f.depth_mm, depth_scale)},
+                                      std::pair<const char*, cv::Mat>{"ir/", ir16}}) {
+      std::vector<unsigned char> png;
+      if (!cv::imencode(".png", img, png)) throw make_error("recording frame " + std::to_string(i), "PNG encoding failed", "");
+      files.emplace_back(std::string(folder) + name, std::move(png));
+    }
+  }
+  const std::string js = cams.dump(2) + "\n";
+  files.emplace_back("scene_camera.json", std::vector<unsigned char>(js.begin(), js.end()));
+  return files;
 }
 
 bool FileSource::next(Frame& frame) {

@@ -4,6 +4,8 @@
 // (uint16 x depth_scale = mm) and ir/IIIIII.png when present. binpick's own
 // datasets and any recording saved in that layout replay through it.
 #include <filesystem>
+#include <string>
+#include <utility>
 #include <vector>
 
 #include "pipeline/types/camera.hpp"
@@ -30,5 +32,18 @@ class FileSource {
   std::vector<Cam> cams_;  // parallel to ids_
   size_t next_ = 0;
 };
+
+// A depth image (CV_32F mm, 0 = invalid) as a BOP depth PNG's pixels:
+// uint16 = mm / depth_scale, rounded, saturated at 65535.
+cv::Mat bop_depth16(const cv::Mat& depth_mm, double depth_scale);
+
+// `frames` as the files FileSource reads, image ids 0, 1, ...:
+// scene_camera.json (cam_K, cam_dist, depth_scale per image), depth/IIIIII.png
+// (bop_depth16) and ir/IIIIII.png (uint16, rounded). Paths are relative to
+// the scene folder; the caller writes them (atomically). Throws
+// binpick::Error for no frames, or a frame without CV_32F depth and IR of
+// one size.
+std::vector<std::pair<std::string, std::vector<unsigned char>>> bop_scene_files(const std::vector<Frame>& frames,
+                                                                                 double depth_scale = 0.1);
 
 }  // namespace binpick
