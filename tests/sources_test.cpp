@@ -1,6 +1,7 @@
 // Live and recorded frame sources: libfreenect2's buffers become binpick
 // frames of the true (unmirrored) view, recordings replay through
-// FileSource, and a missing device or library is a clear error.
+// FileSource, a missing device or library is a clear error; and the noise
+// statistics of a still scene (binpick noise) give known answers.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -10,9 +11,12 @@
 #include <vector>
 
 #include "bench/experiments/capture_job.hpp"
+#include "bench/experiments/noise_job.hpp"
 #include "pipeline/sources/file_source.hpp"
 #include "pipeline/sources/freenect2_source.hpp"
+#include "pipeline/types/atomic_file.hpp"
 #include "pipeline/types/error.hpp"
+#include "pipeline/types/rng.hpp"
 #include "tests/scratch_dir.hpp"
 
 using namespace binpick;
@@ -186,4 +190,127 @@ TEST(Recording, BadOutputOrFramesWriteNothing) {
   // Under a file.
   std::ofstream(temp("file")) << "x";
   EXPECT_THROW(write_recording(binpick::test::scratch_root("sources_test") / "file" / "rec", frames), Error);
+}
+
+namespace {
+
+// N frames of a 64 x 48 plane at 1050 mm: per frame and pixel, iid noise of
+// sd `pixel_sd`, plus one value per frame and row (sd `row_sd`).
+std::vector<Frame> noisy_plane(int n, double pixel_sd, double row_sd, uint64_t seed) {
+  PixelRng rng(seed);
+  std::vector<Frame> frames(static_cast<size_t>(n));
+  for (Frame& f : frames) {
+    f.depth_mm.create(48, 64, CV_32F);
+    f.ir.create(48, 64, CV_32F);
+    for (int v = 0; v < 48; ++v) {
+      const double row = row_sd * rng.normal();
+      for (int u = 0; u < 64; ++u) {
+        f.depth_mm.at<float>(v, u) = static_cast<float>(1050 + row + pixel_sd * rng.normal());
+        f.ir.at<float>(v, u) = static_cast<float>(10000 + 100 * rng.normal());
+      }
+    }
+  }
+  return frames;
+}
+
+}  // namespace
+
+TEST(Noise, IidNoiseOnAPlaneGivesItsSdAndNoCorrelation) {
+  const NoiseStats s = still_scene_noise(noisy_plane(30, 1.0, 0.0, 7));
+  EXPECT_EQ(s.frames, 30);
+  EXPECT_EQ(s.valid_pixels, 64 * 48);
+  EXPECT_EQ(s.flat_pixels, 62 * 46);  // the border has no full 3x3
+  EXPECT_EQ(s.edge_pixels, 0);
+  EXPECT_NEAR(s.flat_median_std_mm, 1.0, 0.03);  // the median of 30-frame sample sds sits just under sd
+  EXPECT_NEAR(s.flat_ir_rel_std, 0.01, 0.0005);
+  EXPECT_LT(std::abs(s.flat.right), 0.03);
+  EXPECT_LT(std::abs(s.flat.down), 0.03);
+  EXPECT_TRUE(std::isnan(s.edge.right));  // no edge pairs
+  ASSERT_EQ(s.by_depth.size(), 1u);
+  EXPECT_EQ(s.by_depth[0].from_mm, 1000);
+  EXPECT_EQ(s.invalid_frac, 0.0);
+}
+
+TEST(Noise, RowsThatMoveTogetherAreCorrelatedAlongThemOnly) {
+  const NoiseStats s = still_scene_noise(noisy_plane(30, 0.2, 0.8, 8));
+  // Correlation along a row: 0.8^2 / (0.8^2 + 0.2^2) = 0.94.
+  EXPECT_NEAR(s.flat.right, 0.94, 0.03);
+  EXPECT_LT(std::abs(s.flat.down), 0.05);
+}
+
+namespace {
+// A step 20 mm deep between columns 31 and 32, whose edge column 32 shows
+// either side at random: per pixel (edge jitter drawn per pixel, as the
+// simulator does) or per frame (the whole edge moves at once).
+std::vector<Frame> stepped(bool whole_edge) {
+  std::vector<Frame> frames = noisy_plane(20, 0.5, 0.0, 9);
+  PixelRng rng(10);
+  for (Frame& f : frames) {
+    const bool frame_far = rng.uniform() < 0.5;
+    for (int v = 0; v < 48; ++v) {
+      const bool far = whole_edge ? frame_far : rng.uniform() < 0.5;
+      for (int u = 32; u < 64; ++u)
+        if (u > 32 || far) f.depth_mm.at<float>(v, u) += 20;
+    }
+  }
+  return frames;
+}
+}  // namespace
+
+TEST(Noise, AnEdgeThatMovesAsAWholeIsCorrelatedAlongIt) {
+  const NoiseStats each = still_scene_noise(stepped(false)), whole = still_scene_noise(stepped(true));
+  for (const NoiseStats* s : {&each, &whole}) {
+    // Column 32 and one of 31 / 33 (whichever sees half the step's mean).
+    EXPECT_GE(s->edge_pixels, 2 * 46);
+    EXPECT_LE(s->edge_pixels, 3 * 46);
+  }
+  EXPECT_LT(std::abs(each.edge.down), 0.15);
+  EXPECT_GT(whole.edge.down, 0.9);
+  EXPECT_LT(std::abs(whole.flat.down), 0.05);
+}
+
+TEST(Noise, InvalidPixelsAreCounted) {
+  std::vector<Frame> frames = noisy_plane(4, 0.5, 0.0, 11);
+  frames[0].depth_mm.at<float>(5, 5) = 0;  // invalid in the first frame only
+  frames[1].depth_mm.at<float>(7, 9) = 0;
+  frames[2].depth_mm.at<float>(7, 9) = 0;
+  const NoiseStats s = still_scene_noise(frames);
+  EXPECT_EQ(s.valid_pixels, 64 * 48 - 2);
+  EXPECT_DOUBLE_EQ(s.flicker_frac, 2.0 / (64 * 48));
+  EXPECT_DOUBLE_EQ(s.invalid_frac, 3.0 / (4 * 64 * 48));
+  EXPECT_EQ(s.flat_pixels, 62 * 46 - 2 * 9);  // each invalid pixel takes its 3x3 out
+}
+
+TEST(Noise, BadInputIsAClearError) {
+  EXPECT_THROW(still_scene_noise(noisy_plane(1, 1, 0, 1)), Error);
+  std::vector<Frame> frames = noisy_plane(3, 1, 0, 1);
+  frames[2].ir = cv::Mat();
+  EXPECT_THROW(still_scene_noise(frames), Error);
+  NoiseOptions o;
+  o.source = "kinect";
+  o.out = temp("noise_bad");
+  EXPECT_THROW(run_noise(o, ""), Error);
+  o.source = "sim:" + std::string(BINPICK_SOURCE_DIR) + "/assets/experiments/paper_hex.yaml";
+  o.frames = 1;
+  EXPECT_THROW(run_noise(o, ""), Error);
+  EXPECT_FALSE(fs::exists(o.out));
+}
+
+// The simulator draws its edge jitter per pixel, so along an edge the
+// residuals are independent; a recording of a real Kinect v2 through
+// `binpick noise` tells whether its edges move as a whole.
+TEST(Noise, SimulatedKinectEdgeNoiseIsIndependentPerPixel) {
+  NoiseOptions o;
+  o.source = "sim:" + std::string(BINPICK_SOURCE_DIR) + "/assets/experiments/paper_hex.yaml";
+  o.frames = 6;
+  o.out = temp("noise_sim");
+  const NoiseStats s = run_noise(o, "binpick noise");
+  EXPECT_GT(s.edge_pixels, 2000);
+  EXPECT_LT(std::abs(s.edge.right), 0.1);
+  EXPECT_LT(std::abs(s.edge.down), 0.1);
+  // Fankhauser's axial sd at 0.7-0.8 m, with the amplitude floor (1.2 mm) and 1 mm steps.
+  EXPECT_GT(s.flat_median_std_mm, 1.0);
+  EXPECT_LT(s.flat_median_std_mm, 1.6);
+  EXPECT_TRUE(fs::exists(o.out / "noise.json"));
+  EXPECT_NE(read_file(o.out / "noise.md").find("binpick noise"), std::string::npos);
 }

@@ -10,6 +10,7 @@
 
 #include "bench/dataset/dataset_job.hpp"
 #include "bench/experiments/capture_job.hpp"
+#include "bench/experiments/noise_job.hpp"
 #include "bench/experiments/render_job.hpp"
 #include "bench/experiments/run_job.hpp"
 #include "bench/eval/eval_job.hpp"
@@ -194,6 +195,14 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   cap->add_flag("--keep-mirror", keep_mirror, "Keep libfreenect2's mirrored images (binpick flips them back by default)");
 
+  auto* nz = app.add_subcommand("noise", "Sensor noise statistics of N frames of one still scene, simulated or recorded");
+  NoiseOptions nopt;
+  nz->add_option("--source", nopt.source, "sim:CONFIG.yaml (its first pile, rendered N times) or file:DIR (a BOP scene "
+                                          "folder of a still scene, e.g. from binpick capture)")
+      ->required();
+  nz->add_option("--frames", nopt.frames, "sim: renders; file: the first N frames (0: all)")->capture_default_str();
+  nz->add_option("--out", nopt.out, "Output folder (new or empty): noise.json, noise.md")->required();
+
   auto* bn = app.add_subcommand("bench", "The paper's pick loop on simulated piles, scored (Tables 2-3, BOP, ablations)");
   BenchOptions bopt;
   std::string b_search = "fast", b_method = "fast", b_channels = "all";
@@ -287,6 +296,15 @@ int main(int argc, char** argv) {
                   r.wall_s);
       std::printf("  wrote scene_camera.json, depth/ and ir/ (replay: binpick run --source file:%s --config CFG)\n",
                   copt.out.c_str());
+      return 0;
+    }
+    if (nz->parsed()) {
+      const NoiseStats n = run_noise(nopt, command_line(argc, argv));
+      std::printf("noise %s: %d frames; temporal depth std %.3f mm flat, %.3f mm at edges; neighbour correlation "
+                  "flat %.3f / %.3f, edges %.3f / %.3f (right / below); invalid %.4f\n",
+                  nopt.out.c_str(), n.frames, n.flat_median_std_mm, n.edge_median_std_mm, n.flat.right, n.flat.down,
+                  n.edge.right, n.edge.down, n.invalid_frac);
+      std::printf("  wrote noise.json and noise.md\n");
       return 0;
     }
     if (ev->parsed()) {

@@ -1,0 +1,231 @@
+#include "bench/experiments/noise_job.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <nlohmann/json.hpp>
+#include <tuple>
+
+#include "bench/experiments/sim_source.hpp"
+#include "pipeline/sources/file_source.hpp"
+#include "pipeline/types/atomic_file.hpp"
+#include "pipeline/types/error.hpp"
+#include "pipeline/types/rng.hpp"
+
+namespace binpick {
+namespace fs = std::filesystem;
+using json = nlohmann::ordered_json;
+
+namespace {
+
+double median(std::vector<double> v) {
+  if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
+  const size_t k = v.size() / 2;
+  std::nth_element(v.begin(), v.begin() + static_cast<long>(k), v.end());
+  if (v.size() % 2) return v[k];
+  return 0.5 * (v[k] + *std::max_element(v.begin(), v.begin() + static_cast<long>(k)));
+}
+
+// Pearson correlation of residual pairs, accumulated.
+struct Pairs {
+  long n = 0;
+  double pq = 0, pp = 0, qq = 0;
+  double r() const { return n > 0 && pp > 0 && qq > 0 ? pq / std::sqrt(pp * qq) : std::numeric_limits<double>::quiet_NaN(); }
+};
+
+json num(double x) { return std::isfinite(x) ? json(x) : json(nullptr); }
+
+}  // namespace
+
+NoiseStats still_scene_noise(const std::vector<Frame>& frames, const NoiseParams& p) {
+  if (frames.size() < 2)
+    throw make_error("noise", "needs at least 2 frames of the still scene, got " + std::to_string(frames.size()),
+                     "Record or render more frames (--frames)");
+  const cv::Size size = frames[0].depth_mm.size();
+  for (size_t k = 0; k < frames.size(); ++k)
+    if (frames[k].depth_mm.type() != CV_32F || frames[k].depth_mm.size() != size || frames[k].ir.size() != size ||
+        frames[k].ir.type() != CV_32F)
+      throw make_error("noise frame " + std::to_string(k), "depth and IR must be CV_32F images of the first frame's size",
+                       "Pass frames of one camera");
+  const int W = size.width, H = size.height, N = static_cast<int>(frames.size());
+  NoiseStats s;
+  s.frames = N;
+  s.width = W;
+  s.height = H;
+  // Per pixel: valid count, mean and std of depth and IR.
+  cv::Mat valid(size, CV_32S, cv::Scalar(0)), mean(size, CV_64F, cv::Scalar(0)), sd(size, CV_64F, cv::Scalar(0));
+  cv::Mat ir_mean(size, CV_64F, cv::Scalar(0)), ir_sd(size, CV_64F, cv::Scalar(0));
+  long invalid = 0;
+  for (const Frame& f : frames)
+    for (int v = 0; v < H; ++v)
+      for (int u = 0; u < W; ++u) {
+        const float z = f.depth_mm.at<float>(v, u);
+        if (z > 0) {
+          ++valid.at<int>(v, u);
+          mean.at<double>(v, u) += z;
+          ir_mean.at<double>(v, u) += f.ir.at<float>(v, u);
+        } else {
+          ++invalid;
+        }
+      }
+  s.invalid_frac = static_cast<double>(invalid) / (static_cast<double>(N) * W * H);
+  cv::Mat all(size, CV_8U, cv::Scalar(0));
+  int flicker = 0;
+  for (int v = 0; v < H; ++v)
+    for (int u = 0; u < W; ++u) {
+      const int c = valid.at<int>(v, u);
+      flicker += c > 0 && c < N;
+      if (c < N) continue;
+      all.at<uchar>(v, u) = 1;
+      ++s.valid_pixels;
+      mean.at<double>(v, u) /= N;
+      ir_mean.at<double>(v, u) /= N;
+    }
+  s.flicker_frac = static_cast<double>(flicker) / (static_cast<double>(W) * H);
+  for (const Frame& f : frames)
+    for (int v = 0; v < H; ++v)
+      for (int u = 0; u < W; ++u) {
+        if (!all.at<uchar>(v, u)) continue;
+        const double r = f.depth_mm.at<float>(v, u) - mean.at<double>(v, u);
+        const double a = f.ir.at<float>(v, u) - ir_mean.at<double>(v, u);
+        sd.at<double>(v, u) += r * r;
+        ir_sd.at<double>(v, u) += a * a;
+      }
+  // Flat or edge, by the span of the mean depths over the 3x3 neighbourhood.
+  cv::Mat kind(size, CV_8U, cv::Scalar(0));  // 1 flat, 2 edge
+  std::vector<double> flat_sd, edge_sd, ir_rel;
+  std::vector<std::vector<double>> bins;
+  for (int v = 1; v + 1 < H; ++v)
+    for (int u = 1; u + 1 < W; ++u) {
+      if (!all.at<uchar>(v, u)) continue;
+      double lo = 1e18, hi = -1e18;
+      bool full = true;
+      for (int dv = -1; dv <= 1; ++dv)
+        for (int du = -1; du <= 1; ++du) {
+          full &= all.at<uchar>(v + dv, u + du) != 0;
+          lo = std::min(lo, mean.at<double>(v + dv, u + du));
+          hi = std::max(hi, mean.at<double>(v + dv, u + du));
+        }
+      if (!full) continue;
+      const double sdev = std::sqrt(sd.at<double>(v, u) / (N - 1));
+      if (hi - lo < p.flat_span_mm) {
+        kind.at<uchar>(v, u) = 1;
+        flat_sd.push_back(sdev);
+        if (ir_mean.at<double>(v, u) > 0) ir_rel.push_back(std::sqrt(ir_sd.at<double>(v, u) / (N - 1)) / ir_mean.at<double>(v, u));
+        const int b = static_cast<int>(std::floor(mean.at<double>(v, u) / p.depth_bin_mm));
+        if (b >= static_cast<int>(bins.size())) bins.resize(static_cast<size_t>(b) + 1);
+        bins[static_cast<size_t>(b)].push_back(sdev);
+      } else if (hi - lo >= p.edge_span_mm) {
+        kind.at<uchar>(v, u) = 2;
+        edge_sd.push_back(sdev);
+      }
+    }
+  s.flat_pixels = static_cast<int>(flat_sd.size());
+  s.edge_pixels = static_cast<int>(edge_sd.size());
+  s.flat_median_std_mm = median(flat_sd);
+  s.edge_median_std_mm = median(edge_sd);
+  s.flat_ir_rel_std = median(ir_rel);
+  for (size_t b = 0; b < bins.size(); ++b)
+    if (!bins[b].empty())
+      s.by_depth.push_back({b * p.depth_bin_mm, (b + 1) * p.depth_bin_mm, static_cast<int>(bins[b].size()), median(bins[b])});
+  // Neighbour correlations of the residuals, pairs of one kind.
+  Pairs fr, fd, er, ed;
+  for (const Frame& f : frames)
+    for (int v = 0; v + 1 < H; ++v)
+      for (int u = 0; u + 1 < W; ++u) {
+        const uchar k = kind.at<uchar>(v, u);
+        if (!k) continue;
+        const double r = f.depth_mm.at<float>(v, u) - mean.at<double>(v, u);
+        for (const auto& [du, dv, acc] : {std::tuple<int, int, Pairs*>{1, 0, k == 1 ? &fr : &er},
+                                          std::tuple<int, int, Pairs*>{0, 1, k == 1 ? &fd : &ed}}) {
+          if (kind.at<uchar>(v + dv, u + du) != k) continue;
+          const double q = f.depth_mm.at<float>(v + dv, u + du) - mean.at<double>(v + dv, u + du);
+          ++acc->n;
+          acc->pq += r * q;
+          acc->pp += r * r;
+          acc->qq += q * q;
+        }
+      }
+  s.flat = {(fr.n + fd.n) / N, fr.r(), fd.r()};
+  s.edge = {(er.n + ed.n) / N, er.r(), ed.r()};
+  return s;
+}
+
+NoiseStats run_noise(const NoiseOptions& o, const std::string& command) {
+  if (o.out.empty()) throw make_error("--out", "missing", "Pass an output folder");
+  const bool sim = o.source.rfind("sim:", 0) == 0, file = o.source.rfind("file:", 0) == 0;
+  if (!sim && !file) throw make_error("--source " + o.source, "unknown source", "Use sim:CONFIG.yaml or file:DIR");
+  if (o.frames < 0 || (sim && o.frames < 2))
+    throw make_error("--frames " + std::to_string(o.frames), sim ? "must be >= 2" : "must be >= 0 (0: all)", "");
+  check_new_output_folder(o.out);  // before any work
+  std::vector<Frame> frames;
+  const fs::path path = o.source.substr(sim ? 4 : 5);
+  if (sim) {
+    // One pile, still, rendered again and again: only the sensor noise changes.
+    const ExperimentSpec spec = load_experiment(path);
+    const ExperimentModels models = load_models(spec);
+    SimSource src(spec, models, 1, 1);
+    src.start_scene(0);
+    for (int k = 0; k < o.frames; ++k)
+      frames.push_back(src.render(mix_seed(src.scene_seed(), static_cast<uint64_t>(k) + 1)).sensor.frame);
+  } else {
+    FileSource src(path);
+    Frame f;
+    while ((o.frames == 0 || static_cast<int>(frames.size()) < o.frames) && src.next(f)) frames.push_back(f);
+  }
+  const NoiseStats s = still_scene_noise(frames, o.params);
+
+  json j = {{"source", o.source}, {"frames", s.frames}, {"width", s.width}, {"height", s.height},
+            {"invalid_frac", s.invalid_frac}, {"flicker_frac", s.flicker_frac}, {"valid_pixels", s.valid_pixels},
+            {"flat_pixels", s.flat_pixels}, {"edge_pixels", s.edge_pixels},
+            {"flat_median_std_mm", num(s.flat_median_std_mm)}, {"edge_median_std_mm", num(s.edge_median_std_mm)},
+            {"flat_ir_rel_std", num(s.flat_ir_rel_std)},
+            {"flat_correlation", {{"pairs", s.flat.pairs}, {"right", num(s.flat.right)}, {"down", num(s.flat.down)}}},
+            {"edge_correlation", {{"pairs", s.edge.pairs}, {"right", num(s.edge.right)}, {"down", num(s.edge.down)}}},
+            {"params", {{"edge_span_mm", o.params.edge_span_mm}, {"flat_span_mm", o.params.flat_span_mm},
+                        {"depth_bin_mm", o.params.depth_bin_mm}}}};
+  json bins = json::array();
+  for (const DepthBin& b : s.by_depth)
+    bins.push_back({{"from_mm", b.from_mm}, {"to_mm", b.to_mm}, {"pixels", b.pixels}, {"median_std_mm", b.median_std_mm}});
+  j["flat_std_by_depth"] = bins;
+
+  char buf[256];
+  std::string md = "# binpick noise: " + o.source + "\n\nRegenerate with:\n\n```\n" + command + "\n```\n\n";
+  md += "Statistics of " + std::to_string(s.frames) + " frames of one still scene (bench/experiments/noise_job.hpp).\n\n";
+  md += "| quantity | value |\n|---|---|\n";
+  const auto row = [&](const char* name, const char* fmt, double x) {
+    std::snprintf(buf, sizeof(buf), fmt, x);
+    md += std::string("| ") + name + " | " + buf + " |\n";
+  };
+  row("invalid pixels per frame", "%.4f", s.invalid_frac);
+  row("pixels valid in some frames only", "%.4f", s.flicker_frac);
+  row("pixels valid in all frames", "%.0f", s.valid_pixels);
+  row("flat pixels (3x3 span < flat_span_mm)", "%.0f", s.flat_pixels);
+  row("edge pixels (3x3 span >= edge_span_mm)", "%.0f", s.edge_pixels);
+  row("temporal std of depth, flat, median (mm)", "%.3f", s.flat_median_std_mm);
+  row("temporal std of depth, edges, median (mm)", "%.3f", s.edge_median_std_mm);
+  row("temporal std / mean of IR, flat, median", "%.4f", s.flat_ir_rel_std);
+  row("residual correlation, flat, right neighbour", "%.3f", s.flat.right);
+  row("residual correlation, flat, neighbour below", "%.3f", s.flat.down);
+  row("residual correlation, edges, right neighbour", "%.3f", s.edge.right);
+  row("residual correlation, edges, neighbour below", "%.3f", s.edge.down);
+  md += "\nFlat pixels' temporal std of depth by mean depth:\n\n| depth (mm) | pixels | median std (mm) |\n|---|---|---|\n";
+  for (const DepthBin& b : s.by_depth) {
+    std::snprintf(buf, sizeof(buf), "| %.0f-%.0f | %d | %.3f |\n", b.from_mm, b.to_mm, b.pixels, b.median_std_mm);
+    md += buf;
+  }
+  const auto created = create_directories_tracked(o.out);
+  try {
+    write_file_atomic(o.out / "noise.json", j.dump(2) + "\n");
+    write_file_atomic(o.out / "noise.md", md);
+  } catch (...) {
+    std::error_code ec;
+    fs::remove(o.out / "noise.json", ec);
+    remove_created_directories(created);
+    throw;
+  }
+  return s;
+}
+
+}  // namespace binpick

@@ -1,0 +1,67 @@
+#pragma once
+// `binpick noise`: the sensor's noise as N frames of a still scene show it,
+// for simulated frames (sim:CFG, one pile rendered N times with new noise)
+// and recorded ones (file:DIR, e.g. `binpick capture --frames 30` of a
+// still bin) alike, so that the ToF model can be set beside a real
+// Kinect v2 number for number. Among them: is the noise at an edge
+// independent from pixel to pixel (the simulator draws it so), or does an
+// edge move as a whole?
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "pipeline/types/camera.hpp"
+
+namespace binpick {
+
+struct NoiseParams {
+  // A pixel is at an edge when its 3x3 neighbourhood's mean depths span at
+  // least this (a ring's face against what lies below), flat when they
+  // span less than flat_span_mm.
+  double edge_span_mm = 10;
+  double flat_span_mm = 3;
+  double depth_bin_mm = 100;  // temporal std by mean depth, in bins this wide
+};
+
+struct DepthBin {
+  double from_mm = 0, to_mm = 0;
+  int pixels = 0;
+  double median_std_mm = 0;
+};
+
+// Correlation of the temporal residuals (depth - its mean over the frames)
+// of neighbouring pixels: 0 for noise drawn per pixel, 1 for pixels that
+// move together. Pearson over all pairs and frames; NaN without pairs.
+struct NeighbourCorrelation {
+  long pairs = 0;
+  double right = 0, down = 0;  // neighbour one pixel to the right / below
+};
+
+struct NoiseStats {
+  int frames = 0, width = 0, height = 0;
+  double invalid_frac = 0;      // mean over frames of the share of invalid pixels
+  double flicker_frac = 0;      // share of pixels valid in some frames but not all
+  int valid_pixels = 0;         // valid in every frame (the rest of the numbers are over these)
+  int flat_pixels = 0, edge_pixels = 0;
+  double flat_median_std_mm = 0;     // temporal std of depth, flat pixels
+  double edge_median_std_mm = 0;     // the same at edges (edge jitter shows here)
+  double flat_ir_rel_std = 0;        // temporal std / mean of IR, flat pixels (shot noise)
+  std::vector<DepthBin> by_depth;    // flat pixels
+  NeighbourCorrelation flat, edge;   // pairs of flat pixels; pairs of edge pixels
+};
+
+// Throws binpick::Error for fewer than 2 frames or frames of different sizes.
+NoiseStats still_scene_noise(const std::vector<Frame>& frames, const NoiseParams& params = {});
+
+struct NoiseOptions {
+  std::string source;  // sim:CFG | file:DIR (one BOP scene folder of a still scene)
+  int frames = 10;     // sim: renders of the first pile; file: the first N (0: all)
+  std::filesystem::path out;
+  NoiseParams params;
+};
+
+// Checks --out, reads or renders the frames, writes noise.json and
+// noise.md (with the command) atomically. Throws binpick::Error.
+NoiseStats run_noise(const NoiseOptions& options, const std::string& command);
+
+}  // namespace binpick
