@@ -287,8 +287,10 @@ TEST(Noise, BadInputIsAClearError) {
   frames[2].ir = cv::Mat();
   EXPECT_THROW(still_scene_noise(frames), Error);
   NoiseOptions o;
-  o.source = "kinect";
+  o.source = "camera:0";
   o.out = temp("noise_bad");
+  EXPECT_THROW(run_noise(o, ""), Error);
+  o.source = "kinect";  // no Kinect v2 here (or no libfreenect2)
   EXPECT_THROW(run_noise(o, ""), Error);
   o.source = "sim:" + std::string(BINPICK_SOURCE_DIR) + "/assets/experiments/paper_hex.yaml";
   o.frames = 1;

@@ -197,10 +197,10 @@ int main(int argc, char** argv) {
 
   auto* nz = app.add_subcommand("noise", "Sensor noise statistics of N frames of one still scene, simulated or recorded");
   NoiseOptions nopt;
-  nz->add_option("--source", nopt.source, "sim:CONFIG.yaml (its first pile, rendered N times) or file:DIR (a BOP scene "
-                                          "folder of a still scene, e.g. from binpick capture)")
+  nz->add_option("--source", nopt.source, "sim:CONFIG.yaml (its first pile, rendered N times), file:DIR (a BOP scene "
+                                          "folder of a still scene, e.g. from binpick capture) or kinect[:SERIAL]")
       ->required();
-  nz->add_option("--frames", nopt.frames, "sim: renders; file: the first N frames (0: all)")->capture_default_str();
+  nz->add_option("--frames", nopt.frames, "sim: renders; kinect: consecutive frames; file: the first N frames (0: all)")->capture_default_str();
   nz->add_option("--out", nopt.out, "Output folder (new or empty): noise.json, noise.md")->required();
 
   auto* bn = app.add_subcommand("bench", "The paper's pick loop on simulated piles, scored (Tables 2-3, BOP, ablations)");

@@ -9,6 +9,7 @@
 
 #include "bench/experiments/sim_source.hpp"
 #include "pipeline/sources/file_source.hpp"
+#include "pipeline/sources/freenect2_source.hpp"
 #include "pipeline/types/atomic_file.hpp"
 #include "pipeline/types/error.hpp"
 #include "pipeline/types/rng.hpp"
@@ -155,13 +156,21 @@ NoiseStats still_scene_noise(const std::vector<Frame>& frames, const NoiseParams
 NoiseStats run_noise(const NoiseOptions& o, const std::string& command) {
   if (o.out.empty()) throw make_error("--out", "missing", "Pass an output folder");
   const bool sim = o.source.rfind("sim:", 0) == 0, file = o.source.rfind("file:", 0) == 0;
-  if (!sim && !file) throw make_error("--source " + o.source, "unknown source", "Use sim:CONFIG.yaml or file:DIR");
-  if (o.frames < 0 || (sim && o.frames < 2))
-    throw make_error("--frames " + std::to_string(o.frames), sim ? "must be >= 2" : "must be >= 0 (0: all)", "");
+  const bool kinect = o.source == "kinect" || o.source.rfind("kinect:", 0) == 0;
+  if (!sim && !file && !kinect)
+    throw make_error("--source " + o.source, "unknown source", "Use sim:CONFIG.yaml, file:DIR or kinect[:SERIAL]");
+  if (o.frames < 0 || (!file && o.frames < 2))
+    throw make_error("--frames " + std::to_string(o.frames), file ? "must be >= 0 (0: all)" : "must be >= 2", "");
   check_new_output_folder(o.out);  // before any work
   std::vector<Frame> frames;
-  const fs::path path = o.source.substr(sim ? 4 : 5);
-  if (sim) {
+  const fs::path path = sim ? o.source.substr(4) : file ? o.source.substr(5) : "";
+  if (kinect) {
+    // Consecutive live frames: keep the bin still while they come (30 per second).
+    Freenect2Params kp;
+    if (o.source.size() > 7) kp.serial = o.source.substr(7);
+    Freenect2Source src(kp);
+    for (int k = 0; k < o.frames; ++k) frames.push_back(src.next());
+  } else if (sim) {
     // One pile, still, rendered again and again: only the sensor noise changes.
     const ExperimentSpec spec = load_experiment(path);
     const ExperimentModels models = load_models(spec);

@@ -1,8 +1,8 @@
 #pragma once
 // `binpick noise`: the sensor's noise as N frames of a still scene show it,
-// for simulated frames (sim:CFG, one pile rendered N times with new noise)
-// and recorded ones (file:DIR, e.g. `binpick capture --frames 30` of a
-// still bin) alike, so that the ToF model can be set beside a real
+// for simulated frames (sim:CFG, one pile rendered N times with new noise),
+// recorded ones (file:DIR, e.g. `binpick capture --frames 30` of a still
+// bin) and live ones (kinect[:SERIAL]) alike, so that the ToF model can be set beside a real
 // Kinect v2 number for number. Among them: is the noise at an edge
 // independent from pixel to pixel (the simulator draws it so), or does an
 // edge move as a whole?
@@ -54,8 +54,8 @@ struct NoiseStats {
 NoiseStats still_scene_noise(const std::vector<Frame>& frames, const NoiseParams& params = {});
 
 struct NoiseOptions {
-  std::string source;  // sim:CFG | file:DIR (one BOP scene folder of a still scene)
-  int frames = 10;     // sim: renders of the first pile; file: the first N (0: all)
+  std::string source;  // sim:CFG | file:DIR (one BOP scene folder of a still scene) | kinect[:SERIAL] (live)
+  int frames = 10;     // sim: renders of the first pile; kinect: consecutive frames; file: the first N (0: all)
   std::filesystem::path out;
   NoiseParams params;
 };
