@@ -148,6 +148,10 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"RunKinectWithoutDevice", "run --source kinect --config {CFG} --out {OUT}", two_hex_rings(),
                 "Kinect v2: "},
         BadCase{"CaptureWithoutDevice", "capture --frames 3 --out {OUT}", "", "Kinect v2: "},
+        BadCase{"RunFuseOnSim", "run --source sim:{CFG} --fuse 3 --out {OUT}", two_hex_rings(),
+                "is for recorded and live frames"},
+        BadCase{"RunFuseZero", "run --source kinect --config {CFG} --fuse 0 --out {OUT}", two_hex_rings(),
+                "--fuse 0: must be >= 1"},
         BadCase{"CaptureZeroFrames", "capture --frames 0 --out {OUT}", "", "--frames 0: must be >= 1"},
         BadCase{"RunOracleNeedsGroundTruth", "run --source file:{BASE} --config {CFG} --detector oracle --out {OUT}",
                 two_hex_rings(),
@@ -295,6 +299,40 @@ TEST(Cli, RunReplaysARecordedBopScene) {
   const std::string frames = binpick::read_file(out / "frames.jsonl");
   EXPECT_EQ(lines(frames), 2);
   EXPECT_NE(frames.find("\"scene_id\":0,\"im_id\":1"), std::string::npos) << frames;
+}
+
+// A still bin recorded for several frames is replayed --fuse frames per
+// pipeline run. Here a simulated pick sequence stands in for the
+// recording: what is tested is the grouping, not the fusion (tested in
+// sensor_test.cpp).
+TEST(Cli, RunFusesRecordedFramesOfAStillBin) {
+  const fs::path base = fresh("run_fuse");
+  const fs::path cfg = fs::path(BINPICK_SOURCE_DIR) / "assets/experiments/paper_hex.yaml", ds = base / "ds";
+  ASSERT_EQ(run("dataset --config " + cfg.string() + " --scenes 1 --frames-per-scene 4 --format bop --no-progress --out " +
+                ds.string()).exit_code, 0);
+  const std::string src = " --source file:" + ds.string() + " --config " + cfg.string() + " --detector geometric --overlays 0";
+  const CmdResult r = run("run" + src + " --fuse 2 --out " + (base / "out").string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const std::string frames = binpick::read_file(base / "out" / "frames.jsonl");
+  EXPECT_EQ(lines(frames), 2);  // images 0-1 and 2-3
+  EXPECT_NE(frames.find("\"scene_id\":0,\"im_id\":2"), std::string::npos) << frames;
+  // One fused frame per run is the frame itself: --fuse 1 gives the default's poses.
+  ASSERT_EQ(run("run" + src + " --out " + (base / "one").string()).exit_code, 0);
+  ASSERT_EQ(run("run" + src + " --fuse 1 --out " + (base / "one_again").string()).exit_code, 0);
+  EXPECT_EQ(lines(binpick::read_file(base / "one" / "frames.jsonl")), 4);
+  const auto poses = [](const fs::path& csv) {  // estimates.csv without its time column
+    std::istringstream in(binpick::read_file(csv));
+    std::string out, line;
+    while (std::getline(in, line)) out += line.substr(0, line.rfind(',')) + "\n";
+    return out;
+  };
+  EXPECT_GT(lines(binpick::read_file(base / "one" / "estimates.csv")), 1);
+  EXPECT_EQ(poses(base / "one" / "estimates.csv"), poses(base / "one_again" / "estimates.csv"));
+  // More than the recording holds: a clear error, nothing written.
+  const CmdResult big = run("run" + src + " --fuse 5 --out " + (base / "big").string());
+  EXPECT_NE(big.exit_code, 0);
+  EXPECT_NE(big.output.find("fewer than --fuse 5"), std::string::npos) << big.output;
+  EXPECT_FALSE(fs::exists(base / "big"));
 }
 
 TEST(Cli, RunAblationsAndTheYoloPathComplete) {

@@ -175,6 +175,9 @@ int main(int argc, char** argv) {
   run->add_option("--scenes", ropt.scenes, "sim: number of piles")->capture_default_str();
   run->add_option("--frames", ropt.frames_per_scene, "sim: frames per pile, along a pick sequence; kinect: live frames")
       ->capture_default_str();
+  run->add_option("--fuse", ropt.fuse,
+                  "kinect, file: consecutive frames of a still bin per pipeline run, fused by their per-pixel median")
+      ->capture_default_str();
   run->add_option("--kinect-pipeline", ropt.kinect.pipeline, "kinect: libfreenect2's depth decoding, cpu | opengl | opencl | cuda")
       ->capture_default_str();
   run->add_option("--overlays", ropt.overlays, "Overlay PNGs for the first N frames")->capture_default_str();

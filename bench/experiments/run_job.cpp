@@ -14,6 +14,7 @@
 #include "pipeline/detect/yolo_detector.hpp"
 #include "pipeline/sources/file_source.hpp"
 #include "pipeline/sources/freenect2_source.hpp"
+#include "pipeline/sources/temporal_fusion.hpp"
 #include "pipeline/types/atomic_file.hpp"
 #include "pipeline/types/error.hpp"
 
@@ -146,6 +147,10 @@ RunReport run_pipeline_job(const RunOptions& o) {
   if (o.scenes < 1 || o.frames_per_scene < 1)
     throw make_error("--scenes / --frames", "must be >= 1", "");
   if (o.overlays < 0) throw make_error("--overlays " + std::to_string(o.overlays), "must be >= 0", "Use 0 for none");
+  if (o.fuse < 1) throw make_error("--fuse " + std::to_string(o.fuse), "must be >= 1", "Use 1 for one frame");
+  if (o.fuse > 1 && sim)
+    throw make_error("--fuse", "is for recorded and live frames",
+                     "For simulated piles use binpick bench --capture-frames, which renders the still bin again");
   std::unique_ptr<Freenect2Source> live;
   if (kinect) {
     Freenect2Params kp = o.kinect;
@@ -237,15 +242,28 @@ RunReport run_pipeline_job(const RunOptions& o) {
     scene::FrameGroundTruth gt;
     while (src.next(f, gt)) process(src.scene_index(), src.frame_index(), f, &gt);
   } else if (live) {
-    // Live frames as they come, one after another (scene 0).
-    for (int k = 0; k < o.frames_per_scene; ++k) process(0, k, live->next(), nullptr);
+    // Live frames as they come, one after another (scene 0), `fuse` per run.
+    for (int k = 0; k < o.frames_per_scene; ++k) {
+      std::vector<Frame> still;
+      for (int j = 0; j < o.fuse; ++j) still.push_back(live->next());
+      process(0, k, fuse_frames(still), nullptr);
+    }
   } else {
     const std::vector<fs::path> scenes = scene_folders(src_path);
     for (size_t s = 0; s < scenes.size(); ++s) {
       FileSource src(scenes[s]);
-      Frame f;
-      size_t k = 0;
-      while (src.next(f)) process(scene_number(scenes[s], int(s)), src.image_ids()[k++], f, nullptr);
+      // Images in id order, `fuse` at a time (the first one's id); a
+      // shorter rest at the end of a scene is left out.
+      const std::vector<int>& ids = src.image_ids();
+      if (ids.size() < static_cast<size_t>(o.fuse))
+        throw make_error(scenes[s].string(), std::to_string(ids.size()) + " frames, fewer than --fuse " +
+                                                 std::to_string(o.fuse),
+                         "Record more frames of the still bin, or lower --fuse");
+      for (size_t k = 0; k + static_cast<size_t>(o.fuse) <= ids.size(); k += static_cast<size_t>(o.fuse)) {
+        std::vector<Frame> still;
+        for (int j = 0; j < o.fuse; ++j) still.push_back(src.read(ids[k + static_cast<size_t>(j)]));
+        process(scene_number(scenes[s], int(s)), ids[k], fuse_frames(still), nullptr);
+      }
     }
   }
 

@@ -25,6 +25,11 @@ struct RunOptions {
   int scenes = 1;            // sim: piles
   int frames_per_scene = 5;  // sim: frames along a pick sequence; kinect: live frames
   Freenect2Params kinect;    // kinect: the device (a serial in --source wins)
+  // kinect, file: each pipeline run takes this many consecutive frames of a
+  // still bin, fused by their per-pixel median (pipeline/sources/
+  // temporal_fusion.hpp), as `binpick bench --capture-frames` does. 1: one
+  // frame, the paper's.
+  int fuse = 1;
   int overlays = 5;          // overlay PNGs for the first frames
   PipelineParams pipeline;   // encode is replaced by the experiment's
 };
