@@ -1,5 +1,6 @@
 #include "pipeline/sources/freenect2_source.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include "pipeline/types/error.hpp"
