@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <stdexcept>
+#include <tuple>
 
 #include "bench/dataset/bop_reader.hpp"
 #include "bench/dataset/dataset_job.hpp"
@@ -16,6 +17,7 @@
 #include "bench/experiments/bench_job.hpp"
 #include "bench/experiments/render_job.hpp"
 #include "bench/experiments/run_job.hpp"
+#include "pipeline/sources/file_source.hpp"
 #include "pipeline/types/atomic_file.hpp"
 #include "pipeline/types/error.hpp"
 #include "tests/scratch_dir.hpp"
@@ -235,6 +237,118 @@ TEST(PickLoop, AveragedNoiseFreeFramesPickExactlyAsOneFrame) {
   EXPECT_EQ(summary[0]["average_frames"], 3);
   EXPECT_FALSE(nlohmann::json::parse(read_file(a / "summary.json"))[0].contains("average_frames"));
   for (const auto& d : {a, b, sensor.parent_path()}) fs::remove_all(d);
+}
+
+// binpick run --average K on a recording of a still bin: here three frames
+// of one simulated pile, each with its own sensor noise (binpick dataset
+// --still), read as binpick capture's recordings are.
+TEST(Run, AveragesPosesOverARecordedStillBin) {
+  const fs::path cfg = pile_config("hex_ring", 4, 3), rec = temp("avg_rec"), copies = temp("avg_copies");
+  DatasetOptions d;
+  d.config = cfg;
+  d.out = rec;
+  d.frames_per_scene = 3;
+  d.still = true;
+  d.coco = d.darknet = false;
+  d.progress = false;
+  run_dataset(d);
+  const Frame f0 = FileSource(rec / "train_pbr/000000").read(0);
+  for (const auto& [name, bytes] : bop_scene_files({f0, f0, f0})) {
+    fs::create_directories((copies / name).parent_path());
+    write_file_atomic(copies / name, bytes);
+  }
+  const auto run = [&](const fs::path& scene, int average, const std::string& out, int fuse = 1) {
+    RunOptions o;
+    o.source = "file:" + scene.string();
+    o.config = cfg;
+    o.detector = "geometric";
+    o.overlays = 0;
+    o.average = average;
+    o.fuse = fuse;
+    o.out = temp(out);
+    run_pipeline_job(o);
+    return o.out;
+  };
+  struct Row {
+    int im_id, obj_id;
+    Eigen::Vector3d t;
+    std::string pose;  // obj_id, R and t as written
+  };
+  const auto rows = [](const fs::path& out) {
+    std::istringstream in(read_file(out / "estimates.csv"));
+    std::string line;
+    std::getline(in, line);  // header
+    std::vector<Row> r;
+    while (std::getline(in, line)) {
+      std::vector<std::string> c;
+      std::stringstream cells(line);
+      for (std::string x; std::getline(cells, x, ',');) c.push_back(x);
+      Row row{std::stoi(c[1]), std::stoi(c[2]), {}, c[2] + "," + c[4] + "," + c[5]};
+      std::istringstream t(c[5]);
+      t >> row.t.x() >> row.t.y() >> row.t.z();
+      r.push_back(row);
+    }
+    return r;
+  };
+  const fs::path one_out = run(rec, 1, "avg_run1");
+  const std::vector<Row> one = rows(one_out);
+  const fs::path three_out = run(rec, 3, "avg_run3");
+  const std::vector<Row> three = rows(three_out);
+  // Three frames of the same poses: the first frame's poses, unchanged.
+  std::string first, copied;
+  for (const Row& r : one) first += r.im_id == 0 ? r.pose + "\n" : "";
+  for (const Row& r : rows(run(copies, 3, "avg_copies3"))) copied += r.pose + "\n";
+  ASSERT_FALSE(first.empty());
+  EXPECT_EQ(copied, first);
+  // One run of three frames, on image 0: the first frame's estimates, in
+  // its order, each shift the mean of the same ring's origins found in each
+  // frame alone (within 4 mm, the same class; the hex ring's symmetries
+  // move no origin).
+  std::vector<int> averaged;
+  std::istringstream dets(read_file(three_out / "detections.jsonl"));
+  for (std::string line; std::getline(dets, line);) {
+    const auto j = nlohmann::json::parse(line);
+    if (j["ok"]) averaged.push_back(j["averaged_poses"]);
+  }
+  std::vector<Row> own;
+  for (const Row& r : one)
+    if (r.im_id == 0) own.push_back(r);
+  ASSERT_EQ(three.size(), own.size());
+  ASSERT_EQ(averaged.size(), own.size());
+  int thrice = 0;
+  for (size_t i = 0; i < own.size(); ++i) {
+    EXPECT_EQ(three[i].im_id, 0);
+    EXPECT_EQ(three[i].obj_id, own[i].obj_id);
+    Eigen::Vector3d sum = own[i].t;
+    int n = 1;
+    for (const Row& r : one)
+      if (r.im_id != 0 && r.obj_id == own[i].obj_id && (r.t - own[i].t).norm() <= 4) sum += r.t, ++n;
+    EXPECT_EQ(averaged[i], n) << "estimate " << i;
+    EXPECT_LT((sum / n - three[i].t).norm(), 1e-5) << "estimate " << i;
+    thrice += n == 3;
+  }
+  EXPECT_GE(thrice, 1);
+  // The frames.jsonl line says how many frames each run averaged; one frame writes no such key.
+  EXPECT_NE(read_file(three_out / "frames.jsonl").find("\"average\":3"), std::string::npos);
+  EXPECT_EQ(read_file(one_out / "frames.jsonl").find("\"average\""), std::string::npos);
+  // More than the recording holds, 0, or a simulated source: a clear error, nothing written.
+  for (const auto& [fuse, average, message] : {std::tuple{2, 2, "3 frames, fewer than --fuse 2 x --average 2"},
+                                               std::tuple{1, 0, "--average 0: must be 1-100"}}) {
+    try {
+      run(rec, average, "avg_bad", fuse);
+      ADD_FAILURE() << "no error";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(message), std::string::npos) << e.what();
+    }
+    EXPECT_FALSE(fs::exists(temp("avg_bad")));
+  }
+  RunOptions sim;
+  sim.source = "sim:" + cfg.string();
+  sim.average = 2;
+  sim.out = temp("avg_bad");
+  EXPECT_THROW(run_pipeline_job(sim), Error);
+  EXPECT_FALSE(fs::exists(temp("avg_bad")));
+  for (const char* d : {"avg_rec", "avg_copies", "avg_run1", "avg_run3", "avg_copies3"}) temp(d);  // removes it
 }
 
 TEST(PickLoop, AveragePoseKnownAnswers) {

@@ -289,6 +289,43 @@ TEST(Dataset, ResumeAfterAnInterruptionIsByteIdentical) {
   EXPECT_EQ(tree(cut), tree(full));
 }
 
+// --still: every frame of a scene shows the unchanged pile, each with its
+// own sensor noise (the frame seeds of a pick sequence), as a camera
+// records a still bin.
+TEST(Dataset, StillFramesShowTheUnchangedPileWithItsOwnNoise) {
+  const fs::path out = temp("still");
+  DatasetOptions o = options(out, 1, 3);
+  o.still = true;
+  run_dataset(o);
+  const ExperimentSpec spec = load_experiment(small_config());
+  const ExperimentModels models = load_models(spec);
+  const uint64_t scene_seed = mix_seed(spec.seed, 0);
+  physics::Pile pile(spec.bin, spec.physics, models.models);
+  pile.drop(models.drop_order, scene_seed);
+  const sensor::ToFSensor tof(spec.sensor);
+  scene::SimWorld world(pile, tof, experiment_T_world_cam(spec), spec.bin_ir_albedo);
+  const BopFrame b0 = read_bop_frame(out / "train_pbr/000000", 0);
+  for (int im = 0; im < 3; ++im) {
+    const scene::RenderedFrame f = world.render(mix_seed(scene_seed, static_cast<uint64_t>(im) + 1));
+    const BopFrame b = read_bop_frame(out / "train_pbr/000000", im);
+    ASSERT_EQ(b.objects.size(), 6u) << "image " << im;  // nothing picked
+    for (size_t i = 0; i < b.objects.size(); ++i) {
+      EXPECT_EQ(b.objects[i].R_cam_obj, b0.objects[i].R_cam_obj);
+      EXPECT_EQ(b.objects[i].t_cam_obj_mm, b0.objects[i].t_cam_obj_mm);
+      EXPECT_EQ(cv::norm(b.objects[i].mask_visib, b0.objects[i].mask_visib, cv::NORM_INF), 0.0);
+    }
+    EXPECT_LE(cv::norm(b.depth_mm, f.sensor.frame.depth_mm, cv::NORM_INF), 1e-3) << "image " << im;
+    if (im > 0) {
+      EXPECT_GT(cv::norm(b.depth_mm, b0.depth_mm, cv::NORM_L1), 0.0) << "image " << im;
+    }
+  }
+  EXPECT_EQ(json::parse(read_file(out / ".binpick/dataset.json"))["still"], true);
+  // The same folder is not resumed as a pick sequence.
+  DatasetOptions other = options(out, 1, 3);
+  other.resume = true;
+  EXPECT_THROW(run_dataset(other), Error);
+}
+
 TEST(Dataset, UnionOfTwoShardsEqualsASingleRun) {
   const fs::path single = temp("single"), shared = temp("shared"), a = temp("shard_a"), b = temp("shard_b");
   run_dataset(options(single, 3, 1));

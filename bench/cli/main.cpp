@@ -157,7 +157,10 @@ int main(int argc, char** argv) {
   ds->add_option("--scenes", dopt.scenes, "Number of scenes (piles)")->required();
   ds->add_option("--out", dopt.out, "Output folder")->required();
   ds->add_option("--format", formats, "Comma list of bop, coco, darknet")->capture_default_str();
-  ds->add_option("--frames-per-scene", dopt.frames_per_scene, "Frames along a pick sequence")->capture_default_str();
+  ds->add_option("--frames-per-scene", dopt.frames_per_scene, "Frames along a pick sequence (or of the still pile: --still)")
+      ->capture_default_str();
+  ds->add_flag("--still", dopt.still,
+               "Frames of the unchanged pile, each with its own sensor noise, as a camera records a still bin");
   ds->add_option("--shard", shard, "i/N: write only the scenes s with s % N == i")->capture_default_str();
   ds->add_flag("--resume", dopt.resume, "Continue a killed run: done frames are kept, nothing is redone");
   ds->add_flag("--no-progress", [&](int64_t) { dopt.progress = false; }, "No progress bar");
@@ -177,6 +180,10 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   run->add_option("--fuse", ropt.fuse,
                   "kinect, file: consecutive frames of a still bin per pipeline run, fused by their per-pixel median")
+      ->capture_default_str();
+  run->add_option("--average", ropt.average,
+                  "kinect, file: (fused) frames of a still bin per pipeline run; each pose is averaged with the same "
+                  "object's poses in them")
       ->capture_default_str();
   run->add_option("--kinect-pipeline", ropt.kinect.pipeline, "kinect: libfreenect2's depth decoding, cpu | opengl | opencl | cuda")
       ->capture_default_str();

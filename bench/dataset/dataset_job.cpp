@@ -429,6 +429,7 @@ DatasetReport run_dataset(const DatasetOptions& o) {
                    {"config", json::parse(experiment_to_json(spec))},
                    {"encode", {{"depth_min_mm", enc.depth_min_mm}, {"depth_max_mm", enc.depth_max_mm},
                                {"ir_max", enc.ir_max}, {"ir_threshold", enc.ir_threshold}}}};
+  if (o.still) manifest["still"] = true;  // absent for pick sequences: their manifests are unchanged
   std::error_code ec;
   const bool exists = fs::exists(o.out, ec);
   if (exists && !fs::is_directory(o.out, ec))
@@ -517,16 +518,21 @@ DatasetReport run_dataset(const DatasetOptions& o) {
         const scene::RenderedFrame fr = world.render(mix_seed(scene_seed, static_cast<uint64_t>(f) + 1));
         rep.render_s += lap();
         rec = write_frame(L, o, spec, enc, s, f, fr, pile.objects(), T_world_cam);
-        // The pick for the next frame: a random topmost object in the bin.
-        std::vector<int> pickable;
-        for (const auto& b : rec["binpick"])
-          if (b["topmost"].get<bool>() && b["in_bin"].get<bool>()) pickable.push_back(b["id"].get<int>());
-        if (pickable.empty())
+        // The pick for the next frame: a random topmost object in the bin
+        // (none for a still pile).
+        int next = -1;
+        if (!o.still) {
+          std::vector<int> pickable;
           for (const auto& b : rec["binpick"])
-            if (b["in_bin"].get<bool>()) pickable.push_back(b["id"].get<int>());
-        Rng pick_rng(mix_seed(scene_seed, 100000 + static_cast<uint64_t>(f)));
-        rec["next_pick"] = pickable.empty() ? -1 : pickable[static_cast<size_t>(pick_rng.uniform() * pickable.size())];
-        rec["last"] = f + 1 == o.frames_per_scene || rec["next_pick"].get<int>() < 0 || pile.objects().size() <= 1;
+            if (b["topmost"].get<bool>() && b["in_bin"].get<bool>()) pickable.push_back(b["id"].get<int>());
+          if (pickable.empty())
+            for (const auto& b : rec["binpick"])
+              if (b["in_bin"].get<bool>()) pickable.push_back(b["id"].get<int>());
+          Rng pick_rng(mix_seed(scene_seed, 100000 + static_cast<uint64_t>(f)));
+          if (!pickable.empty()) next = pickable[static_cast<size_t>(pick_rng.uniform() * pickable.size())];
+        }
+        rec["next_pick"] = next;
+        rec["last"] = f + 1 == o.frames_per_scene || (!o.still && (next < 0 || pile.objects().size() <= 1));
         write_json(L.record(s, f), rec);
         recs.push_back(rec);
         ++rep.frames_written;
@@ -536,6 +542,7 @@ DatasetReport run_dataset(const DatasetOptions& o) {
       ++done_frames;
       bar.tick(done_frames);
       if (rec["last"].get<bool>()) break;
+      if (o.still) continue;
       lap();
       pile.remove(rec["next_pick"].get<int>());
       rep.physics_s += lap();

@@ -34,6 +34,12 @@ struct DatasetOptions {
   std::filesystem::path out;
   int scenes = 1;
   int frames_per_scene = 1;
+  // The frames of a scene: along a pick sequence (a random topmost object
+  // removed and the pile re-settled before each next frame), or with
+  // `still` the unchanged pile, each frame with its own sensor noise, as a
+  // camera records a still bin (binpick capture; binpick run --fuse and
+  // --average take such frames).
+  bool still = false;
   bool bop = true, coco = true, darknet = true;
   int shard_index = 0, shard_count = 1;
   bool resume = false;

@@ -53,6 +53,7 @@
 #include <vector>
 
 #include "bench/config/experiment.hpp"
+#include "bench/experiments/pose_average.hpp"
 #include "bench/metrics/pose_error.hpp"
 #include "pipeline/pipeline.hpp"
 #include "sim/scene/ground_truth.hpp"
@@ -106,20 +107,6 @@ PickScore score_pick(const ObjectEstimate& estimate, const scene::FrameGroundTru
 // (picks where nothing verified: 9 / 23 -> 15 / 19 TP), hex 548 -> 547 of
 // 598.
 std::vector<size_t> pick_pool(const std::vector<ObjectEstimate>& objects);
-
-// `a`'s pose averaged with the poses the pipeline found for the same object
-// in other frames of the unchanged bin: from each result, the estimate of
-// a's class with a pose whose origin lies within max_shift_mm of a's, turned
-// by the object's symmetry that brings it nearest to a's rotation. The mean
-// is taken in a's frame (rotation vectors and shifts from a's pose), so a
-// frame that finds the same pose leaves it exactly as it was. `used`: the
-// poses averaged, a's included. A Kinect v2 frame's edge jitter is drawn
-// anew in every frame, and most of a hex ring's angle error with it (the
-// same pick's pose in other frames: 12 % of right poses differ by more
-// than 10 deg, and 44 % of wrong ones; bench/experiments/NOTES.md,
-// "Poses averaged over frames").
-ObjectEstimate average_pose(const ObjectEstimate& a, const std::vector<PipelineResult>& others,
-                           const std::vector<metrics::SymTransform>& syms, double max_shift_mm = 4, int* used = nullptr);
 
 struct BenchOptions {
   std::vector<std::filesystem::path> configs;

@@ -9,6 +9,7 @@
 
 #include "bench/dataset/dataset_job.hpp"
 #include "bench/experiments/oracle_detector.hpp"
+#include "bench/experiments/pose_average.hpp"
 #include "bench/experiments/sim_source.hpp"
 #include "pipeline/detect/geometric_detector.hpp"
 #include "pipeline/detect/yolo_detector.hpp"
@@ -151,6 +152,11 @@ RunReport run_pipeline_job(const RunOptions& o) {
   if (o.fuse > 1 && sim)
     throw make_error("--fuse", "is for recorded and live frames",
                      "For simulated piles use binpick bench --capture-frames, which renders the still bin again");
+  if (o.average < 1 || o.average > 100)
+    throw make_error("--average " + std::to_string(o.average), "must be 1-100", "Use 1 for one frame's poses");
+  if (o.average > 1 && sim)
+    throw make_error("--average", "is for recorded and live frames",
+                     "For simulated piles use binpick bench --average-frames, which renders the still bin again");
   std::unique_ptr<Freenect2Source> live;
   if (kinect) {
     Freenect2Params kp = o.kinect;
@@ -166,10 +172,36 @@ RunReport run_pipeline_job(const RunOptions& o) {
   RunReport rep;
   std::string csv = "scene_id,im_id,obj_id,score,R,t,time\n", dets, frames;
   std::vector<std::pair<std::string, std::vector<unsigned char>>> pngs;
-  const auto process = [&](int scene_id, int im_id, const Frame& f, const scene::FrameGroundTruth* gt) {
+  std::vector<std::vector<metrics::SymTransform>> syms;
+  for (const auto& m : models.models) syms.push_back(metrics::symmetry_transforms(m.symmetries));
+  // One pipeline run on `still`: fuse x average consecutive frames of a
+  // still bin (one frame for simulated piles). Each `fuse` frames are fused;
+  // the first fused frame's objects are the estimates, each pose averaged
+  // with the same object's poses in the other fused frames; stage times and
+  // detector runs add up over all of them.
+  const size_t per_run = static_cast<size_t>(o.fuse), runs_per_image = static_cast<size_t>(o.average);
+  const auto process = [&](int scene_id, int im_id, const std::vector<Frame>& still, const scene::FrameGroundTruth* gt) {
     if (oracle) oracle->set_ground_truth(gt);
     const auto ti = std::chrono::steady_clock::now();
-    const PipelineResult r = pipe.process(f);
+    std::vector<PipelineResult> more;
+    for (size_t k = 0; k < runs_per_image; ++k)
+      more.push_back(pipe.process(fuse_frames({still.begin() + k * per_run, still.begin() + (k + 1) * per_run})));
+    PipelineResult r = std::move(more.front());
+    more.erase(more.begin());
+    std::vector<int> averaged(r.objects.size(), 1);
+    for (size_t i = 0; i < r.objects.size() && !more.empty(); ++i)
+      if (r.objects[i].ok)
+        r.objects[i] = average_pose(r.objects[i], more, syms[static_cast<size_t>(r.objects[i].detection.class_id)], 4,
+                                    &averaged[i]);
+    for (const PipelineResult& m : more) {
+      r.filter.detector_runs += m.filter.detector_runs;
+      r.deeper_runs += m.deeper_runs;
+      r.relook_runs += m.relook_runs;
+      for (double StageTimes::*t : {&StageTimes::encode, &StageTimes::filter_detect, &StageTimes::back_project,
+                                    &StageTimes::plane, &StageTimes::reg, &StageTimes::verify, &StageTimes::total})
+        r.times.*t += m.times.*t;
+    }
+    const Frame& f = still.front();
     const double image_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - ti).count();
     ++rep.frames;
     rep.detector_runs += r.filter.detector_runs + r.deeper_runs + r.relook_runs;
@@ -180,12 +212,15 @@ RunReport run_pipeline_job(const RunOptions& o) {
     rep.time_ms.reg += r.times.reg;
     rep.time_ms.verify += r.times.verify;
     rep.time_ms.total += r.times.total;
-    frames += json({{"scene_id", scene_id}, {"im_id", im_id}, {"source", f.source_id},
-                    {"found", r.filter.found}, {"t_mm", r.filter.t_mm}, {"detector_runs", r.filter.detector_runs},
-                    {"deeper_runs", r.deeper_runs}, {"relook_runs", r.relook_runs},
-                    {"filter_levels", r.filter.levels}, {"detections", r.objects.size()},
-                    {"time_ms", times_json(r.times)}}).dump() + "\n";
-    for (const ObjectEstimate& e : r.objects) {
+    json line = {{"scene_id", scene_id}, {"im_id", im_id}, {"source", f.source_id},
+                 {"found", r.filter.found}, {"t_mm", r.filter.t_mm}, {"detector_runs", r.filter.detector_runs},
+                 {"deeper_runs", r.deeper_runs}, {"relook_runs", r.relook_runs},
+                 {"filter_levels", r.filter.levels}, {"detections", r.objects.size()},
+                 {"time_ms", times_json(r.times)}};
+    if (runs_per_image > 1) line["average"] = runs_per_image;  // absent at 1: one-frame output is unchanged
+    frames += line.dump() + "\n";
+    for (size_t i = 0; i < r.objects.size(); ++i) {
+      const ObjectEstimate& e = r.objects[i];
       ++rep.detections;
       rep.poses_ok += e.ok;
       const Eigen::Matrix3d R = e.reg.T_cam_obj.linear();
@@ -212,6 +247,7 @@ RunReport run_pipeline_job(const RunOptions& o) {
                             {"rim_occluded_frac", e.verify.rim_occluded_frac}, {"support_frac", e.verify.support_frac},
                             {"behind_patch_frac", e.verify.behind_patch_frac}, {"model_px", e.verify.model_px}}},
                 {"t_mm", {t.x(), t.y(), t.z()}}, {"time_ms", times_json(e.times)}};
+      if (runs_per_image > 1) j["averaged_poses"] = averaged[i];  // this pose's, its own included
       if (gt) {  // the ground truth this box covers best
         const scene::ObjectGroundTruth* best = nullptr;
         double best_iou = 0;
@@ -240,29 +276,31 @@ RunReport run_pipeline_job(const RunOptions& o) {
     SimSource src(spec, models, o.scenes, o.frames_per_scene);
     Frame f;
     scene::FrameGroundTruth gt;
-    while (src.next(f, gt)) process(src.scene_index(), src.frame_index(), f, &gt);
+    while (src.next(f, gt)) process(src.scene_index(), src.frame_index(), {f}, &gt);
   } else if (live) {
-    // Live frames as they come, one after another (scene 0), `fuse` per run.
+    // Live frames as they come, one after another (scene 0), fuse x average per run.
     for (int k = 0; k < o.frames_per_scene; ++k) {
       std::vector<Frame> still;
-      for (int j = 0; j < o.fuse; ++j) still.push_back(live->next());
-      process(0, k, fuse_frames(still), nullptr);
+      for (size_t j = 0; j < per_run * runs_per_image; ++j) still.push_back(live->next());
+      process(0, k, still, nullptr);
     }
   } else {
     const std::vector<fs::path> scenes = scene_folders(src_path);
     for (size_t s = 0; s < scenes.size(); ++s) {
       FileSource src(scenes[s]);
-      // Images in id order, `fuse` at a time (the first one's id); a
-      // shorter rest at the end of a scene is left out.
+      // Images in id order, fuse x average at a time (the first one's id);
+      // a shorter rest at the end of a scene is left out.
       const std::vector<int>& ids = src.image_ids();
-      if (ids.size() < static_cast<size_t>(o.fuse))
-        throw make_error(scenes[s].string(), std::to_string(ids.size()) + " frames, fewer than --fuse " +
-                                                 std::to_string(o.fuse),
-                         "Record more frames of the still bin, or lower --fuse");
-      for (size_t k = 0; k + static_cast<size_t>(o.fuse) <= ids.size(); k += static_cast<size_t>(o.fuse)) {
+      const size_t n = per_run * runs_per_image;
+      if (ids.size() < n)
+        throw make_error(scenes[s].string(),
+                         std::to_string(ids.size()) + " frames, fewer than --fuse " + std::to_string(o.fuse) +
+                             (o.average > 1 ? " x --average " + std::to_string(o.average) : ""),
+                         "Record more frames of the still bin, or lower --fuse or --average");
+      for (size_t k = 0; k + n <= ids.size(); k += n) {
         std::vector<Frame> still;
-        for (int j = 0; j < o.fuse; ++j) still.push_back(src.read(ids[k + static_cast<size_t>(j)]));
-        process(scene_number(scenes[s], int(s)), ids[k], fuse_frames(still), nullptr);
+        for (size_t j = 0; j < n; ++j) still.push_back(src.read(ids[k + j]));
+        process(scene_number(scenes[s], int(s)), ids[k], still, nullptr);
       }
     }
   }

@@ -5,7 +5,7 @@
 //   detections.jsonl  one line per detection: box, filter level, plane fit,
 //                     registration diagnostics, stage times (and, for
 //                     simulated frames, the ground truth it matches)
-//   frames.jsonl      one line per frame: filter levels, detector runs, times
+//   frames.jsonl      one line per pipeline run: filter levels, detector runs, times
 //   overlays/*.png    the first frames: boxes and the model at the estimated pose
 // Everything is written at the end, atomically: a failed run leaves nothing.
 #include <filesystem>
@@ -30,6 +30,12 @@ struct RunOptions {
   // temporal_fusion.hpp), as `binpick bench --capture-frames` does. 1: one
   // frame, the paper's.
   int fuse = 1;
+  // kinect, file: each pipeline run also runs on average - 1 more (fused)
+  // frames of the still bin, and each pose it finds is the mean of its own
+  // and the same object's poses there (average_pose, as `binpick bench
+  // --average-frames` does). The estimates are the first frame's objects.
+  // 1: one frame, the paper's.
+  int average = 1;
   int overlays = 5;          // overlay PNGs for the first frames
   PipelineParams pipeline;   // encode is replaced by the experiment's
 };
