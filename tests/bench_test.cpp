@@ -633,6 +633,7 @@ TEST(Eval, TruePosesScoreOneAndShiftedPosesLess) {
       for (const auto& g : read_bop_frame(ds / "train_pbr/000000", im).objects) {
         if (g.visib_fract < 0.1) continue;
         std::ostringstream row;
+        row.precision(12);  // the poses as exact as a double's text allows
         row << "0," << im << ",1,1.0,";
         for (int k = 0; k < 9; ++k) row << (k ? " " : "") << g.R_cam_obj(k / 3, k % 3);
         row << ",";
@@ -643,14 +644,28 @@ TEST(Eval, TruePosesScoreOneAndShiftedPosesLess) {
   };
   const fs::path est = temp("eval_est.csv");
   std::ofstream(est) << csv(0);
-  const metrics::ArScores exact = run_eval({ds, est, temp("eval_out")});
-  EXPECT_GT(exact.targets, 0);
-  EXPECT_NEAR(exact.ar, 1.0, 1e-9);
+  const EvalResult exact = run_eval({ds, est, temp("eval_out")});
+  EXPECT_GT(exact.ar.targets, 0);
+  EXPECT_NEAR(exact.ar.ar, 1.0, 1e-9);
+  EXPECT_EQ(exact.errors.matched, exact.ar.estimates);
+  EXPECT_EQ(exact.errors.within_tenth_diameter, exact.errors.matched);
+  EXPECT_NEAR(exact.errors.te_p90_mm, 0, 1e-6);
+  EXPECT_NEAR(exact.errors.mssd_p90_mm, 0, 1e-6);
 
   std::ofstream(est) << csv(8);
-  const metrics::ArScores off = run_eval({ds, est, temp("eval_out2")});
-  EXPECT_LT(off.ar, 0.8);
-  EXPECT_GT(off.ar, 0.0);
+  const EvalResult off = run_eval({ds, est, temp("eval_out2")});
+  EXPECT_LT(off.ar.ar, 0.8);
+  EXPECT_GT(off.ar.ar, 0.0);
+  // Every estimate 8 mm off, turned by none: te and MSSD 8 mm, re 0, none
+  // within 0.1 x the 52 mm diameter.
+  EXPECT_EQ(off.errors.matched, off.ar.estimates);
+  EXPECT_EQ(off.errors.within_tenth_diameter, 0);
+  for (double v : {off.errors.te_median_mm, off.errors.te_p90_mm, off.errors.mssd_median_mm, off.errors.mssd_p90_mm})
+    EXPECT_NEAR(v, 8.0, 1e-4);
+  // re is acos((trace(R_est^T R_gt) - 1) / 2), as bop_toolkit computes it:
+  // scene_gt.json's rotations are Bullet's floats, up to 7e-7 off
+  // orthonormal in trace(R^T R), and read up to 0.05 deg against themselves.
+  EXPECT_NEAR(off.errors.re_p90_deg, 0, 0.1);
   std::ofstream(est) << "scene_id,im_id,obj_id,score,R,t,time\n0,0,1,1.0,1 0 0,0 0 600,0.1\n";
   try {
     run_eval({ds, est, temp("eval_out3")});

@@ -109,9 +109,16 @@ fs::path scene_folder(const fs::path& dataset, int scene) {
                    "Check --dataset and the scene ids of the estimates");
 }
 
+// Nearest rank: the value at index round(q (n - 1)) of the sorted values.
+double quantile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[static_cast<size_t>(std::lround(q * static_cast<double>(v.size() - 1)))];
+}
+
 }  // namespace
 
-metrics::ArScores run_eval(const EvalOptions& o) {
+EvalResult run_eval(const EvalOptions& o) {
   if (o.out.empty()) throw make_error("--out", "missing", "Pass an output folder");
   check_new_output_folder(o.out);  // before any work: a run must not fail only at its end
   std::error_code ec;
@@ -121,6 +128,8 @@ metrics::ArScores run_eval(const EvalOptions& o) {
   metrics::BopThresholds th = metrics::BopThresholds::bop19(640);
   std::vector<metrics::ImageErrors> images;
   std::string csv = "scene_id,im_id,obj_id,score,gt_index,te_mm,re_deg,adds_mm,mssd_mm,mspd_px\n";
+  std::vector<double> te_all, re_all, mssd_all;
+  int within_tenth = 0;
   for (const auto& [key, ests] : estimates) {
     const BopFrame f = read_bop_frame(scene_folder(o.dataset, key.first), key.second);
     th = metrics::BopThresholds::bop19(f.depth_mm.cols);
@@ -165,9 +174,12 @@ metrics::ArScores run_eval(const EvalOptions& o) {
       char row[256];
       if (best >= 0) {
         const auto& gt = f.objects[best];
+        te_all.push_back(metrics::te_sym(e.R, e.t, gt.R_cam_obj, gt.t_cam_obj_mm, m.syms));
+        re_all.push_back(metrics::re_sym(e.R, gt.R_cam_obj, m.syms) * 180 / M_PI);
+        mssd_all.push_back(mssd[best]);
+        within_tenth += mssd[best] <= 0.1 * m.diameter_mm;
         std::snprintf(row, sizeof(row), "%d,%d,%d,%.6f,%d,%.3f,%.3f,%.3f,%.3f,%.3f\n", key.first, key.second, e.obj_id,
-                      e.score, best, metrics::te_sym(e.R, e.t, gt.R_cam_obj, gt.t_cam_obj_mm, m.syms),
-                      metrics::re_sym(e.R, gt.R_cam_obj, m.syms) * 180 / M_PI,
+                      e.score, best, te_all.back(), re_all.back(),
                       metrics::adds(e.R, e.t, gt.R_cam_obj, gt.t_cam_obj_mm, pts), mssd[best], mspd[best]);
       } else {
         std::snprintf(row, sizeof(row), "%d,%d,%d,%.6f,-1,,,,,\n", key.first, key.second, e.obj_id, e.score);
@@ -181,13 +193,27 @@ metrics::ArScores run_eval(const EvalOptions& o) {
     }
     images.push_back(std::move(im));
   }
-  const metrics::ArScores s = metrics::bop_ar(images, th);
+  EvalResult r;
+  r.ar = metrics::bop_ar(images, th);
+  const metrics::ArScores& s = r.ar;
+  EstimateErrors& er = r.errors;
+  er.matched = static_cast<int>(mssd_all.size());
+  er.within_tenth_diameter = within_tenth;
+  er.te_median_mm = quantile(te_all, 0.5), er.te_p90_mm = quantile(te_all, 0.9);
+  er.re_median_deg = quantile(re_all, 0.5), er.re_p90_deg = quantile(re_all, 0.9);
+  er.mssd_median_mm = quantile(mssd_all, 0.5), er.mssd_p90_mm = quantile(mssd_all, 0.9);
   const json scores = {{"ar", s.ar}, {"ar_vsd", s.ar_vsd}, {"ar_mssd", s.ar_mssd}, {"ar_mspd", s.ar_mspd},
                        {"targets_in_scored_images", s.targets}, {"estimates", s.estimates},
                        {"images", images.size()},
+                       {"estimate_errors",
+                        {{"matched", er.matched}, {"mssd_within_0.1_diameter", er.within_tenth_diameter},
+                         {"te_mm", {{"median", er.te_median_mm}, {"p90", er.te_p90_mm}}},
+                         {"re_deg", {{"median", er.re_median_deg}, {"p90", er.re_p90_deg}}},
+                         {"mssd_mm", {{"median", er.mssd_median_mm}, {"p90", er.mssd_p90_mm}}}}},
                        {"note", "targets: instances with visib_fract >= 0.1 in the images that have estimates; "
                                 "BOP 2019 thresholds (VSD delta 15 mm, taus and MSSD 0.05-0.5 x diameter, "
-                                "MSPD 5-50 px x width/640)"}};
+                                "MSPD 5-50 px x width/640); estimate_errors: each estimate against its "
+                                "best-matching ground truth (least MSSD), nearest-rank quantiles"}};
   const auto created = create_directories_tracked(o.out);
   try {
     write_file_atomic(o.out / "scores.json", scores.dump(2) + "\n");
@@ -197,7 +223,7 @@ metrics::ArScores run_eval(const EvalOptions& o) {
     remove_created_directories(created);
     throw;
   }
-  return s;
+  return r;
 }
 
 }  // namespace binpick

@@ -3,7 +3,8 @@
 // bop_toolkit's eval_bop19 computes them (bench/metrics): AR_VSD, AR_MSSD,
 // AR_MSPD, AR over the targets with visib_fract >= 0.1, plus the errors of
 // each estimate against its best-matching ground truth.
-//   OUT/scores.json   the ARs, targets, estimates, per-scene counts
+//   OUT/scores.json   the ARs, targets, estimates, and the spread of the
+//                     estimates' own errors (estimate_errors)
 //   OUT/errors.csv    per estimate: scene_id,im_id,obj_id,score,gt_index,te_mm,re_deg,adds_mm,mssd_mm,mspd_px
 // Models come from DATASET/models (obj_NNNNNN.ply + models_info.json with
 // diameters and symmetries). Written at the end; bad input writes nothing.
@@ -19,7 +20,24 @@ struct EvalOptions {
   std::filesystem::path out;
 };
 
+// The errors of the estimates, each against its best-matching ground truth
+// (least MSSD, same object): medians and 90th percentiles (nearest rank),
+// and how many have MSSD <= 0.1 x diameter, the pose bound of binpick
+// bench's TP (bench.mssd_max_frac). AR is a recall over every target; this
+// says how good the poses an estimator did give are, as on a recording of
+// a still bin scored frame by frame.
+struct EstimateErrors {
+  int matched = 0;             // estimates with a ground truth of their object nearby
+  int within_tenth_diameter = 0;  // of them, MSSD <= 0.1 x diameter
+  double te_median_mm = 0, te_p90_mm = 0, re_median_deg = 0, re_p90_deg = 0, mssd_median_mm = 0, mssd_p90_mm = 0;
+};
+
+struct EvalResult {
+  metrics::ArScores ar;
+  EstimateErrors errors;
+};
+
 // Throws binpick::Error naming the file (and line) for bad input.
-metrics::ArScores run_eval(const EvalOptions& options);
+EvalResult run_eval(const EvalOptions& options);
 
 }  // namespace binpick
