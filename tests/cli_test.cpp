@@ -9,6 +9,7 @@
 #include <fstream>
 #include <algorithm>
 #include <map>
+#include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "bench/train/darknet_cfg.hpp"
@@ -284,6 +285,21 @@ TEST(Cli, RunOnSimulatedFramesWritesBopCsvJsonlAndOverlays) {
   EXPECT_TRUE(fs::exists(a / "overlays/000000_000000.png"));
   EXPECT_FALSE(fs::exists(a / "overlays/000000_000001.png"));
   EXPECT_EQ(without_time(csv), without_time(binpick::read_file(b / "estimates.csv")));
+  // estimates_verified.csv: the rows of estimates.csv whose pose passed
+  // verification, in their order.
+  std::string verified;
+  {
+    std::istringstream est(csv), dets(binpick::read_file(a / "detections.jsonl"));
+    std::string row, det;
+    std::getline(est, row);
+    verified = row + "\n";
+    while (std::getline(dets, det)) {
+      const auto j = nlohmann::json::parse(det);
+      if (j["ok"] && std::getline(est, row) && j["verify"]["checked"] && j["verify"]["pass"]) verified += row + "\n";
+    }
+  }
+  EXPECT_GE(lines(verified), 2);
+  EXPECT_EQ(binpick::read_file(a / "estimates_verified.csv"), verified);
   // A second run into the same folder is refused, and changes nothing.
   const CmdResult again = run("run --source sim:" + cfg.string() + " --detector oracle --out " + a.string());
   EXPECT_NE(again.exit_code, 0);

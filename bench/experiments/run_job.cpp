@@ -170,7 +170,8 @@ RunReport run_pipeline_job(const RunOptions& o) {
   const Pipeline pipe(models.models, detector, pp);
 
   RunReport rep;
-  std::string csv = "scene_id,im_id,obj_id,score,R,t,time\n", dets, frames;
+  const std::string header = "scene_id,im_id,obj_id,score,R,t,time\n";
+  std::string csv = header, verified_csv = header, dets, frames;
   std::vector<std::pair<std::string, std::vector<unsigned char>>> pngs;
   std::vector<std::vector<metrics::SymTransform>> syms;
   for (const auto& m : models.models) syms.push_back(metrics::symmetry_transforms(m.symmetries));
@@ -183,11 +184,13 @@ RunReport run_pipeline_job(const RunOptions& o) {
   const auto process = [&](int scene_id, int im_id, const std::vector<Frame>& still, const scene::FrameGroundTruth* gt) {
     if (oracle) oracle->set_ground_truth(gt);
     const auto ti = std::chrono::steady_clock::now();
-    std::vector<PipelineResult> more;
-    for (size_t k = 0; k < runs_per_image; ++k)
-      more.push_back(pipe.process(fuse_frames({still.begin() + k * per_run, still.begin() + (k + 1) * per_run})));
-    PipelineResult r = std::move(more.front());
-    more.erase(more.begin());
+    PipelineResult r;
+    std::vector<PipelineResult> more;  // the other fused frames'
+    for (size_t k = 0; k < runs_per_image; ++k) {
+      PipelineResult x = pipe.process(fuse_frames({still.begin() + k * per_run, still.begin() + (k + 1) * per_run}));
+      if (k == 0) r = std::move(x);
+      else more.push_back(std::move(x));
+    }
     std::vector<int> averaged(r.objects.size(), 1);
     for (size_t i = 0; i < r.objects.size() && !more.empty(); ++i)
       if (r.objects[i].ok)
@@ -229,9 +232,11 @@ RunReport run_pipeline_job(const RunOptions& o) {
         std::string Rs, ts;
         for (int a = 0; a < 9; ++a) Rs.append(a ? " " : "").append(fmt(R(a / 3, a % 3)));
         for (int a = 0; a < 3; ++a) ts.append(a ? " " : "").append(fmt(t(a)));
-        csv += std::to_string(scene_id) + "," + std::to_string(im_id) + "," +
-               std::to_string(e.detection.class_id + 1) + "," + fmt(e.detection.score) + "," + Rs + "," + ts + "," +
-               fmt(image_s) + "\n";
+        const std::string row = std::to_string(scene_id) + "," + std::to_string(im_id) + "," +
+                                std::to_string(e.detection.class_id + 1) + "," + fmt(e.detection.score) + "," + Rs +
+                                "," + ts + "," + fmt(image_s) + "\n";
+        csv += row;
+        if (e.verify.checked && e.verify.pass) verified_csv += row;
       }
       json j = {{"scene_id", scene_id}, {"im_id", im_id}, {"obj_id", e.detection.class_id + 1},
                 {"class", models.models[e.detection.class_id].class_name}, {"score", e.detection.score},
@@ -308,11 +313,13 @@ RunReport run_pipeline_job(const RunOptions& o) {
   const auto created = create_directories_tracked(o.out / "overlays");
   try {
     write_file_atomic(o.out / "estimates.csv", csv);
+    write_file_atomic(o.out / "estimates_verified.csv", verified_csv);
     write_file_atomic(o.out / "detections.jsonl", dets);
     write_file_atomic(o.out / "frames.jsonl", frames);
     for (const auto& [name, buf] : pngs) write_file_atomic(o.out / name, buf);
   } catch (...) {
     fs::remove(o.out / "estimates.csv", ec);
+    fs::remove(o.out / "estimates_verified.csv", ec);
     fs::remove(o.out / "detections.jsonl", ec);
     fs::remove(o.out / "frames.jsonl", ec);
     for (const auto& p : pngs) fs::remove(o.out / p.first, ec);
