@@ -666,6 +666,16 @@ TEST(Eval, TruePosesScoreOneAndShiftedPosesLess) {
   // scene_gt.json's rotations are Bullet's floats, up to 7e-7 off
   // orthonormal in trace(R^T R), and read up to 0.05 deg against themselves.
   EXPECT_NEAR(off.errors.re_p90_deg, 0, 0.1);
+  // No estimates (an estimator that found nothing): AR 0 and no error
+  // statistics, null in scores.json rather than a made-up 0.
+  std::ofstream(est) << "scene_id,im_id,obj_id,score,R,t,time\n";
+  const fs::path none_out = temp("eval_none");
+  const EvalResult none = run_eval({ds, est, none_out});
+  EXPECT_EQ(none.ar.estimates, 0);
+  EXPECT_EQ(none.errors.matched, 0);
+  EXPECT_TRUE(std::isnan(none.errors.mssd_median_mm));
+  EXPECT_TRUE(nlohmann::json::parse(read_file(none_out / "scores.json"))["estimate_errors"]["te_mm"]["median"]
+                  .is_null());
   std::ofstream(est) << "scene_id,im_id,obj_id,score,R,t,time\n0,0,1,1.0,1 0 0,0 0 600,0.1\n";
   try {
     run_eval({ds, est, temp("eval_out3")});

@@ -335,10 +335,13 @@ int main(int argc, char** argv) {
       const EstimateErrors& e = r.errors;
       std::printf("eval %s: AR %.3f (VSD %.3f, MSSD %.3f, MSPD %.3f), %d estimates, %d targets\n", eopt.out.c_str(),
                   s.ar, s.ar_vsd, s.ar_mssd, s.ar_mspd, s.estimates, s.targets);
-      std::printf("  estimates' errors (median / 90th percentile): te %.2f / %.2f mm, re %.2f / %.2f deg, MSSD %.2f / "
-                  "%.2f mm; MSSD <= 0.1 x diameter: %d of %d\n",
-                  e.te_median_mm, e.te_p90_mm, e.re_median_deg, e.re_p90_deg, e.mssd_median_mm, e.mssd_p90_mm,
-                  e.within_tenth_diameter, e.matched);
+      if (e.matched == 0)
+        std::printf("  no estimate lies near a ground-truth object of its obj_id\n");
+      else
+        std::printf("  estimates' errors (median / 90th percentile): te %.2f / %.2f mm, re %.2f / %.2f deg, MSSD %.2f / "
+                    "%.2f mm; MSSD <= 0.1 x diameter: %d of %d\n",
+                    e.te_median_mm, e.te_p90_mm, e.re_median_deg, e.re_p90_deg, e.mssd_median_mm, e.mssd_p90_mm,
+                    e.within_tenth_diameter, e.matched);
       return 0;
     }
     if (bn->parsed()) {

@@ -1,7 +1,10 @@
 #include "bench/eval/eval_job.hpp"
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -109,9 +112,10 @@ fs::path scene_folder(const fs::path& dataset, int scene) {
                    "Check --dataset and the scene ids of the estimates");
 }
 
-// Nearest rank: the value at index round(q (n - 1)) of the sorted values.
+// Nearest rank: the value at index round(q (n - 1)) of the sorted values;
+// NaN (null in scores.json) for none.
 double quantile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
+  if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
   std::sort(v.begin(), v.end());
   return v[static_cast<size_t>(std::lround(q * static_cast<double>(v.size() - 1)))];
 }

@@ -27,8 +27,9 @@ struct EvalOptions {
 // says how good the poses an estimator did give are, as on a recording of
 // a still bin scored frame by frame.
 struct EstimateErrors {
-  int matched = 0;             // estimates with a ground truth of their object nearby
+  int matched = 0;                // estimates with a ground truth of their object nearby
   int within_tenth_diameter = 0;  // of them, MSSD <= 0.1 x diameter
+  // NaN when no estimate matched
   double te_median_mm = 0, te_p90_mm = 0, re_median_deg = 0, re_p90_deg = 0, mssd_median_mm = 0, mssd_p90_mm = 0;
 };
 

@@ -3,7 +3,8 @@
 //   estimates.csv     BOP results format: scene_id,im_id,obj_id,score,R,t,time
 //                     (R row-major, t in mm, time = the image's seconds)
 //   estimates_verified.csv  the same, only the poses that passed verification
-//                     (pipeline/verify): those a pick is drawn from
+//                     (pipeline/verify): those binpick bench draws a pick
+//                     from whenever there are any (pick_pool)
 //   detections.jsonl  one line per detection: box, filter level, plane fit,
 //                     registration diagnostics, stage times (and, for
 //                     simulated frames, the ground truth it matches)
