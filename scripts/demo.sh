@@ -7,7 +7,7 @@
 # prints Tables 2-3 beside the paper's.
 # Output: out/demo/paper_hex/{scene.json, topview.png, summary.txt}
 #         out/demo/paper_hex_frame/{depth.png, ir.png, mask.png, gt.json}
-#         out/demo/paper_hex_run/{estimates.csv, detections.jsonl, frames.jsonl, overlays/}
+#         out/demo/paper_hex_run/{estimates.csv, estimates_verified.csv, detections.jsonl, frames.jsonl, overlays/}
 #         out/demo/paper_reproduction/{report.md, per_pick.csv, summary.json, *.png, overlays/}
 set -euo pipefail
 cd "$(dirname "$0")/.."
