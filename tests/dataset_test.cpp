@@ -15,6 +15,7 @@
 #include "bench/dataset/coco_rle.hpp"
 #include "bench/dataset/dataset_job.hpp"
 #include "bench/experiments/render_job.hpp"
+#include "bench/experiments/sim_source.hpp"
 #include "pipeline/encode/encode.hpp"
 #include "pipeline/sources/file_source.hpp"
 #include "pipeline/types/atomic_file.hpp"
@@ -297,16 +298,15 @@ TEST(Dataset, StillFramesShowTheUnchangedPileWithItsOwnNoise) {
   DatasetOptions o = options(out, 1, 3);
   o.still = true;
   run_dataset(o);
+  // Scene 0 as binpick noise --source sim: renders it: the pile dropped
+  // once, rendered again and again.
   const ExperimentSpec spec = load_experiment(small_config());
   const ExperimentModels models = load_models(spec);
-  const uint64_t scene_seed = mix_seed(spec.seed, 0);
-  physics::Pile pile(spec.bin, spec.physics, models.models);
-  pile.drop(models.drop_order, scene_seed);
-  const sensor::ToFSensor tof(spec.sensor);
-  scene::SimWorld world(pile, tof, experiment_T_world_cam(spec), spec.bin_ir_albedo);
+  SimSource src(spec, models, 1, 1);
+  src.start_scene(0);
   const BopFrame b0 = read_bop_frame(out / "train_pbr/000000", 0);
   for (int im = 0; im < 3; ++im) {
-    const scene::RenderedFrame f = world.render(mix_seed(scene_seed, static_cast<uint64_t>(im) + 1));
+    const scene::RenderedFrame f = src.render(mix_seed(src.scene_seed(), static_cast<uint64_t>(im) + 1));
     const BopFrame b = read_bop_frame(out / "train_pbr/000000", im);
     ASSERT_EQ(b.objects.size(), 6u) << "image " << im;  // nothing picked
     for (size_t i = 0; i < b.objects.size(); ++i) {
