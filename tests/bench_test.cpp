@@ -521,7 +521,7 @@ TEST(PickScore, LevelContactCountsNeighboursAtTheRingsHeightOnly) {
 }
 
 // The pick's pool: verified poses first, then poses that failed only a soft
-// check (rim, support, behind, angle), then all.
+// check (rim, support, behind, angle, bounds), then all.
 TEST(PickLoop, PoolPrefersVerifiedThenSoftFailures) {
   const auto est = [](bool checked, const std::string& reason) {
     ObjectEstimate e;
@@ -533,8 +533,8 @@ TEST(PickLoop, PoolPrefersVerifiedThenSoftFailures) {
   EXPECT_EQ(pick_pool({est(true, "box"), est(true, ""), est(true, "support"), est(true, "")}),
             (std::vector<size_t>{1, 3}));
   EXPECT_EQ(pick_pool({est(true, "box"), est(true, "rim"), est(true, "occluded"), est(true, "angle"), est(true, "support"),
-                       est(true, "behind")}),
-            (std::vector<size_t>{1, 3, 4, 5}));
+                       est(true, "behind"), est(true, "bounds")}),
+            (std::vector<size_t>{1, 3, 4, 5, 6}));
   EXPECT_EQ(pick_pool({est(true, "box"), est(true, "occluded"), est(false, "")}), (std::vector<size_t>{0, 1, 2}));
   EXPECT_TRUE(pick_pool({}).empty());
 }

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <opencv2/imgproc.hpp>
 
 #include "pipeline/pipeline.hpp"
 #include "pipeline/register/register.hpp"
@@ -709,6 +710,75 @@ TEST(Verify, AngleCheckRejectsAPoorlyFixedInPlaneAngle) {
                                             moved(g.T_cam_obj, -8.0 * g.T_cam_obj.translation().normalized()),
                                             g.bbox_obj, g.bbox_obj, vp, 9.0);
   EXPECT_EQ(floating.reason, "support");
+}
+
+// The bounds check (VerifyParams::max_bounds_used): each measure as a share
+// of its bound, summed; a pose under every bound alone but near three of
+// them at once fails with reason "bounds".
+TEST(Verify, BoundsUsedSumsEachChecksShareOfItsBound) {
+  VerifyParams vp;  // occluded 0.02, rim 0.03, support 0.5, behind 0.12
+  VerifyResult r;
+  r.occluded_frac = 0.01;
+  r.rim_occluded_frac = 0.015;
+  r.support_frac = 0.75;
+  r.behind_patch_frac = 0.06;
+  EXPECT_DOUBLE_EQ(bounds_used(r, vp), 2.0);
+  vp.max_rim_occluded_frac = 0;  // a bound of 0 adds nothing
+  vp.min_support_frac = 1;
+  EXPECT_DOUBLE_EQ(bounds_used(r, vp), 1.0);
+
+  RingRig rig(kHex, sensor::ToFParams::exact());
+  const ModelCloud cloud = make_model_cloud(rig.model(), 150000, 5);
+  const scene::RenderedFrame f = rig.render({ring_pose(0, 0, 0, 0)}, 1);
+  const CameraModel& cam = f.sensor.frame.camera;
+  const auto& g = f.gt.objects.at(0);
+  // The model's interior and its 1 px rim, as verify_pose draws them.
+  const cv::Mat z = model_depth(cloud, cam, g.T_cam_obj, g.bbox_obj);
+  cv::Mat interior;
+  cv::erode(z > 0, interior, cv::Mat::ones(3, 3, CV_8U), cv::Point(-1, -1), 1, cv::BORDER_CONSTANT, 0);
+  const cv::Mat rim = (z > 0) & ~interior;
+  const int n_interior = cv::countNonZero(interior), n_rim = cv::countNonZero(rim);
+  // Edits of the measured depth, in row order from the ring's top: 1.5 % of
+  // the interior 6 mm nearer (occluded share 0.75), the next 10 % 10 mm
+  // deeper in one piece (behind share 0.83, support 0.885), 2.5 % of the
+  // rim 6 mm in front of the model (share 0.83; a rim pixel may show the
+  // floor beyond the ring).
+  const auto edited = [&](bool occlude, bool dip, bool rim_over) {
+    cv::Mat d = f.sensor.frame.depth_mm.clone(), roi = d(g.bbox_obj);
+    int near_left = occlude ? n_interior * 15 / 1000 : 0, deep_left = dip ? n_interior / 10 : 0;
+    int rim_left = rim_over ? n_rim * 25 / 1000 : 0;
+    for (int v = 0; v < roi.rows; ++v)
+      for (int u = 0; u < roi.cols; ++u) {
+        if (interior.at<uint8_t>(v, u) && near_left > 0) roi.at<float>(v, u) -= 6, --near_left;
+        else if (interior.at<uint8_t>(v, u) && deep_left > 0) roi.at<float>(v, u) += 10, --deep_left;
+        else if (rim.at<uint8_t>(v, u) && rim_left > 0) roi.at<float>(v, u) = z.at<float>(v, u) - 6, --rim_left;
+      }
+    return d;
+  };
+  VerifyParams on;  // 2.2
+  const auto check = [&](const cv::Mat& d, const VerifyParams& p) {
+    return verify_pose(d, cam, cloud, g.T_cam_obj, g.bbox_obj, g.bbox_obj, p);
+  };
+  const VerifyResult truth = check(f.sensor.frame.depth_mm, on);
+  EXPECT_TRUE(truth.pass) << truth.reason;
+  EXPECT_LT(truth.bounds_used, 0.1);
+  const VerifyResult all3 = check(edited(true, true, true), on);
+  EXPECT_LE(all3.occluded_frac, on.max_occluded_frac);
+  EXPECT_LE(all3.rim_occluded_frac, on.max_rim_occluded_frac);
+  EXPECT_GE(all3.support_frac, on.min_support_frac);
+  EXPECT_LE(all3.behind_patch_frac, on.max_behind_patch_frac);
+  EXPECT_EQ(all3.bounds_used, bounds_used(all3, on));
+  EXPECT_NEAR(all3.bounds_used, 0.75 + 0.83 + 0.23 + 0.83, 0.1);
+  EXPECT_EQ(all3.reason, "bounds");
+  VerifyParams off = on;
+  off.max_bounds_used = INFINITY;
+  EXPECT_TRUE(check(edited(true, true, true), off).pass);
+  // Two of the three stay under 2.2.
+  const VerifyResult two = check(edited(true, true, false), on);
+  EXPECT_TRUE(two.pass) << two.reason << " " << two.bounds_used;
+  std::printf("bounds used: true pose %.3f, three edits %.3f (occluded %.3f, rim %.3f, support %.3f, behind %.3f), two %.3f\n",
+              truth.bounds_used, all3.bounds_used, all3.occluded_frac, all3.rim_occluded_frac, all3.support_frac,
+              all3.behind_patch_frac, two.bounds_used);
 }
 
 namespace {

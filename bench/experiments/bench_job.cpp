@@ -404,6 +404,7 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
       p.rim_occluded_frac = r.objects[chosen].verify.rim_occluded_frac;
       p.support_frac = r.objects[chosen].verify.support_frac;
       p.behind_patch_frac = r.objects[chosen].verify.behind_patch_frac;
+      p.bounds_used = r.objects[chosen].verify.bounds_used;
       p.det_model_box_iou = r.objects[chosen].verify.box_iou;
       p.in_plane_spread_deg = r.objects[chosen].reg.in_plane_spread_deg;
       if (p.gt_id >= 0) p.level_contact_px = level_contact_px(fr.gt, fr.sensor.depth_exact_mm, p.gt_id);
@@ -509,7 +510,7 @@ Written summarise(const ConfigRun& run, const std::string& class_name, const Ben
 
   std::ostringstream csv;
   csv << "config,test,pick,detections,t_filter_mm,gt_id,topmost,visib_fract,box_iou,pose_ok,mask_iou,te_mm,re_deg,"
-         "adds_mm,mssd_mm,mspd_px,result,reason,verified,verify_reason,occluded_frac,rim_occluded_frac,support_frac,behind_patch_frac,det_model_box_iou,axis_deg,in_plane_spread_deg,box_gt_id,box_result,level_contact_px\n";
+         "adds_mm,mssd_mm,mspd_px,result,reason,verified,verify_reason,occluded_frac,rim_occluded_frac,support_frac,behind_patch_frac,det_model_box_iou,axis_deg,in_plane_spread_deg,box_gt_id,box_result,level_contact_px,bounds_used\n";
   for (const Pick* p : all)
     csv << run.name << "," << p->test << "," << p->pick << "," << p->detections << "," << f3(p->t_filter_mm) << ","
         << p->gt_id << "," << p->topmost << "," << f3(p->visib_fract) << "," << f3(p->box_iou) << "," << p->pose_ok
@@ -518,7 +519,7 @@ Written summarise(const ConfigRun& run, const std::string& class_name, const Ben
         << p->verified << "," << p->verify_reason << "," << f3(p->occluded_frac) << "," << f3(p->rim_occluded_frac)
         << "," << f3(p->support_frac) << "," << f3(p->behind_patch_frac) << ","
         << f3(p->det_model_box_iou) << "," << f3(p->axis_deg) << "," << f3(p->in_plane_spread_deg) << ","
-        << p->box_gt_id << "," << p->box_reason << "," << p->level_contact_px << "\n";
+        << p->box_gt_id << "," << p->box_reason << "," << p->level_contact_px << "," << f3(p->bounds_used) << "\n";
   w.csv = csv.str();
 
   const double n = std::max(1, run.frames);

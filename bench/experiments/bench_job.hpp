@@ -80,7 +80,7 @@ struct PickScore {
   bool verified = false;
   std::string verify_reason;
   double occluded_frac = NAN, rim_occluded_frac = NAN, support_frac = NAN, behind_patch_frac = NAN, det_model_box_iou = NAN;
-  double in_plane_spread_deg = NAN;
+  double bounds_used = NAN, in_plane_spread_deg = NAN;
   // Ground truth of the object's surroundings, for the FP reasons' "why"
   // (level_contact_px below); -1 when the pick corresponds to no object.
   int level_contact_px = -1;
@@ -102,7 +102,7 @@ PickScore score_pick(const ObjectEstimate& estimate, const scene::FrameGroundTru
 // The estimates a pick is drawn from (at random): the verified ones when
 // there are any (pipeline/verify); else those whose pose explains the
 // detector's box with nothing in front of its interior (failed only the
-// rim, support, behind or angle check); else all. Paper benchmark, seeds 1-4, one
+// rim, support, behind, angle, bounds or "under" check); else all. Paper benchmark, seeds 1-4, one
 // frame, TP without -> with the middle tier: circular 372 -> 382 of 397
 // (picks where nothing verified: 9 / 23 -> 15 / 19 TP), hex 548 -> 547 of
 // 598.

@@ -250,7 +250,8 @@ RunReport run_pipeline_job(const RunOptions& o) {
                 {"verify", {{"checked", e.verify.checked}, {"pass", e.verify.pass}, {"reason", e.verify.reason},
                             {"box_iou", e.verify.box_iou}, {"occluded_frac", e.verify.occluded_frac},
                             {"rim_occluded_frac", e.verify.rim_occluded_frac}, {"support_frac", e.verify.support_frac},
-                            {"behind_patch_frac", e.verify.behind_patch_frac}, {"model_px", e.verify.model_px}}},
+                            {"behind_patch_frac", e.verify.behind_patch_frac}, {"bounds_used", e.verify.bounds_used},
+                            {"model_px", e.verify.model_px}}},
                 {"t_mm", {t.x(), t.y(), t.z()}}, {"time_ms", times_json(e.times)}};
       if (runs_per_image > 1) j["averaged_poses"] = averaged[i];  // this pose's, its own included
       if (gt) {  // the ground truth this box covers best

@@ -17,6 +17,12 @@ constexpr double kFlatFaceNormalZ = 0.9;
 
 }  // namespace
 
+double bounds_used(const VerifyResult& r, const VerifyParams& p) {
+  const auto share = [](double x, double bound) { return bound > 0 ? x / bound : 0.0; };
+  return share(r.occluded_frac, p.max_occluded_frac) + share(r.rim_occluded_frac, p.max_rim_occluded_frac) +
+         share(1 - r.support_frac, 1 - p.min_support_frac) + share(r.behind_patch_frac, p.max_behind_patch_frac);
+}
+
 cv::Mat model_depth(const ModelCloud& model, const CameraModel& cam, const Isometry3& T_cam_obj, const cv::Rect& box,
                     cv::Mat* flat_face) {
   cv::Mat z(box.size(), CV_32F, cv::Scalar(0));
@@ -98,6 +104,8 @@ VerifyResult verify_pose(const cv::Mat& depth_mm, const CameraModel& cam, const 
   else if (r.support_frac < p.min_support_frac) r.reason = "support";
   else if (r.behind_patch_frac > p.max_behind_patch_frac) r.reason = "behind";
   else if (in_plane_spread_deg > p.max_in_plane_spread_deg) r.reason = "angle";
+  r.bounds_used = bounds_used(r, p);
+  if (r.reason.empty() && r.bounds_used > p.max_bounds_used) r.reason = "bounds";
   r.pass = r.reason.empty();
   return r;
 }

@@ -10,6 +10,8 @@
 //   support   the measurement agrees with the model's surface;
 //   behind    a patch of the model's face, in one piece, is measured behind
 //             it: the pose lies over a surface that dips below it;
+//   bounds    the four above, each as a share of its bound, summed: a pose
+//             near several bounds at once;
 // and the model's box at the pose is compared with the detector's box (a
 // pose on a neighbour of the boxed ring, after reboxing, does not explain
 // the detection). A pick loop picks verified objects first.
@@ -92,16 +94,31 @@ struct VerifyParams {
   // verified rings, one on the other, are rare without relook). 0: off.
   int under_min_px = 3;
   double under_mm = 1.0;
+  // A pose near several of the bounds above at once: the occluded, rim,
+  // support and behind measures, each as a share of its bound (support:
+  // its shortfall from 1), summed (VerifyResult::bounds_used, 4 at most
+  // for a pose that passes each). A ring under a neighbour's edge often
+  // passes each check narrowly, as a free ring seldom does. Held-out seeds
+  // 5-21 (100 piles), the verified picks of the committed pipeline: hex TP
+  // median 1.10, p95 1.98, not topmost median 2.01; above 2.2, hex 50 of
+  // 2699 TP (1.9 %) and 31 of 78 not topmost, circular 39 of 1869 TP and
+  // 11 of 31. A ring that fails is picked later, once its neighbour is
+  // gone. Pick loop, one frame, TP off -> on: hex fresh seeds 60-75 2187
+  // -> 2201 of 2387 (not topmost 76 -> 62), seeds 5-21 2761 -> 2770 of
+  // 2983; circular 60-65 580 -> 583 of 597, 5-21 1921 / 1989 -> 1915 / 1986
+  // (bench/experiments/NOTES.md, "The bounds check"). INFINITY: off.
+  double max_bounds_used = 2.2;
 };
 
 struct VerifyResult {
   bool checked = false;  // false: verification off or no pose
   bool pass = true;
-  std::string reason;    // "box", "occluded", "rim", "support", "behind", "angle", "under" (the first that failed); empty when passed
+  std::string reason;    // "box", "occluded", "rim", "support", "behind", "angle", "bounds", "under" (the first that failed); empty when passed
   double box_iou = 0;
   double occluded_frac = 0, support_frac = 0;
   double rim_occluded_frac = 0;  // of the projection's edge pixels (not interior) with valid depth
   double behind_patch_frac = 0;  // of the interior pixels with valid depth (max_behind_patch_frac)
+  double bounds_used = 0;  // the occluded, rim, support and behind measures, each as a share of its bound, summed
   int model_px = 0;      // interior pixels of the model's projection with valid measured depth
 };
 
@@ -111,6 +128,10 @@ struct VerifyResult {
 // within 25 deg of the axis), not on a side wall.
 cv::Mat model_depth(const ModelCloud& model, const CameraModel& cam, const Isometry3& T_cam_obj, const cv::Rect& box,
                     cv::Mat* flat_face = nullptr);
+
+// VerifyResult::bounds_used of r's measures under p's bounds (a bound of 0,
+// or a support floor of 1, adds nothing).
+double bounds_used(const VerifyResult& r, const VerifyParams& p);
 
 VerifyResult verify_pose(const cv::Mat& depth_mm, const CameraModel& cam, const ModelCloud& model,
                          const Isometry3& T_cam_obj, const cv::Rect& detection_box, const cv::Rect& model_box,
