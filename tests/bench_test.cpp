@@ -102,6 +102,12 @@ ObjectEstimate true_pose_estimate(const scene::ObjectGroundTruth& g) {
   return e;
 }
 
+EvalOptions eval_options(const fs::path& dataset, const fs::path& estimates, const fs::path& out) {
+  EvalOptions o;
+  o.dataset = dataset, o.estimates = estimates, o.out = out;
+  return o;
+}
+
 }  // namespace
 
 // Seed 4: six rings lying in the bin. (Seed 3 leans one steeply against a
@@ -597,7 +603,7 @@ TEST(PickLoop, BadInputIsAClearErrorAndWritesNothing) {
     EXPECT_NE(std::string(e.what()).find("cannot create folder"), std::string::npos) << e.what();
   }
   try {
-    run_eval({temp("no_dataset"), temp("no.csv"), file / "eval"});
+    run_eval(eval_options(temp("no_dataset"), temp("no.csv"), file / "eval"));
     ADD_FAILURE() << "no error";
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("cannot create folder"), std::string::npos) << e.what();
@@ -644,7 +650,7 @@ TEST(Eval, TruePosesScoreOneAndShiftedPosesLess) {
   };
   const fs::path est = temp("eval_est.csv");
   std::ofstream(est) << csv(0);
-  const EvalResult exact = run_eval({ds, est, temp("eval_out")});
+  const EvalResult exact = run_eval(eval_options(ds, est, temp("eval_out")));
   EXPECT_GT(exact.ar.targets, 0);
   EXPECT_NEAR(exact.ar.ar, 1.0, 1e-9);
   EXPECT_EQ(exact.errors.matched, exact.ar.estimates);
@@ -653,7 +659,7 @@ TEST(Eval, TruePosesScoreOneAndShiftedPosesLess) {
   EXPECT_NEAR(exact.errors.mssd_p90_mm, 0, 1e-6);
 
   std::ofstream(est) << csv(8);
-  const EvalResult off = run_eval({ds, est, temp("eval_out2")});
+  const EvalResult off = run_eval(eval_options(ds, est, temp("eval_out2")));
   EXPECT_LT(off.ar.ar, 0.8);
   EXPECT_GT(off.ar.ar, 0.0);
   // Every estimate 8 mm off, turned by none: te and MSSD 8 mm, re 0, none
@@ -670,7 +676,7 @@ TEST(Eval, TruePosesScoreOneAndShiftedPosesLess) {
   // statistics, null in scores.json rather than a made-up 0.
   std::ofstream(est) << "scene_id,im_id,obj_id,score,R,t,time\n";
   const fs::path none_out = temp("eval_none");
-  const EvalResult none = run_eval({ds, est, none_out});
+  const EvalResult none = run_eval(eval_options(ds, est, none_out));
   EXPECT_EQ(none.ar.estimates, 0);
   EXPECT_EQ(none.errors.matched, 0);
   EXPECT_TRUE(std::isnan(none.errors.mssd_median_mm));
@@ -678,11 +684,104 @@ TEST(Eval, TruePosesScoreOneAndShiftedPosesLess) {
                   .is_null());
   std::ofstream(est) << "scene_id,im_id,obj_id,score,R,t,time\n0,0,1,1.0,1 0 0,0 0 600,0.1\n";
   try {
-    run_eval({ds, est, temp("eval_out3")});
+    run_eval(eval_options(ds, est, temp("eval_out3")));
     ADD_FAILURE() << "no error";
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("eval_est.csv:2"), std::string::npos) << e.what();
   }
   EXPECT_FALSE(fs::exists(temp("eval_out3")));
+  fs::remove_all(ds);
+}
+
+// With a BOP targets file, binpick eval scores the images it lists, as
+// bop_toolkit does: an image without estimates counts its targets as missed,
+// an image it does not list is not scored, and inst_count = k makes the k
+// most visible instances the targets. Scenes are found in their split.
+TEST(Eval, TargetsFileScoresItsImagesAsBopToolkit) {
+  const fs::path ds = temp("eval_targets_ds"), cfg = pile_config("hex_ring", 6, 2);
+  DatasetOptions d;
+  d.config = cfg;
+  d.out = ds;
+  d.scenes = 1;
+  d.frames_per_scene = 2;
+  d.coco = d.darknet = false;
+  d.progress = false;
+  run_dataset(d);
+  // Image 0's true poses, the most visible ring's with the highest score.
+  const auto gts = read_bop_frame(ds / "train_pbr/000000", 0).objects;
+  size_t most = 0;
+  int targets0 = 0, targets1 = 0;
+  for (size_t g = 0; g < gts.size(); ++g) {
+    targets0 += gts[g].visib_fract >= 0.1;
+    if (gts[g].visib_fract > gts[most].visib_fract) most = g;
+  }
+  for (const auto& g : read_bop_frame(ds / "train_pbr/000000", 1).objects) targets1 += g.visib_fract >= 0.1;
+  ASSERT_GT(targets0, 1);
+  ASSERT_GT(targets1, 0);
+  std::string csv = "scene_id,im_id,obj_id,score,R,t,time\n";
+  for (size_t g = 0; g < gts.size(); ++g) {
+    std::ostringstream row;
+    row.precision(12);
+    row << "0,0,1," << (g == most ? "0.9" : "0.5") << ",";
+    for (int k = 0; k < 9; ++k) row << (k ? " " : "") << gts[g].R_cam_obj(k / 3, k % 3);
+    row << ",";
+    for (int k = 0; k < 3; ++k) row << (k ? " " : "") << gts[g].t_cam_obj_mm(k);
+    csv += row.str() + ",0.1\n";
+  }
+  const fs::path est = temp("eval_targets_est.csv"), tg = temp("eval_targets.json");
+  std::ofstream(est) << csv;
+  const auto run = [&](const std::string& targets_json, const std::string& split, const std::string& out) {
+    EvalOptions o = eval_options(ds, est, temp(out));
+    o.split = split;
+    if (!targets_json.empty()) {
+      std::ofstream(tg) << targets_json;
+      o.targets = tg;
+    }
+    return run_eval(o);
+  };
+  // No targets file: image 0 alone is scored, and every target is found.
+  EXPECT_NEAR(run("", "", "eval_t0").ar.ar, 1.0, 1e-9);
+  // Both images listed: image 1's targets are all missed.
+  const std::string both = "[{\"scene_id\": 0, \"im_id\": 0, \"obj_id\": 1, \"inst_count\": " +
+                           std::to_string(targets0) + "}, {\"scene_id\": 0, \"im_id\": 1, \"obj_id\": 1, " +
+                           "\"inst_count\": " + std::to_string(targets1) + "}]";
+  const EvalResult r = run(both, "train_pbr", "eval_t1");
+  EXPECT_EQ(r.ar.targets, targets0 + targets1);
+  EXPECT_NEAR(r.ar.ar, double(targets0) / (targets0 + targets1), 1e-9);
+  // inst_count 1: the most visible ring is the one target, and the best-scored
+  // estimate (the only one counted) is its pose.
+  const EvalResult one = run("[{\"scene_id\": 0, \"im_id\": 0, \"obj_id\": 1, \"inst_count\": 1}]", "", "eval_t2");
+  EXPECT_EQ(one.ar.targets, 1);
+  EXPECT_NEAR(one.ar.ar, 1.0, 1e-9);
+  // Image 1 alone: image 0's estimates are not scored.
+  const fs::path out3 = temp("eval_t3");
+  const EvalResult only1 = run("[{\"scene_id\": 0, \"im_id\": 1, \"obj_id\": 1, \"inst_count\": 1}]", "", "eval_t3");
+  EXPECT_EQ(only1.ar.ar, 0);
+  EXPECT_EQ(nlohmann::json::parse(read_file(out3 / "scores.json"))["estimates_not_scored"], int(gts.size()));
+  // Bad targets name the file; nothing is written.
+  for (const std::string bad : {"{\"scene_id\": 0}", "[{\"scene_id\": 0, \"im_id\": 0}]", "not json"}) {
+    try {
+      run(bad, "", "eval_t4");
+      ADD_FAILURE() << "no error for " << bad;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("eval_targets.json"), std::string::npos) << e.what();
+    }
+    EXPECT_FALSE(fs::exists(temp("eval_t4")));
+  }
+  // The same scene in a second split: the split must be named.
+  fs::copy(ds / "train_pbr", ds / "test", fs::copy_options::recursive);
+  try {
+    run("", "", "eval_t5");
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("--split"), std::string::npos) << e.what();
+  }
+  EXPECT_NEAR(run("", "test", "eval_t6").ar.ar, 1.0, 1e-9);
+  try {
+    run("", "val", "eval_t7");
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("split val"), std::string::npos) << e.what();
+  }
   fs::remove_all(ds);
 }

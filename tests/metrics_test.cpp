@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <filesystem>
 
 #include "bench/metrics/pose_error.hpp"
 #include "bench/metrics/scores.hpp"
@@ -89,6 +90,52 @@ TEST(PoseError, HandComputedCases) {
   const Eigen::Matrix3d I = Eigen::Matrix3d::Identity();
   const Eigen::Vector3d t0(0, 0, 1000);
   EXPECT_NEAR(mspd(I, t0 + Eigen::Vector3d(2, 0, 0), I, t0, kinect_K(), pts, syms), 365.456 * 2 / 1000, 0.02);
+}
+
+// ADD-S runs from the ground truth's points to the estimate's (bop_toolkit
+// adi, Hinterstoisser et al.), and the two directions differ. Points 0, 1
+// and 3 mm along x, the estimate shifted by 3 mm (at 3, 4, 6): from the
+// truth the nearest distances are 3, 2 and 0 (mean 5/3); the other way they
+// would be 0, 1 and 3 (mean 4/3).
+TEST(PoseError, AddsRunsFromTheGroundTruthsPoints) {
+  const Points pts = {Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(1, 0, 0), Eigen::Vector3d(3, 0, 0)};
+  const Eigen::Matrix3d I = Eigen::Matrix3d::Identity();
+  EXPECT_NEAR(adds(I, Eigen::Vector3d(3, 0, 0), I, Eigen::Vector3d::Zero(), pts), 5.0 / 3, 1e-12);
+  EXPECT_NEAR(adds(I, Eigen::Vector3d::Zero(), I, Eigen::Vector3d(3, 0, 0), pts), 4.0 / 3, 1e-12);
+}
+
+// The shipped models (their PLY files, as bop_toolkit reads them) against
+// the values bop_toolkit_lib's pose_error.add / adi / mssd / mspd and
+// misc.get_symmetry_transformations (max_sym_disc_step 0.01) give for the
+// same poses (computed once with bop_toolkit, 2026-12-24; bench/experiments/NOTES.md).
+// The estimate is R_gt * dR, t_gt + R_gt * dt.
+TEST(PoseError, MatchesBopToolkitOnTheShippedModels) {
+  struct Case {
+    const char* model;
+    Eigen::Matrix3d dR;
+    Eigen::Vector3d dt;
+    double add, adds, mssd, mspd;
+  };
+  const auto rot_x = [](double deg) {
+    return Eigen::AngleAxisd(deg * M_PI / 180, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  };
+  const Case cases[] = {
+      {"hex_ring", rot_z(23) * rot_x(4), Eigen::Vector3d(1.5, -2, 3), 8.590490, 3.155493, 13.181485, 7.899168},
+      {"hex_ring", rot_z(60), Eigen::Vector3d::Zero(), 19.311429, 0, 0, 0},
+      {"circular_ring", rot_z(37) * rot_x(3), Eigen::Vector3d(2, 1, -1.5), 19.974080, 2.367756, 3.583137, 1.417503},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.model);
+    const ObjectModel m = load_object_model(std::filesystem::path(BINPICK_SOURCE_DIR) / "assets/objects" / c.model);
+    const Points pts = model_points(m.mesh);
+    const auto syms = symmetry_transforms(m.symmetries);
+    const Eigen::Matrix3d R = R_gt * c.dR;
+    const Eigen::Vector3d t = t_gt + R_gt * c.dt;
+    EXPECT_NEAR(add(R, t, R_gt, t_gt, pts), c.add, 2e-6);
+    EXPECT_NEAR(adds(R, t, R_gt, t_gt, pts), c.adds, 2e-6);
+    EXPECT_NEAR(mssd(R, t, R_gt, t_gt, pts, syms), c.mssd, 2e-6);
+    EXPECT_NEAR(mspd(R, t, R_gt, t_gt, kinect_K(), pts, syms), c.mspd, 2e-6);
+  }
 }
 
 TEST(PoseError, RenderedPlaneHasItsDepth) {

@@ -246,9 +246,15 @@ int main(int argc, char** argv) {
 
   auto* ev = app.add_subcommand("eval", "BOP scores (AR_VSD, AR_MSSD, AR_MSPD) of a BOP results CSV on a BOP dataset");
   EvalOptions eopt;
-  ev->add_option("--dataset", eopt.dataset, "BOP dataset folder (models/ and train_pbr/)")->required();
+  ev->add_option("--dataset", eopt.dataset, "BOP dataset folder (models/ and a split folder such as train_pbr/ or test/)")->required();
   ev->add_option("--estimates", eopt.estimates, "BOP results CSV, e.g. binpick run's estimates.csv")->required();
   ev->add_option("--out", eopt.out, "Output folder (new or empty)")->required();
+  ev->add_option("--split", eopt.split, "Split folder of the scenes, e.g. test (default: the one that holds each scene)");
+  ev->add_option("--targets", eopt.targets,
+                 "BOP targets JSON, e.g. DATASET/test_targets_bop19.json: score its images, as bop_toolkit does "
+                 "(default: the images with estimates)")
+      ->check(CLI::ExistingFile);
+  ev->add_option("--models", eopt.models, "Models folder (default: DATASET/models_eval, else DATASET/models)");
 
   auto* tr = app.add_subcommand("train", "Train the YOLO detector with darknet on a binpick Darknet dataset");
   TrainOptions topt;

@@ -102,14 +102,77 @@ std::map<std::pair<int, int>, std::vector<Estimate>> read_estimates(const fs::pa
   return out;
 }
 
-fs::path scene_folder(const fs::path& dataset, int scene) {
+fs::path scene_folder(const fs::path& dataset, const std::string& split, int scene) {
   char id[16];
   std::snprintf(id, sizeof(id), "%06d", scene);
-  for (const fs::path& p : {dataset / "train_pbr" / id, dataset / id})
+  if (!split.empty()) {
+    const fs::path p = dataset / split / id;
     if (fs::is_regular_file(p / "scene_gt.json")) return p;
+    throw make_error(p.string(), "no BOP scene " + std::string(id) + " in split " + split,
+                     "Check --split and the scene ids of the estimates");
+  }
+  std::vector<fs::path> found;  // the split folders that hold the scene
+  std::error_code ec;
+  for (const auto& sub : fs::directory_iterator(dataset, ec))
+    if (sub.is_directory() && fs::is_regular_file(sub.path() / id / "scene_gt.json")) found.push_back(sub.path() / id);
+  std::sort(found.begin(), found.end());
+  if (found.size() > 1)
+    throw make_error(dataset.string(),
+                     "scene " + std::string(id) + " is in more than one split (" +
+                         found[0].parent_path().filename().string() + ", " + found[1].parent_path().filename().string() +
+                         ")",
+                     "Pass --split NAME");
+  if (found.size() == 1) return found[0];
+  if (fs::is_regular_file(dataset / id / "scene_gt.json")) return dataset / id;
   if (dataset.filename() == id && fs::is_regular_file(dataset / "scene_gt.json")) return dataset;
   throw make_error((dataset / "train_pbr" / id).string(), "no BOP scene " + std::string(id) + " in the dataset",
                    "Check --dataset and the scene ids of the estimates");
+}
+
+// A BOP targets file: (scene_id, im_id) -> obj_id -> inst_count.
+using Targets = std::map<std::pair<int, int>, std::map<int, int>>;
+Targets read_targets(const fs::path& file) {
+  json j;
+  try {
+    j = json::parse(read_file(file));
+  } catch (const json::exception& e) {
+    throw make_error(file.string(), std::string("malformed JSON: ") + e.what(),
+                     "Pass a BOP targets file (a list of {scene_id, im_id, obj_id, inst_count})");
+  }
+  if (!j.is_array())
+    throw make_error(file.string(), "not a list", "Pass a BOP targets file (a list of {scene_id, im_id, obj_id, inst_count})");
+  Targets t;
+  for (size_t k = 0; k < j.size(); ++k) {
+    try {
+      const json& r = j[k];
+      t[{r.at("scene_id").get<int>(), r.at("im_id").get<int>()}][r.at("obj_id").get<int>()] += r.at("inst_count").get<int>();
+    } catch (const json::exception& e) {
+      throw make_error(file.string() + ": entry " + std::to_string(k), std::string("bad target: ") + e.what(),
+                       "Each entry needs integer scene_id, im_id, obj_id and inst_count");
+    }
+  }
+  return t;
+}
+
+// Which ground truth instances are targets. With a targets file, the
+// inst_count most visible of each listed object (bop_toolkit's
+// eval_calc_scores with visib_gt_min = -1, BOP 2019); without one, those
+// with visib_fract >= 0.1.
+std::vector<bool> target_mask(const std::vector<BopObjectGt>& gts, const std::map<int, int>* listed) {
+  std::vector<bool> mask(gts.size(), false);
+  if (!listed) {
+    for (size_t g = 0; g < gts.size(); ++g) mask[g] = gts[g].visib_fract >= 0.1;
+    return mask;
+  }
+  std::vector<size_t> order(gts.size());
+  for (size_t g = 0; g < order.size(); ++g) order[g] = g;
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return gts[a].visib_fract > gts[b].visib_fract; });
+  std::map<int, int> to_add = *listed;
+  for (const size_t g : order) {
+    auto it = to_add.find(gts[g].obj_id);
+    if (it != to_add.end() && it->second > 0) mask[g] = true, --it->second;
+  }
+  return mask;
 }
 
 // Nearest rank: the value at index round(q (n - 1)) of the sorted values;
@@ -127,15 +190,34 @@ EvalResult run_eval(const EvalOptions& o) {
   check_new_output_folder(o.out);  // before any work: a run must not fail only at its end
   std::error_code ec;
   if (!fs::is_directory(o.dataset)) throw make_error(o.dataset.string(), "dataset folder not found", "Check --dataset");
-  const auto models = load_bop_models(o.dataset / "models");
+  fs::path models_dir = o.models;
+  if (models_dir.empty())
+    models_dir = fs::is_regular_file(o.dataset / "models_eval" / "models_info.json") ? o.dataset / "models_eval"
+                                                                                     : o.dataset / "models";
+  const auto models = load_bop_models(models_dir);
   const auto estimates = read_estimates(o.estimates);
+  const Targets targets = o.targets.empty() ? Targets{} : read_targets(o.targets);
+  // The scored images: the targets file's, else those with estimates.
+  std::vector<std::pair<int, int>> scored;
+  if (o.targets.empty())
+    for (const auto& kv : estimates) scored.push_back(kv.first);
+  else
+    for (const auto& kv : targets) scored.push_back(kv.first);
+  int not_scored = 0;
+  for (const auto& [key, ests] : estimates)
+    if (!o.targets.empty() && !targets.count(key)) not_scored += static_cast<int>(ests.size());
+  const std::vector<Estimate> none;
   metrics::BopThresholds th = metrics::BopThresholds::bop19(640);
   std::vector<metrics::ImageErrors> images;
   std::string csv = "scene_id,im_id,obj_id,score,gt_index,te_mm,re_deg,adds_mm,mssd_mm,mspd_px\n";
   std::vector<double> te_all, re_all, mssd_all;
   int within_tenth = 0;
-  for (const auto& [key, ests] : estimates) {
-    const BopFrame f = read_bop_frame(scene_folder(o.dataset, key.first), key.second);
+  for (const auto& key : scored) {
+    const auto found = estimates.find(key);
+    const std::vector<Estimate>& ests = found == estimates.end() ? none : found->second;
+    const BopFrame f = read_bop_frame(scene_folder(o.dataset, o.split, key.first), key.second);
+    const std::vector<bool> is_target =
+        target_mask(f.objects, o.targets.empty() ? nullptr : &targets.at(key));
     th = metrics::BopThresholds::bop19(f.depth_mm.cols);
     metrics::DepthImage test{f.depth_mm.cols, f.depth_mm.rows, std::vector<float>(f.depth_mm.total())};
     for (int v = 0; v < f.depth_mm.rows; ++v)
@@ -145,10 +227,10 @@ EvalResult run_eval(const EvalOptions& o) {
     std::vector<metrics::DepthImage> gt_render;
     for (const auto& g : f.objects) {
       if (!models.count(g.obj_id))
-        throw make_error((o.dataset / "models").string(), "no model for obj_id " + std::to_string(g.obj_id),
+        throw make_error(models_dir.string(), "no model for obj_id " + std::to_string(g.obj_id),
                          "Use the dataset's own models folder");
       im.gt_obj.push_back(g.obj_id);
-      im.gt_target.push_back(g.visib_fract >= 0.1);
+      im.gt_target.push_back(is_target[im.gt_obj.size() - 1]);
       im.gt_diameter_mm.push_back(models.at(g.obj_id).diameter_mm);
       gt_render.push_back(metrics::render_depth(models.at(g.obj_id).mesh, g.R_cam_obj, g.t_cam_obj_mm, f.K, test.width,
                                                 test.height));
@@ -218,9 +300,19 @@ EvalResult run_eval(const EvalOptions& o) {
                                 "BOP 2019 thresholds (VSD delta 15 mm, taus and MSSD 0.05-0.5 x diameter, "
                                 "MSPD 5-50 px x width/640); estimate_errors: each estimate against its "
                                 "best-matching ground truth (least MSSD), nearest-rank quantiles"}};
+  json scores_out = scores;
+  if (!o.targets.empty()) {  // absent without a targets file: that output is unchanged
+    scores_out["targets_file"] = o.targets.string();
+    scores_out["estimates_not_scored"] = not_scored;  // of images the file does not list
+    scores_out["note"] = "targets: the images the targets file lists, whether or not they have estimates, and in "
+                         "each the inst_count most visible instances of each listed object (bop_toolkit, "
+                         "visib_gt_min -1); BOP 2019 thresholds (VSD delta 15 mm, taus and MSSD 0.05-0.5 x diameter, "
+                         "MSPD 5-50 px x width/640); estimate_errors: each scored estimate against its "
+                         "best-matching ground truth (least MSSD), nearest-rank quantiles";
+  }
   const auto created = create_directories_tracked(o.out);
   try {
-    write_file_atomic(o.out / "scores.json", scores.dump(2) + "\n");
+    write_file_atomic(o.out / "scores.json", scores_out.dump(2) + "\n");
     write_file_atomic(o.out / "errors.csv", csv);
   } catch (...) {
     fs::remove(o.out / "scores.json", ec);

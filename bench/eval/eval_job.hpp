@@ -1,14 +1,27 @@
 #pragma once
 // `binpick eval`: BOP scores of a BOP results CSV against a BOP dataset, as
 // bop_toolkit's eval_bop19 computes them (bench/metrics): AR_VSD, AR_MSSD,
-// AR_MSPD, AR over the targets with visib_fract >= 0.1, plus the errors of
-// each estimate against its best-matching ground truth.
+// AR_MSPD, AR, plus the errors of each estimate against its best-matching
+// ground truth.
 //   OUT/scores.json   the ARs, targets, estimates, and the spread of the
 //                     estimates' own errors (estimate_errors)
-//   OUT/errors.csv    per estimate: scene_id,im_id,obj_id,score,gt_index,te_mm,re_deg,adds_mm,mssd_mm,mspd_px
-// Models come from DATASET/models (obj_NNNNNN.ply + models_info.json with
-// diameters and symmetries). Written at the end; bad input writes nothing.
+//   OUT/errors.csv    per scored estimate: scene_id,im_id,obj_id,score,gt_index,te_mm,re_deg,adds_mm,mssd_mm,mspd_px
+// Which ground truth is a target:
+//   - with a BOP targets file (--targets, e.g. a BOP dataset's
+//     test_targets_bop19.json: scene_id, im_id, obj_id, inst_count), as
+//     bop_toolkit: the images it lists are scored, whether or not they have
+//     estimates; in each, the inst_count most visible instances of each listed
+//     object; estimates of other images are not scored;
+//   - without one (binpick's own sets have none), the images that have
+//     estimates, and in them every instance with visib_fract >= 0.1.
+// Models come from --models, else DATASET/models_eval (BOP's models for
+// evaluation) where it exists, else DATASET/models (obj_NNNNNN.ply +
+// models_info.json with diameters and symmetries). Scenes come from
+// DATASET/SPLIT/SSSSSS (--split; without it, the one split folder that holds
+// the scene, or DATASET/SSSSSS, or DATASET itself as the scene). Written at
+// the end; bad input writes nothing.
 #include <filesystem>
+#include <string>
 
 #include "bench/metrics/scores.hpp"
 
@@ -18,6 +31,9 @@ struct EvalOptions {
   std::filesystem::path dataset;    // BOP dataset root (models/, train_pbr/ or a split folder)
   std::filesystem::path estimates;  // scene_id,im_id,obj_id,score,R,t,time
   std::filesystem::path out;
+  std::string split;                // e.g. test, train_pbr; empty: the one split that holds each scene
+  std::filesystem::path targets;    // BOP targets JSON; empty: the images with estimates
+  std::filesystem::path models;     // empty: DATASET/models_eval, else DATASET/models
 };
 
 // The errors of the estimates, each against its best-matching ground truth

@@ -12,7 +12,7 @@ std::vector<SymTransform> symmetry_transforms(const Symmetries& syms, double max
   std::vector<SymTransform> cont;
   for (const ContinuousSymmetry& c : syms.continuous) {
     const int steps = static_cast<int>(std::ceil(M_PI / max_sym_disc_step));
-    for (int i = 0; i < steps; ++i) {  // bop_toolkit starts at i = 1 (see the header)
+    for (int i = 0; i < steps; ++i) {  // from the zero rotation, as bop_toolkit (see the header)
       const Eigen::Matrix3d R = Eigen::AngleAxisd(i * 2 * M_PI / steps, c.axis.normalized()).toRotationMatrix();
       cont.push_back({R, -R * c.offset_mm + c.offset_mm});
     }
@@ -56,13 +56,13 @@ double add(const Eigen::Matrix3d& R_est, const Eigen::Vector3d& t_est, const Eig
 
 double adds(const Eigen::Matrix3d& R_est, const Eigen::Vector3d& t_est, const Eigen::Matrix3d& R_gt,
             const Eigen::Vector3d& t_gt, const Points& pts) {
-  Points gt(pts.size());
-  for (size_t i = 0; i < pts.size(); ++i) gt[i] = R_gt * pts[i] + t_gt;
+  Points est(pts.size());
+  for (size_t i = 0; i < pts.size(); ++i) est[i] = R_est * pts[i] + t_est;
   double sum = 0;
   for (const auto& p : pts) {  // brute force: model vertex counts are small
-    const Eigen::Vector3d e = R_est * p + t_est;
+    const Eigen::Vector3d g = R_gt * p + t_gt;
     double best = std::numeric_limits<double>::infinity();
-    for (const auto& g : gt) best = std::min(best, (e - g).squaredNorm());
+    for (const auto& e : est) best = std::min(best, (g - e).squaredNorm());
     sum += std::sqrt(best);
   }
   return pts.empty() ? 0 : sum / pts.size();

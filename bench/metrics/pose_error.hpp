@@ -24,10 +24,10 @@ struct SymTransform {
 // bop_toolkit misc.get_symmetry_transformations: the identity, the discrete
 // symmetries, each combined with the continuous ones discretised to steps of
 // at most max_sym_disc_step (BOP: 0.01, as a fraction of the diameter; the
-// step count is ceil(pi / max_sym_disc_step)). One deviation: bop_toolkit
-// leaves the zero rotation out of a continuous symmetry, so a round ring's
-// exact pose scores a small non-zero MSSD; binpick keeps it (an exact pose
-// scores 0, as it must).
+// step count is ceil(pi / max_sym_disc_step)). The continuous steps start at
+// the zero rotation, so an exact round-ring pose scores 0; bop_toolkit's
+// releases before 2022 left it out ("Fix missing identity in
+// get_symmetry_transformations").
 std::vector<SymTransform> symmetry_transforms(const Symmetries& syms, double max_sym_disc_step = 0.01);
 
 double te(const Eigen::Vector3d& t_est, const Eigen::Vector3d& t_gt);                // mm
@@ -41,7 +41,9 @@ double te_sym(const Eigen::Matrix3d& R_est, const Eigen::Vector3d& t_est, const 
 // ADD (Hinterstoisser): mean distance of corresponding model points.
 double add(const Eigen::Matrix3d& R_est, const Eigen::Vector3d& t_est, const Eigen::Matrix3d& R_gt,
            const Eigen::Vector3d& t_gt, const Points& pts);
-// ADD-S (bop_toolkit "adi"): mean distance from each estimated point to the nearest ground-truth point.
+// ADD-S (bop_toolkit "adi", Hinterstoisser et al. 2012): mean distance from
+// each model point at the ground-truth pose to the nearest point at the
+// estimated pose. Not symmetric in the two poses.
 double adds(const Eigen::Matrix3d& R_est, const Eigen::Vector3d& t_est, const Eigen::Matrix3d& R_gt,
             const Eigen::Vector3d& t_gt, const Points& pts);
 // MSSD: min over symmetries of the max distance of corresponding points.
