@@ -305,6 +305,15 @@ TEST(Cli, RunOnSimulatedFramesWritesBopCsvJsonlAndOverlays) {
   EXPECT_NE(again.exit_code, 0);
   EXPECT_NE(again.output.find("not empty"), std::string::npos) << again.output;
   EXPECT_EQ(binpick::read_file(a / "estimates.csv"), csv);
+  // With verification off no pose passed it: estimates_verified.csv is not
+  // written (an empty one would read as every pose failing).
+  const fs::path c = fresh("run_c");
+  const CmdResult nv = run("run --source sim:" + cfg.string() + " --detector oracle --frames 2 --overlays 0 --no-verify --out " +
+                           c.string());
+  ASSERT_EQ(nv.exit_code, 0) << nv.output;
+  EXPECT_FALSE(fs::exists(c / "estimates_verified.csv"));
+  EXPECT_NE(nv.output.find("no estimates_verified.csv"), std::string::npos) << nv.output;
+  EXPECT_GE(lines(binpick::read_file(c / "estimates.csv")), 3);
 }
 
 TEST(Cli, RunReplaysARecordedBopScene) {

@@ -310,7 +310,8 @@ int main(int argc, char** argv) {
                   "plane %.2f, register %.2f, verify %.2f, total %.2f\n",
                   r.detector_runs / n, r.time_ms.encode / n, r.time_ms.filter_detect / n, r.time_ms.back_project / n,
                   r.time_ms.plane / n, r.time_ms.reg / n, r.time_ms.verify / n, r.time_ms.total / n);
-      std::printf("  wrote estimates.csv and estimates_verified.csv (BOP), detections.jsonl, frames.jsonl and overlays/\n");
+      std::printf("  wrote estimates.csv%s (BOP), detections.jsonl, frames.jsonl and overlays/\n",
+                  ropt.pipeline.verify.enabled ? " and estimates_verified.csv" : " (no estimates_verified.csv: --no-verify)");
       return 0;
     }
     if (cap->parsed()) {

@@ -314,7 +314,9 @@ RunReport run_pipeline_job(const RunOptions& o) {
   const auto created = create_directories_tracked(o.out / "overlays");
   try {
     write_file_atomic(o.out / "estimates.csv", csv);
-    write_file_atomic(o.out / "estimates_verified.csv", verified_csv);
+    // With verification off (--no-verify) no pose passed it: no file, rather
+    // than an empty one that reads as "every pose failed".
+    if (pp.verify.enabled) write_file_atomic(o.out / "estimates_verified.csv", verified_csv);
     write_file_atomic(o.out / "detections.jsonl", dets);
     write_file_atomic(o.out / "frames.jsonl", frames);
     for (const auto& [name, buf] : pngs) write_file_atomic(o.out / name, buf);

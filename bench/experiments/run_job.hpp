@@ -4,7 +4,8 @@
 //                     (R row-major, t in mm, time = the image's seconds)
 //   estimates_verified.csv  the same, only the poses that passed verification
 //                     (pipeline/verify): those binpick bench draws a pick
-//                     from whenever there are any (pick_pool)
+//                     from whenever there are any (pick_pool); not written
+//                     with verification off (--no-verify)
 //   detections.jsonl  one line per detection: box, filter level, plane fit,
 //                     registration diagnostics, stage times (and, for
 //                     simulated frames, the ground truth it matches)
