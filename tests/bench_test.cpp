@@ -102,6 +102,19 @@ ObjectEstimate true_pose_estimate(const scene::ObjectGroundTruth& g) {
   return e;
 }
 
+// A BOP dataset for binpick eval: one pile of 6 hex rings, 2 frames.
+fs::path eval_dataset(const std::string& name) {
+  DatasetOptions d;
+  d.config = pile_config("hex_ring", 6, 2);
+  d.out = temp(name);
+  d.scenes = 1;
+  d.frames_per_scene = 2;
+  d.coco = d.darknet = false;
+  d.progress = false;
+  run_dataset(d);
+  return d.out;
+}
+
 EvalOptions eval_options(const fs::path& dataset, const fs::path& estimates, const fs::path& out) {
   EvalOptions o;
   o.dataset = dataset, o.estimates = estimates, o.out = out;
@@ -624,15 +637,7 @@ TEST(PickLoop, BadInputIsAClearErrorAndWritesNothing) {
 // binpick eval on a BOP dataset: the true poses of every target score AR 1,
 // the same poses 8 mm off score less, a bad row is named by file:line.
 TEST(Eval, TruePosesScoreOneAndShiftedPosesLess) {
-  const fs::path ds = temp("eval_ds"), cfg = pile_config("hex_ring", 6, 2);
-  DatasetOptions d;
-  d.config = cfg;
-  d.out = ds;
-  d.scenes = 1;
-  d.frames_per_scene = 2;
-  d.coco = d.darknet = false;
-  d.progress = false;
-  run_dataset(d);
+  const fs::path ds = eval_dataset("eval_ds");
   const auto csv = [&](double shift_mm) {
     std::string s = "scene_id,im_id,obj_id,score,R,t,time\n";
     for (int im = 0; im < 2; ++im)
@@ -698,15 +703,7 @@ TEST(Eval, TruePosesScoreOneAndShiftedPosesLess) {
 // an image it does not list is not scored, and inst_count = k makes the k
 // most visible instances the targets. Scenes are found in their split.
 TEST(Eval, TargetsFileScoresItsImagesAsBopToolkit) {
-  const fs::path ds = temp("eval_targets_ds"), cfg = pile_config("hex_ring", 6, 2);
-  DatasetOptions d;
-  d.config = cfg;
-  d.out = ds;
-  d.scenes = 1;
-  d.frames_per_scene = 2;
-  d.coco = d.darknet = false;
-  d.progress = false;
-  run_dataset(d);
+  const fs::path ds = eval_dataset("eval_targets_ds");
   // Image 0's true poses, the most visible ring's with the highest score.
   const auto gts = read_bop_frame(ds / "train_pbr/000000", 0).objects;
   size_t most = 0;
