@@ -745,6 +745,13 @@ TEST(Eval, TargetsFileScoresItsImagesAsBopToolkit) {
   const EvalResult r = run(both, "train_pbr", "eval_t1");
   EXPECT_EQ(r.ar.targets, targets0 + targets1);
   EXPECT_NEAR(r.ar.ar, double(targets0) / (targets0 + targets1), 1e-9);
+  // The dataset's own targets file (bop_toolkit's enumerate_test_targets.py:
+  // each image's instances >= 10 % visible) is that list, and scores the same.
+  const fs::path own = ds / "test_targets_bop19.json";
+  EXPECT_EQ(nlohmann::json::parse(read_file(own)), nlohmann::json::parse(both));
+  EvalOptions own_options = eval_options(ds, est, temp("eval_t1own"));
+  own_options.targets = own;
+  EXPECT_NEAR(run_eval(own_options).ar.ar, r.ar.ar, 1e-12);
   // inst_count 1: the most visible ring is the one target, and the best-scored
   // estimate (the only one counted) is its pose.
   const EvalResult one = run("[{\"scene_id\": 0, \"im_id\": 0, \"obj_id\": 1, \"inst_count\": 1}]", "", "eval_t2");

@@ -174,6 +174,9 @@ TEST(Dataset, FieldNamesAndTypesAreBopToolkits) {
   EXPECT_EQ(mi["1"]["symmetries_discrete"].size(), 11u);
   EXPECT_EQ(mi["1"]["symmetries_discrete"][0].size(), 16u);
   EXPECT_TRUE(fs::exists(out / "models/obj_000001.ply"));
+  const json tg = json::parse(read_file(out / "test_targets_bop19.json"));
+  ASSERT_EQ(tg.size(), 1u);  // one image, one object
+  for (const char* k : {"im_id", "inst_count", "obj_id", "scene_id"}) EXPECT_TRUE(tg[0][k].is_number_integer()) << k;
   const cv::Mat d = cv::imread((sd / "depth/000000.png").string(), cv::IMREAD_UNCHANGED);
   EXPECT_EQ(d.type(), CV_16U);
   EXPECT_EQ(cv::imread((sd / "ir/000000.png").string(), cv::IMREAD_UNCHANGED).type(), CV_16U);
@@ -269,6 +272,32 @@ TEST(Dataset, DontCareBoxesAreTheRingsJustShortOfTheLabel) {
   EXPECT_GT(in_band, 0);  // the pile has rings in the band
   EXPECT_GT(labelled, 0);
   EXPECT_EQ(labels.size(), static_cast<size_t>(labelled));  // every label line is one of the rings
+}
+
+// test_targets_bop19.json, as bop_toolkit's enumerate_test_targets.py
+// makes it: per image, the instances at least 10 % visible. 14 rings in an
+// 80 mm bin bury some of them below that.
+TEST(Dataset, TargetsAreTheInstancesAtLeastTenPercentVisible) {
+  const fs::path cfg = temp("cfg_deep") / "deep.yaml", out = temp("deep");
+  fs::create_directories(cfg.parent_path());
+  std::ofstream(cfg) << "seed: 5\nbin:\n  inner_size_mm: [80, 80]\nobjects:\n  - model: " << BINPICK_SOURCE_DIR
+                     << "/assets/objects/hex_ring\n    count: 14\nsensor: " << BINPICK_SOURCE_DIR
+                     << "/assets/sensors/kinect_v2.yaml\n";
+  DatasetOptions o = options(out, 1, 2);
+  o.config = cfg;
+  o.coco = o.darknet = false;
+  run_dataset(o);
+  const json targets = json::parse(read_file(out / "test_targets_bop19.json"));
+  const json info = json::parse(read_file(out / "train_pbr/000000/scene_gt_info.json"));
+  ASSERT_EQ(targets.size(), 2u);
+  int buried = 0;
+  for (int im = 0; im < 2; ++im) {
+    int visible = 0;
+    for (const auto& e : info[std::to_string(im)]) visible += e["visib_fract"].get<double>() >= 0.1;
+    buried += static_cast<int>(info[std::to_string(im)].size()) - visible;
+    EXPECT_EQ(targets[im], json({{"im_id", im}, {"inst_count", visible}, {"obj_id", 1}, {"scene_id", 0}}));
+  }
+  EXPECT_GT(buried, 0);
 }
 
 TEST(Dataset, ResumeAfterAnInterruptionIsByteIdentical) {

@@ -414,7 +414,7 @@ int main(int argc, char** argv) {
       std::printf("dataset %s: %d frames written, %d already done, %d scenes in shard %s, %.1f s (%.2f frames/s)%s\n",
                   dopt.out.c_str(), r.frames_written, r.frames_skipped, r.scenes_in_shard, shard.c_str(), r.wall_s,
                   r.frames_written / std::max(r.wall_s, 1e-9),
-                  r.finalized ? "; all scenes done, COCO / Darknet lists / models written" : "");
+                  r.finalized ? "; all scenes done, COCO / Darknet lists / models / BOP targets written" : "");
       std::printf("  time: physics %.1f s, render + ground truth %.1f s, writing %.1f s (%.1f frames/s)\n", r.physics_s,
                   r.render_s, r.write_s, r.frames_written / std::max(r.write_s, 1e-9));
       return 0;

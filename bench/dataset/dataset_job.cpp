@@ -4,6 +4,7 @@
 
 #include <tbb/parallel_for.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <nlohmann/json.hpp>
@@ -260,6 +261,30 @@ void assemble_scene(const Layout& L, int scene, const std::vector<json>& recs) {
   write_json(sd / "scene_gt_binpick.json", bp);
 }
 
+// BOP 2019's target list of every frame (bop_toolkit's
+// scripts/enumerate_test_targets.py): per image, each object id with the
+// number of its instances at least 10 % visible, in the order the image's
+// ground truth first names them. Its images are train_pbr's (binpick's one
+// split); the name is the one bop_toolkit and `binpick eval --targets` expect.
+json bop19_targets(const Layout& L, const DatasetOptions& o) {
+  constexpr double kMinVisibFract = 0.1;  // bop_toolkit's min_visib_fract
+  json targets = json::array();
+  for (int s = 0; s < o.scenes; ++s)
+    for (const auto& r : scene_records(L, s, o.frames_per_scene)) {
+      std::vector<std::pair<int, int>> counts;  // (obj_id, inst_count), first-named order
+      for (size_t g = 0; g < r["scene_gt"].size(); ++g) {
+        if (r["scene_gt_info"][g]["visib_fract"].get<double>() < kMinVisibFract) continue;
+        const int obj_id = r["scene_gt"][g]["obj_id"].get<int>();
+        auto it = std::find_if(counts.begin(), counts.end(), [&](const auto& c) { return c.first == obj_id; });
+        if (it == counts.end()) counts.emplace_back(obj_id, 1);
+        else ++it->second;
+      }
+      for (const auto& [obj_id, n] : counts)
+        targets.push_back({{"im_id", r["frame"].get<int>()}, {"inst_count", n}, {"obj_id", obj_id}, {"scene_id", s}});
+    }
+  return targets;
+}
+
 void finalize(const Layout& L, const DatasetOptions& o, const ExperimentSpec& spec, const ExperimentModels& models) {
   const auto& cam = spec.sensor.camera;
   if (o.bop) {
@@ -291,6 +316,7 @@ void finalize(const Layout& L, const DatasetOptions& o, const ExperimentSpec& sp
       info[std::to_string(i + 1)] = e;
     }
     write_json(L.root / "models" / "models_info.json", info);
+    write_json(L.root / "test_targets_bop19.json", bop19_targets(L, o));
   }
   json coco = {{"info", {{"description", "binpick synthetic bin-picking set"}, {"version", "1"}}},
                {"images", json::array()}, {"annotations", json::array()}, {"categories", json::array()}};

@@ -4,6 +4,8 @@
 //
 // Layout of DIR:
 //   camera.json, models/{obj_000001.ply, models_info.json}           BOP
+//   test_targets_bop19.json                                          BOP 2019 targets of every frame
+//       (instances >= 10 % visible; bop_toolkit's enumerate_test_targets.py)
 //   train_pbr/SSSSSS/{scene_camera,scene_gt,scene_gt_info}.json       BOP, per scene
 //   train_pbr/SSSSSS/{depth,ir,mask,mask_visib}/*.png                 BOP (+ ir)
 //   train_pbr/SSSSSS/scene_gt_binpick.json                            binpick ids + topmost

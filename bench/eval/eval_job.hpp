@@ -12,7 +12,7 @@
 //     bop_toolkit: the images it lists are scored, whether or not they have
 //     estimates; in each, the inst_count most visible instances of each listed
 //     object; estimates of other images are not scored;
-//   - without one (binpick's own sets have none), the images that have
+//   - without one, the images that have
 //     estimates, and in them every instance with visib_fract >= 0.1.
 // Models come from --models, else DATASET/models_eval (BOP's models for
 // evaluation) where it exists, else DATASET/models (obj_NNNNNN.ply +
