@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <stdexcept>
@@ -687,14 +688,28 @@ TEST(Eval, TruePosesScoreOneAndShiftedPosesLess) {
   EXPECT_TRUE(std::isnan(none.errors.mssd_median_mm));
   EXPECT_TRUE(nlohmann::json::parse(read_file(none_out / "scores.json"))["estimate_errors"]["te_mm"]["median"]
                   .is_null());
-  std::ofstream(est) << "scene_id,im_id,obj_id,score,R,t,time\n0,0,1,1.0,1 0 0,0 0 600,0.1\n";
-  try {
-    run_eval(eval_options(ds, est, temp("eval_out3")));
-    ADD_FAILURE() << "no error";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("eval_est.csv:2"), std::string::npos) << e.what();
+  // Bad rows name file:line, and nothing is written: R short of 9 values or
+  // with a 10th, an id that is not a whole number, a NaN, a reflection, a
+  // garbled rotation.
+  for (const std::string bad : {"0,0,1,1.0,1 0 0,0 0 600,0.1", "0,0,1,1.0,1 0 0 0 1 0 0 0 1 0,0 0 600,0.1",
+                                "0.5,0,1,1.0,1 0 0 0 1 0 0 0 1,0 0 600,0.1", "0,0,1,1.0,1 0 0 0 1 0 0 0 1,nan 0 600,0.1",
+                                "0,0,1,1.0,1 0 0 0 1 0 0 0 -1,0 0 600,0.1", "0,0,1,1.0,1 0 0 0 1 0 0 0.5 1,0 0 600,0.1"}) {
+    std::ofstream(est) << "scene_id,im_id,obj_id,score,R,t,time\n" << bad << "\n";
+    try {
+      run_eval(eval_options(ds, est, temp("eval_out3")));
+      ADD_FAILURE() << "no error for " << bad;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("eval_est.csv:2"), std::string::npos) << e.what();
+    }
+    EXPECT_FALSE(fs::exists(temp("eval_out3")));
   }
-  EXPECT_FALSE(fs::exists(temp("eval_out3")));
+  // A file with CRLF line ends reads as with LF.
+  {
+    std::string crlf;
+    for (char c : csv(0)) crlf += c == '\n' ? std::string("\r\n") : std::string(1, c);
+    std::ofstream(est) << crlf;
+    EXPECT_NEAR(run_eval(eval_options(ds, est, temp("eval_crlf"))).ar.ar, 1.0, 1e-9);
+  }
   fs::remove_all(ds);
 }
 
@@ -763,7 +778,9 @@ TEST(Eval, TargetsFileScoresItsImagesAsBopToolkit) {
   EXPECT_EQ(only1.ar.ar, 0);
   EXPECT_EQ(nlohmann::json::parse(read_file(out3 / "scores.json"))["estimates_not_scored"], int(gts.size()));
   // Bad targets name the file; nothing is written.
-  for (const std::string bad : {"{\"scene_id\": 0}", "[{\"scene_id\": 0, \"im_id\": 0}]", "not json"}) {
+  for (const std::string bad : {"{\"scene_id\": 0}", "[{\"scene_id\": 0, \"im_id\": 0}]", "not json",
+                                "[{\"scene_id\": 0, \"im_id\": 0, \"obj_id\": 1, \"inst_count\": 2.5}]",
+                                "[{\"scene_id\": 0, \"im_id\": 0, \"obj_id\": 1, \"inst_count\": 0}]"}) {
     try {
       run(bad, "", "eval_t4");
       ADD_FAILURE() << "no error for " << bad;
@@ -787,5 +804,51 @@ TEST(Eval, TargetsFileScoresItsImagesAsBopToolkit) {
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("split val"), std::string::npos) << e.what();
   }
+  fs::remove_all(ds);
+}
+
+// A broken dataset file is a clear error naming the file and the entry, and
+// eval writes nothing: an instance without its pose, a scene_gt_info.json
+// that lists fewer instances than scene_gt.json, and models_info.json
+// without a diameter, with a key that is no obj_id, or with a symmetry that
+// is not a 4x4 matrix.
+TEST(Eval, BrokenDatasetFilesAreClearErrors) {
+  const fs::path ds = eval_dataset("eval_broken_ds");
+  const fs::path est = temp("eval_broken_est.csv");
+  std::ofstream(est) << "scene_id,im_id,obj_id,score,R,t,time\n0,0,1,1.0,1 0 0 0 1 0 0 0 1,0 0 600,0.1\n";
+  const fs::path sd = ds / "train_pbr/000000";
+  const auto edit = [](const fs::path& file, const std::function<void(nlohmann::json&)>& change) {
+    nlohmann::json j = nlohmann::json::parse(read_file(file));
+    change(j);
+    std::ofstream(file) << j.dump();
+  };
+  struct Case {
+    fs::path file;
+    std::function<void(nlohmann::json&)> change;
+    std::string says;
+  };
+  const std::vector<Case> cases = {
+      {sd / "scene_gt.json", [](nlohmann::json& j) { j["0"][1].erase("cam_t_m2c"); }, "image 0, instance 1"},
+      {sd / "scene_gt_info.json", [](nlohmann::json& j) { j["0"].erase(0); }, "entries for the"},
+      {sd / "scene_gt_info.json", [](nlohmann::json& j) { j["0"][2].erase("visib_fract"); }, "image 0, instance 2"},
+      {ds / "models/models_info.json", [](nlohmann::json& j) { j["1"].erase("diameter"); }, "object \"1\""},
+      {ds / "models/models_info.json", [](nlohmann::json& j) { j["one"] = j["1"]; }, "object \"one\""},
+      {ds / "models/models_info.json", [](nlohmann::json& j) { j["1"]["symmetries_discrete"][0].erase(15); },
+       "16 numbers"}};
+  for (const Case& c : cases) {
+    const std::string kept = read_file(c.file);
+    edit(c.file, c.change);
+    try {
+      run_eval(eval_options(ds, est, temp("eval_broken_out")));
+      ADD_FAILURE() << "no error for " << c.file << " (" << c.says << ")";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(c.file.filename().string()), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(c.says), std::string::npos) << e.what();
+    }
+    EXPECT_FALSE(fs::exists(temp("eval_broken_out")));
+    std::ofstream(c.file) << kept;
+  }
+  // The files put back, the same estimate scores again.
+  EXPECT_NO_THROW(run_eval(eval_options(ds, est, temp("eval_broken_out"))));
   fs::remove_all(ds);
 }

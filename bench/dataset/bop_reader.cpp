@@ -29,7 +29,9 @@ std::string id6(int i) {
   return b;
 }
 
-cv::Rect rect(const nlohmann::json& j) { return {j[0].get<int>(), j[1].get<int>(), j[2].get<int>(), j[3].get<int>()}; }
+cv::Rect rect(const nlohmann::json& j) {
+  return {j.at(0).get<int>(), j.at(1).get<int>(), j.at(2).get<int>(), j.at(3).get<int>()};
+}
 
 }  // namespace
 
@@ -47,20 +49,36 @@ BopFrame read_bop_frame(const fs::path& dir, int im_id) {
   f.depth_scale = cam[key].value("depth_scale", 1.0);
   f.depth_mm = frame.depth_mm;
   f.ir = frame.ir;
+  // scene_gt_info.json describes the same instances, one entry each, in order.
+  if (!info.contains(key) || !info[key].is_array() || !gt[key].is_array() || info[key].size() != gt[key].size())
+    throw make_error((dir / "scene_gt_info.json").string(),
+                     "image " + key + ": " + std::to_string(info.contains(key) ? info[key].size() : 0) +
+                         " entries for the " + std::to_string(gt[key].size()) + " of scene_gt.json",
+                     "Regenerate scene_gt_info.json (bop_toolkit's calc_gt_info.py) for this scene");
   for (size_t g = 0; g < gt[key].size(); ++g) {
-    const auto& e = gt[key][g];
     BopObjectGt o;
-    o.obj_id = e["obj_id"].get<int>();
-    for (int i = 0; i < 9; ++i) o.R_cam_obj(i / 3, i % 3) = e["cam_R_m2c"][i].get<double>();
-    for (int i = 0; i < 3; ++i) o.t_cam_obj_mm[i] = e["cam_t_m2c"][i].get<double>();
-    if (info.contains(key) && g < info[key].size()) {
+    const std::string where = "image " + key + ", instance " + std::to_string(g);
+    try {
+      const auto& e = gt[key][g];
+      o.obj_id = e.at("obj_id").get<int>();
+      for (int i = 0; i < 9; ++i) o.R_cam_obj(i / 3, i % 3) = e.at("cam_R_m2c").at(i).get<double>();
+      for (int i = 0; i < 3; ++i) o.t_cam_obj_mm[i] = e.at("cam_t_m2c").at(i).get<double>();
+    } catch (const nlohmann::json::exception& ex) {
+      throw make_error((dir / "scene_gt.json").string() + ": " + where, std::string("bad entry: ") + ex.what(),
+                       "Each entry needs obj_id, cam_R_m2c (9 numbers) and cam_t_m2c (3 numbers)");
+    }
+    try {
       const auto& n = info[key][g];
-      o.bbox_obj = rect(n["bbox_obj"]);
-      o.bbox_visib = rect(n["bbox_visib"]);
-      o.px_count_all = n["px_count_all"].get<int>();
-      o.px_count_valid = n["px_count_valid"].get<int>();
-      o.px_count_visib = n["px_count_visib"].get<int>();
-      o.visib_fract = n["visib_fract"].get<double>();
+      o.bbox_obj = rect(n.at("bbox_obj"));
+      o.bbox_visib = rect(n.at("bbox_visib"));
+      o.px_count_all = n.at("px_count_all").get<int>();
+      o.px_count_valid = n.at("px_count_valid").get<int>();
+      o.px_count_visib = n.at("px_count_visib").get<int>();
+      o.visib_fract = n.at("visib_fract").get<double>();
+    } catch (const nlohmann::json::exception& ex) {
+      throw make_error((dir / "scene_gt_info.json").string() + ": " + where, std::string("bad entry: ") + ex.what(),
+                       "Each entry needs bbox_obj, bbox_visib (4 integers), px_count_all, px_count_valid, "
+                       "px_count_visib and visib_fract");
     }
     o.mask_visib = cv::imread((dir / "mask_visib" / (id6(im_id) + "_" + id6(static_cast<int>(g)) + ".png")).string(),
                               cv::IMREAD_GRAYSCALE);

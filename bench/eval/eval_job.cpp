@@ -36,24 +36,43 @@ std::map<int, BopModel> load_bop_models(const fs::path& dir) {
     throw make_error(info_file.string(), std::string("malformed JSON: ") + e.what(), "Regenerate the dataset's models");
   }
   std::map<int, BopModel> out;
+  if (!info.is_object())
+    throw make_error(info_file.string(), "not an object of obj_id -> model info", "Regenerate the dataset's models");
   for (auto it = info.begin(); it != info.end(); ++it) {
-    const int id = std::stoi(it.key());
+    const std::string where = info_file.string() + ": object \"" + it.key() + "\"";
+    size_t used = 0;
+    int id = -1;
+    try {
+      id = std::stoi(it.key(), &used);
+    } catch (const std::exception&) {
+    }
+    if (id < 0 || used != it.key().size())
+      throw make_error(where, "the key is not an obj_id", "Keys of models_info.json are object ids, e.g. \"1\"");
     char name[32];
     std::snprintf(name, sizeof(name), "obj_%06d.ply", id);
     BopModel m;
     m.mesh = load_mesh(dir / name);
-    m.diameter_mm = it.value().at("diameter").get<double>();
     Symmetries s;
-    for (const auto& d : it.value().value("symmetries_discrete", json::array())) {
-      Eigen::Matrix4d T;
-      for (int k = 0; k < 16; ++k) T(k / 4, k % 4) = d.at(k).get<double>();
-      s.discrete.push_back(T);
+    try {
+      m.diameter_mm = it.value().at("diameter").get<double>();
+      for (const auto& d : it.value().value("symmetries_discrete", json::array())) {
+        if (d.size() != 16) throw std::invalid_argument("a discrete symmetry is not 16 numbers (a 4x4 matrix, row-major)");
+        Eigen::Matrix4d T;
+        for (int k = 0; k < 16; ++k) T(k / 4, k % 4) = d.at(k).get<double>();
+        s.discrete.push_back(T);
+      }
+      for (const auto& c : it.value().value("symmetries_continuous", json::array())) {
+        ContinuousSymmetry cs;
+        for (int k = 0; k < 3; ++k) cs.axis[k] = c.at("axis").at(k), cs.offset_mm[k] = c.at("offset").at(k);
+        s.continuous.push_back(cs);
+      }
+    } catch (const std::exception& e) {
+      throw make_error(where, std::string("bad model info: ") + e.what(),
+                       "Each object needs its diameter (mm) and may have symmetries_discrete (4x4 matrices, "
+                       "row-major) and symmetries_continuous ({axis, offset}), as BOP's models_info.json");
     }
-    for (const auto& c : it.value().value("symmetries_continuous", json::array())) {
-      ContinuousSymmetry cs;
-      for (int k = 0; k < 3; ++k) cs.axis[k] = c.at("axis").at(k), cs.offset_mm[k] = c.at("offset").at(k);
-      s.continuous.push_back(cs);
-    }
+    if (!(m.diameter_mm > 0) || !std::isfinite(m.diameter_mm))
+      throw make_error(where, "diameter must be a positive number of mm", "Fix the object's diameter");
     m.syms = metrics::symmetry_transforms(s);
     out[id] = std::move(m);
   }
@@ -80,23 +99,45 @@ std::map<std::pair<int, int>, std::vector<Estimate>> read_estimates(const fs::pa
     std::vector<std::string> f;
     std::stringstream ss(line);
     for (std::string c; std::getline(ss, c, ',');) f.push_back(c);
+    if (!f.empty() && !f.back().empty() && f.back().back() == '\r') f.back().pop_back();  // CRLF files
     Estimate e;
     int scene = 0, im = 0;
-    bool ok = f.size() >= 6;
-    try {
-      if (ok) {
-        scene = std::stoi(f[0]), im = std::stoi(f[1]), e.obj_id = std::stoi(f[2]), e.score = std::stod(f[3]);
-        std::istringstream r(f[4]), t(f[5]);
-        for (int k = 0; k < 9; ++k) ok = ok && static_cast<bool>(r >> e.R(k / 3, k % 3));
-        for (int k = 0; k < 3; ++k) ok = ok && static_cast<bool>(t >> e.t(k));
+    // Each field whole: "1.5" is no id, and R holds exactly 9 finite numbers.
+    const auto integer = [](const std::string& c, int& v) {
+      size_t used = 0;
+      try {
+        v = std::stoi(c, &used);
+      } catch (const std::exception&) {
+        return false;
       }
-    } catch (const std::exception&) {
-      ok = false;
-    }
+      return used == c.size() && v >= 0;
+    };
+    const auto numbers = [](const std::string& c, double* v, int count) {
+      std::istringstream in(c);
+      for (int k = 0; k < count; ++k)
+        if (!(in >> v[k]) || !std::isfinite(v[k])) return false;
+      std::string rest;
+      return !(in >> rest);
+    };
+    double R[9], t[3], score = 0;
+    bool ok = f.size() >= 6 && integer(f[0], scene) && integer(f[1], im) && integer(f[2], e.obj_id) &&
+              numbers(f[3], &score, 1) && numbers(f[4], R, 9) && numbers(f[5], t, 3);
     if (!ok)
       throw make_error(file.string() + ":" + std::to_string(n),
                        "not a BOP results row (scene_id,im_id,obj_id,score,R (9 values),t (3 values),time)",
                        "Fix or remove the row");
+    e.score = score;
+    for (int k = 0; k < 9; ++k) e.R(k / 3, k % 3) = R[k];
+    for (int k = 0; k < 3; ++k) e.t(k) = t[k];
+    // A rotation printed with 4 decimals or more is orthonormal to ~1e-4; a
+    // garbled matrix (a value lost or moved) is off by far more than 0.01,
+    // and a reflection has det -1.
+    const double off = (e.R.transpose() * e.R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff();
+    if (off > 1e-2 || e.R.determinant() < 0)
+      throw make_error(file.string() + ":" + std::to_string(n),
+                       "R is not a rotation (|R^T R - I| up to " + std::to_string(off) + ", det " +
+                           std::to_string(e.R.determinant()) + ")",
+                       "R must be the rotation cam_R_m2c, row-major, with 4 decimals or more");
     out[{scene, im}].push_back(e);
   }
   return out;
@@ -145,10 +186,19 @@ Targets read_targets(const fs::path& file) {
   for (size_t k = 0; k < j.size(); ++k) {
     try {
       const json& r = j[k];
-      t[{r.at("scene_id").get<int>(), r.at("im_id").get<int>()}][r.at("obj_id").get<int>()] += r.at("inst_count").get<int>();
-    } catch (const json::exception& e) {
+      int v[4];
+      const char* keys[4] = {"scene_id", "im_id", "obj_id", "inst_count"};
+      for (int i = 0; i < 4; ++i) {
+        const json& x = r.at(keys[i]);
+        if (!x.is_number_integer() || x.get<long long>() < (i == 3 ? 1 : 0) || x.get<long long>() > 1000000000)
+          throw std::invalid_argument(std::string(keys[i]) + " is " + x.dump() + ", not an integer >= " +
+                                      (i == 3 ? "1" : "0"));
+        v[i] = x.get<int>();
+      }
+      t[{v[0], v[1]}][v[2]] += v[3];
+    } catch (const std::exception& e) {
       throw make_error(file.string() + ": entry " + std::to_string(k), std::string("bad target: ") + e.what(),
-                       "Each entry needs integer scene_id, im_id, obj_id and inst_count");
+                       "Each entry needs integer scene_id, im_id, obj_id (>= 0) and inst_count (>= 1)");
     }
   }
   return t;
