@@ -191,8 +191,8 @@ Targets read_targets(const fs::path& file) {
       for (int i = 0; i < 4; ++i) {
         const json& x = r.at(keys[i]);
         if (!x.is_number_integer() || x.get<long long>() < (i == 3 ? 1 : 0) || x.get<long long>() > 1000000000)
-          throw std::invalid_argument(std::string(keys[i]) + " is " + x.dump() + ", not an integer >= " +
-                                      (i == 3 ? "1" : "0"));
+          throw std::invalid_argument(std::string(keys[i]) + " is " + x.dump() + ", not an integer from " +
+                                      (i == 3 ? "1" : "0") + " to 1000000000");
         v[i] = x.get<int>();
       }
       t[{v[0], v[1]}][v[2]] += v[3];
