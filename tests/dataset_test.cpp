@@ -431,4 +431,39 @@ TEST(FileSource, MissingOrBrokenInputIsAClearError) {
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("depth/000000.png"), std::string::npos) << e.what();
   }
+  // A camera that cannot be: each names the file and the image.
+  for (const std::string bad : {"{}", "{\"a\": {\"cam_K\": [365, 0, 254, 0, 365, 205, 0, 0, 1]}}",
+                                "{\"0\": {\"cam_K\": [0, 0, 254, 0, 365, 205, 0, 0, 1], \"depth_scale\": 0.1}}",
+                                "{\"0\": {\"cam_K\": [365, 0, 254, 0, 365, 205, 0, 0, 1], \"depth_scale\": 0}}"}) {
+    std::ofstream(d / "scene_camera.json") << bad;
+    try {
+      FileSource{d};
+      ADD_FAILURE() << "accepted " << bad;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("scene_camera.json"), std::string::npos) << e.what();
+    }
+  }
+  // With ir/, every frame needs its own 16-bit IR image: a lost one or an
+  // 8-bit one is an error, not a frame without IR.
+  std::ofstream(d / "scene_camera.json")
+      << "{\"0\": {\"cam_K\": [365, 0, 254, 0, 365, 205, 0, 0, 1], \"depth_scale\": 0.1},"
+         " \"1\": {\"cam_K\": [365, 0, 254, 0, 365, 205, 0, 0, 1], \"depth_scale\": 0.1}}";
+  fs::create_directories(d / "depth");
+  fs::create_directories(d / "ir");
+  for (const char* n : {"000000.png", "000001.png"})
+    cv::imwrite((d / "depth" / n).string(), cv::Mat(424, 512, CV_16U, cv::Scalar(7000)));
+  cv::imwrite((d / "ir/000000.png").string(), cv::Mat(424, 512, CV_16U, cv::Scalar(20000)));
+  const FileSource with_ir(d);
+  EXPECT_EQ(with_ir.read(0).ir.at<float>(10, 10), 20000.0f);
+  EXPECT_THROW(with_ir.read(1), Error);
+  cv::imwrite((d / "ir/000001.png").string(), cv::Mat(424, 512, CV_8U, cv::Scalar(200)));
+  try {
+    with_ir.read(1);
+    ADD_FAILURE() << "an 8-bit IR image was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("ir/000001.png"), std::string::npos) << e.what();
+  }
+  // Without ir/, IR is zeros.
+  fs::remove_all(d / "ir");
+  EXPECT_EQ(cv::countNonZero(FileSource(d).read(1).ir), 0);
 }

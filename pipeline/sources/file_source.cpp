@@ -26,8 +26,16 @@ FileSource::FileSource(const fs::path& dir) : dir_(dir) {
   std::vector<std::pair<int, Cam>> entries;
   for (auto it = j.begin(); it != j.end(); ++it) {
     Cam c;
+    const std::string where = cam_file.string() + ": image " + it.key();
+    size_t used = 0;
+    int id = -1;
     try {
-      const int id = std::stoi(it.key());
+      id = std::stoi(it.key(), &used);
+    } catch (const std::exception&) {
+    }
+    if (id < 0 || used != it.key().size())
+      throw make_error(where, "the key is not an image id", "Keys of scene_camera.json are image ids, e.g. \"0\"");
+    try {
       const auto& K = it.value().at("cam_K");
       c.camera.fx = K.at(0).get<double>();
       c.camera.cx = K.at(2).get<double>();
@@ -43,12 +51,23 @@ FileSource::FileSource(const fs::path& dir) : dir_(dir) {
         c.camera.p2 = d.at(3).get<double>();
         c.camera.k3 = d.at(4).get<double>();
       }
-      entries.emplace_back(id, c);
     } catch (const std::exception& e) {
-      throw make_error(cam_file.string() + ": image " + it.key(), std::string("bad entry: ") + e.what(),
-                       "Each entry needs cam_K (9 numbers) and depth_scale");
+      throw make_error(where, std::string("bad entry: ") + e.what(), "Each entry needs cam_K (9 numbers) and depth_scale");
     }
+    const CameraModel& k = c.camera;
+    if (!(k.fx > 0) || !(k.fy > 0) || !std::isfinite(k.fx) || !std::isfinite(k.fy) || !std::isfinite(k.cx) ||
+        !std::isfinite(k.cy))
+      throw make_error(where, "cam_K needs fx, fy > 0 and finite cx, cy",
+                       "cam_K is [fx, 0, cx, 0, fy, cy, 0, 0, 1] in pixels");
+    if (!(c.depth_scale > 0) || !std::isfinite(c.depth_scale))
+      throw make_error(where, "depth_scale must be > 0 (mm per PNG unit)", "BOP's is e.g. 0.1 or 1");
+    entries.emplace_back(id, c);
   }
+  if (entries.empty())
+    throw make_error(cam_file.string(), "lists no images", "Pass a BOP scene folder with at least one frame");
+  // A scene with ir/ has an IR image for every frame; a missing one is a
+  // lost file, not a frame without IR.
+  has_ir_ = fs::is_directory(dir / "ir", ec) && !fs::is_empty(dir / "ir", ec);
   std::sort(entries.begin(), entries.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
   for (auto& [id, c] : entries) {
     ids_.push_back(id);
@@ -74,10 +93,11 @@ Frame FileSource::read(int im_id) const {
   f.camera.height = d16.rows;
   const fs::path ipath = dir_ / "ir" / name;
   std::error_code ec;
-  if (fs::exists(ipath, ec)) {
+  if (has_ir_ || fs::exists(ipath, ec)) {
     const cv::Mat ir = cv::imread(ipath.string(), cv::IMREAD_UNCHANGED);
-    if (ir.empty() || ir.size() != d16.size())
-      throw make_error(ipath.string(), "unreadable or not the depth image's size", "");
+    if (ir.empty() || ir.size() != d16.size() || ir.type() != CV_16U)
+      throw make_error(ipath.string(), "missing, unreadable, or not a 16-bit IR PNG of the depth image's size",
+                       "IR images are uint16 PNGs (Kinect v2 amplitude, 0-65535), one per depth image");
     ir.convertTo(f.ir, CV_32F);
   } else {
     f.ir = cv::Mat(d16.size(), CV_32F, cv::Scalar(0));

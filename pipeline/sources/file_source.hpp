@@ -1,7 +1,8 @@
 #pragma once
 // Recorded frames in the BOP scene layout: scene_camera.json (cam_K,
 // depth_scale, optional cam_dist = OpenCV k1 k2 p1 p2 k3), depth/IIIIII.png
-// (uint16 x depth_scale = mm) and ir/IIIIII.png when present. binpick's own
+// (uint16 x depth_scale = mm) and ir/IIIIII.png (uint16) when the scene has
+// ir/ (then one per frame; without ir/ the IR is zeros). binpick's own
 // datasets and any recording saved in that layout replay through it.
 #include <filesystem>
 #include <string>
@@ -14,7 +15,9 @@ namespace binpick {
 
 class FileSource {
  public:
-  // Throws binpick::Error if the folder or its scene_camera.json is missing or malformed.
+  // Throws binpick::Error if the folder or its scene_camera.json is missing or
+  // malformed: no images, an id that is not a whole number, fx or fy <= 0,
+  // depth_scale <= 0.
   explicit FileSource(const std::filesystem::path& scene_dir);
   // The next frame in image-id order; false when all frames were read.
   // Throws binpick::Error naming the file for a missing or malformed image.
@@ -30,6 +33,7 @@ class FileSource {
   std::filesystem::path dir_;
   std::vector<int> ids_;
   std::vector<Cam> cams_;  // parallel to ids_
+  bool has_ir_ = false;    // ir/ holds images: every frame needs its own
   size_t next_ = 0;
 };
 
