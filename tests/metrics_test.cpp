@@ -3,9 +3,12 @@
 
 #include <cmath>
 #include <filesystem>
+#include <tuple>
+#include <vector>
 
 #include "bench/metrics/pose_error.hpp"
 #include "bench/metrics/scores.hpp"
+#include "sim/render/ray_scene.hpp"
 
 using namespace binpick;
 using namespace binpick::metrics;
@@ -148,6 +151,49 @@ TEST(PoseError, RenderedPlaneHasItsDepth) {
   EXPECT_EQ(d.at(10, 10), 0.f);
   // 200 mm at 1000 mm is 73 px wide.
   EXPECT_NEAR(d.u1 - d.u0 + 1, 365.456 * 0.2, 1.5);
+}
+
+// VSD's rasteriser against a second, independent renderer: Embree's ray
+// cast of the same mesh (the simulator's, sim/render) through each pixel
+// centre. Both agree on which pixels the ring covers and on their depth,
+// for both rings at poses from face-on to steeply tilted (when written: 0
+// pixels apart in all 8 cases, 205-654 pixels each, depths within 0.0006 mm).
+TEST(PoseError, RasteriserDepthIsEmbreesRayCast) {
+  const Eigen::Matrix3d K = kinect_K();
+  for (const ObjectModel* m : {&hex(), &round_ring()}) {
+    render::RayScene scene({&m->mesh}, {0.5f});
+    for (const auto& [axis, deg, t] : std::vector<std::tuple<Eigen::Vector3d, double, Eigen::Vector3d>>{
+             {Eigen::Vector3d::UnitX(), 0, {0, 0, 700}},
+             {Eigen::Vector3d(1, 2, 0).normalized(), 17, {20, -10, 600}},
+             {Eigen::Vector3d(-2, 1, 0.5).normalized(), 55, {-80, 60, 800}},
+             {Eigen::Vector3d(0, 1, 0), 80, {60, 30, 650}}}) {
+      const Eigen::Matrix3d R = Eigen::AngleAxisd(deg * M_PI / 180, axis).toRotationMatrix() * rot_z(deg / 3);
+      Isometry3 T_cam_obj = Isometry3::Identity();
+      T_cam_obj.linear() = R;
+      T_cam_obj.translation() = t;
+      scene.set_instances({{0, 0, T_cam_obj}});  // world = camera
+      const DepthImage d = render_depth(m->mesh, R, t, K, 512, 424);
+      int both = 0, raster_only = 0, ray_only = 0;
+      double worst_mm = 0;
+      for (int v = 0; v < 424; ++v)
+        for (int u = 0; u < 512; ++u) {
+          const Eigen::Vector3f dir(float((u - K(0, 2)) / K(0, 0)), float((v - K(1, 2)) / K(1, 1)), 1.f);
+          const render::Hit h = scene.cast(Eigen::Vector3f::Zero(), dir);
+          const bool ray = h.object_id == 0, raster = d.at(u, v) > 0;
+          if (ray && raster) {
+            ++both;
+            worst_mm = std::max(worst_mm, std::abs(double(h.t) - d.at(u, v)));
+          }
+          raster_only += raster && !ray;
+          ray_only += ray && !raster;
+        }
+      SCOPED_TRACE(m->class_name + " at " + std::to_string(deg) + " deg");
+      EXPECT_GT(both, 150);
+      EXPECT_LT(worst_mm, 0.01);  // float rays at 600-800 mm
+      // A pixel centre within float rounding of an edge may fall either way.
+      EXPECT_LE(raster_only + ray_only, 2) << raster_only << " raster only, " << ray_only << " ray only of " << both;
+    }
+  }
 }
 
 TEST(PoseError, VsdKnownCases) {
