@@ -666,6 +666,31 @@ TEST(Eval, TruePosesScoreOneAndShiftedPosesLess) {
 
   std::ofstream(est) << csv(8);
   const EvalResult off = run_eval(eval_options(ds, est, temp("eval_out2")));
+  // VSD's renders at bop_toolkit's pixel centres (x + 0.5 of K, the
+  // default) or at K's integer ones: only AR_VSD may move, and scores.json
+  // says which.
+  const fs::path out_half = temp("eval_out2h"), out_int = temp("eval_out2i");
+  EvalOptions integer_pixels = eval_options(ds, est, out_int);
+  integer_pixels.vsd_integer_pixel_centres = true;
+  const EvalResult off_i = run_eval(integer_pixels);
+  const EvalResult off_h = run_eval(eval_options(ds, est, out_half));
+  EXPECT_EQ(off_i.ar.ar_mssd, off_h.ar.ar_mssd);
+  EXPECT_EQ(off_i.ar.ar_mspd, off_h.ar.ar_mspd);
+  // 2 mm off, the renders' half pixel shows: this dataset's depth was ray
+  // cast through K's integer pixel centres, so those renders line up with
+  // it and score more of the estimates right (when written: AR_VSD 0.557
+  // against 0.523).
+  std::ofstream(est) << csv(2);
+  EvalOptions near_i = eval_options(ds, est, temp("eval_out2ni"));
+  near_i.vsd_integer_pixel_centres = true;
+  const double near_int = run_eval(near_i).ar.ar_vsd,
+               near_half = run_eval(eval_options(ds, est, temp("eval_out2nh"))).ar.ar_vsd;
+  EXPECT_GT(near_int, near_half + 0.01);
+  const auto centres = [](const fs::path& out) {
+    return nlohmann::json::parse(read_file(out / "scores.json"))["vsd_pixel_centres"].get<std::string>();
+  };
+  EXPECT_EQ(centres(out_int).rfind("integer", 0), 0u);
+  EXPECT_EQ(centres(out_half).rfind("bop_toolkit", 0), 0u);
   EXPECT_LT(off.ar.ar, 0.8);
   EXPECT_GT(off.ar.ar, 0.0);
   // Every estimate 8 mm off, turned by none: te and MSSD 8 mm, re 0, none

@@ -255,6 +255,9 @@ int main(int argc, char** argv) {
                  "(default: the images with estimates)")
       ->check(CLI::ExistingFile);
   ev->add_option("--models", eopt.models, "Models folder (default: DATASET/models_eval, else DATASET/models)");
+  ev->add_flag("--vsd-integer-pixels", eopt.vsd_integer_pixel_centres,
+               "VSD renders sample pixel i at x = i of K (OpenCV's convention, binpick's simulator's) instead of "
+               "bop_toolkit's x = i + 0.5");
 
   auto* tr = app.add_subcommand("train", "Train the YOLO detector with darknet on a binpick Darknet dataset");
   TrainOptions topt;

@@ -274,6 +274,10 @@ EvalResult run_eval(const EvalOptions& o) {
       for (int u = 0; u < f.depth_mm.cols; ++u) test.z[size_t(v) * test.width + u] = f.depth_mm.at<float>(v, u);
     test.u1 = test.width - 1, test.v1 = test.height - 1;
     metrics::ImageErrors im;
+    // VSD's renders: at bop_toolkit's pixel centres (x + 0.5 of K), unless
+    // asked for K's integer ones (EvalOptions::vsd_integer_pixel_centres).
+    Eigen::Matrix3d K_render = f.K;
+    if (!o.vsd_integer_pixel_centres) K_render(0, 2) -= 0.5, K_render(1, 2) -= 0.5;
     std::vector<metrics::DepthImage> gt_render;
     for (const auto& g : f.objects) {
       if (!models.count(g.obj_id))
@@ -282,8 +286,8 @@ EvalResult run_eval(const EvalOptions& o) {
       im.gt_obj.push_back(g.obj_id);
       im.gt_target.push_back(is_target[im.gt_obj.size() - 1]);
       im.gt_diameter_mm.push_back(models.at(g.obj_id).diameter_mm);
-      gt_render.push_back(metrics::render_depth(models.at(g.obj_id).mesh, g.R_cam_obj, g.t_cam_obj_mm, f.K, test.width,
-                                                test.height));
+      gt_render.push_back(metrics::render_depth(models.at(g.obj_id).mesh, g.R_cam_obj, g.t_cam_obj_mm, K_render,
+                                                test.width, test.height));
     }
     im.vsd.assign(th.vsd_taus_frac.size(), {});
     for (const Estimate& e : ests) {
@@ -292,7 +296,7 @@ EvalResult run_eval(const EvalOptions& o) {
                          "Check the obj_id column");
       const BopModel& m = models.at(e.obj_id);
       const metrics::Points pts = metrics::model_points(m.mesh);
-      const metrics::DepthImage est = metrics::render_depth(m.mesh, e.R, e.t, f.K, test.width, test.height);
+      const metrics::DepthImage est = metrics::render_depth(m.mesh, e.R, e.t, K_render, test.width, test.height);
       std::vector<double> mssd(f.objects.size(), INFINITY), mspd(f.objects.size(), INFINITY);
       std::vector<std::vector<double>> vsd(th.vsd_taus_frac.size(), std::vector<double>(f.objects.size(), 1.0));
       std::vector<double> taus;
@@ -351,6 +355,9 @@ EvalResult run_eval(const EvalOptions& o) {
                                 "MSPD 5-50 px x width/640); estimate_errors: each estimate against its "
                                 "best-matching ground truth (least MSSD), nearest-rank quantiles"}};
   json scores_out = scores;
+  scores_out["vsd_pixel_centres"] = o.vsd_integer_pixel_centres
+                                        ? "integer: VSD renders sample pixel i at x = i of K (OpenCV)"
+                                        : "bop_toolkit: VSD renders sample pixel i at x = i + 0.5 of K (its OpenGL renderers)";
   if (!o.targets.empty()) {  // absent without a targets file: that output is unchanged
     scores_out["targets_file"] = o.targets.string();
     scores_out["estimates_not_scored"] = not_scored;  // of images the file does not list

@@ -34,6 +34,13 @@ struct EvalOptions {
   std::string split;                // e.g. test, train_pbr; empty: the one split that holds each scene
   std::filesystem::path targets;    // BOP targets JSON; empty: the images with estimates
   std::filesystem::path models;     // empty: DATASET/models_eval, else DATASET/models
+  // Where VSD's renders sample a pixel. bop_toolkit's OpenGL renderers
+  // (vispy, the default of its eval_calc_errors.py) draw pixel i at x = i +
+  // 0.5 of K's coordinates, so binpick renders there too and its AR equals
+  // bop_toolkit's. true: at x = i, OpenCV's convention, in which binpick's
+  // simulator renders its depth images (exact for binpick's own sets; AR_VSD
+  // moved by 0.001-0.003 on them).
+  bool vsd_integer_pixel_centres = false;
 };
 
 // The errors of the estimates, each against its best-matching ground truth
