@@ -14,6 +14,7 @@
 #include "pipeline/model/mesh.hpp"
 #include "pipeline/types/atomic_file.hpp"
 #include "pipeline/types/error.hpp"
+#include "pipeline/types/parse_id.hpp"
 
 namespace binpick {
 namespace fs = std::filesystem;
@@ -40,13 +41,8 @@ std::map<int, BopModel> load_bop_models(const fs::path& dir) {
     throw make_error(info_file.string(), "not an object of obj_id -> model info", "Regenerate the dataset's models");
   for (auto it = info.begin(); it != info.end(); ++it) {
     const std::string where = info_file.string() + ": object \"" + it.key() + "\"";
-    size_t used = 0;
-    int id = -1;
-    try {
-      id = std::stoi(it.key(), &used);
-    } catch (const std::exception&) {
-    }
-    if (id < 0 || used != it.key().size())
+    const int id = parse_id(it.key());
+    if (id < 0)
       throw make_error(where, "the key is not an obj_id", "Keys of models_info.json are object ids, e.g. \"1\"");
     char name[32];
     std::snprintf(name, sizeof(name), "obj_%06d.ply", id);
@@ -103,15 +99,7 @@ std::map<std::pair<int, int>, std::vector<Estimate>> read_estimates(const fs::pa
     Estimate e;
     int scene = 0, im = 0;
     // Each field whole: "1.5" is no id, and R holds exactly 9 finite numbers.
-    const auto integer = [](const std::string& c, int& v) {
-      size_t used = 0;
-      try {
-        v = std::stoi(c, &used);
-      } catch (const std::exception&) {
-        return false;
-      }
-      return used == c.size() && v >= 0;
-    };
+    const auto integer = [](const std::string& c, int& v) { return (v = parse_id(c)) >= 0; };
     const auto numbers = [](const std::string& c, double* v, int count) {
       std::istringstream in(c);
       for (int k = 0; k < count; ++k)

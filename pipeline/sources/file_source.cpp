@@ -8,6 +8,7 @@
 
 #include "pipeline/types/atomic_file.hpp"
 #include "pipeline/types/error.hpp"
+#include "pipeline/types/parse_id.hpp"
 
 namespace binpick {
 namespace fs = std::filesystem;
@@ -27,13 +28,8 @@ FileSource::FileSource(const fs::path& dir) : dir_(dir) {
   for (auto it = j.begin(); it != j.end(); ++it) {
     Cam c;
     const std::string where = cam_file.string() + ": image " + it.key();
-    size_t used = 0;
-    int id = -1;
-    try {
-      id = std::stoi(it.key(), &used);
-    } catch (const std::exception&) {
-    }
-    if (id < 0 || used != it.key().size())
+    const int id = parse_id(it.key());
+    if (id < 0)
       throw make_error(where, "the key is not an image id", "Keys of scene_camera.json are image ids, e.g. \"0\"");
     try {
       const auto& K = it.value().at("cam_K");
