@@ -28,8 +28,12 @@ namespace fs = std::filesystem;
 
 namespace {
 
+// A scratch path, as it is now (what a run left there).
+fs::path scratch(const std::string& name) { return binpick::test::scratch_root("bench_test") / name; }
+
+// A scratch path, emptied first.
 fs::path temp(const std::string& name) {
-  const fs::path d = binpick::test::scratch_root("bench_test") / name;
+  const fs::path d = scratch(name);
   fs::remove_all(d);
   return d;
 }
@@ -195,7 +199,7 @@ TEST(PickLoop, SeedOptionGivesHeldOutPiles) {
   o = oracle_options(cfg, temp("seed_bad"));
   o.seed = -5;
   EXPECT_NE(error_of(o).find("--seed -5"), std::string::npos);
-  EXPECT_FALSE(fs::exists(temp("seed_bad")));
+  EXPECT_FALSE(fs::exists(scratch("seed_bad")));
   for (const auto& d : {a, b, c}) fs::remove_all(d);
 }
 
@@ -360,14 +364,14 @@ TEST(Run, AveragesPosesOverARecordedStillBin) {
     } catch (const Error& e) {
       EXPECT_NE(std::string(e.what()).find(message), std::string::npos) << e.what();
     }
-    EXPECT_FALSE(fs::exists(temp("avg_bad")));
+    EXPECT_FALSE(fs::exists(scratch("avg_bad")));
   }
   RunOptions sim;
   sim.source = "sim:" + cfg.string();
   sim.average = 2;
   sim.out = temp("avg_bad");
   EXPECT_THROW(run_pipeline_job(sim), Error);
-  EXPECT_FALSE(fs::exists(temp("avg_bad")));
+  EXPECT_FALSE(fs::exists(scratch("avg_bad")));
   for (const char* d : {"avg_rec", "avg_copies", "avg_run1", "avg_run3", "avg_copies3"}) temp(d);  // removes it
 }
 
@@ -726,7 +730,7 @@ TEST(Eval, TruePosesScoreOneAndShiftedPosesLess) {
     } catch (const Error& e) {
       EXPECT_NE(std::string(e.what()).find("eval_est.csv:2"), std::string::npos) << e.what();
     }
-    EXPECT_FALSE(fs::exists(temp("eval_out3")));
+    EXPECT_FALSE(fs::exists(scratch("eval_out3")));
   }
   // A file with CRLF line ends reads as with LF.
   {
@@ -812,7 +816,7 @@ TEST(Eval, TargetsFileScoresItsImagesAsBopToolkit) {
     } catch (const Error& e) {
       EXPECT_NE(std::string(e.what()).find("eval_targets.json"), std::string::npos) << e.what();
     }
-    EXPECT_FALSE(fs::exists(temp("eval_t4")));
+    EXPECT_FALSE(fs::exists(scratch("eval_t4")));
   }
   // The same scene in a second split: the split must be named.
   fs::copy(ds / "train_pbr", ds / "test", fs::copy_options::recursive);
@@ -870,7 +874,7 @@ TEST(Eval, BrokenDatasetFilesAreClearErrors) {
       EXPECT_NE(std::string(e.what()).find(c.file.filename().string()), std::string::npos) << e.what();
       EXPECT_NE(std::string(e.what()).find(c.says), std::string::npos) << e.what();
     }
-    EXPECT_FALSE(fs::exists(temp("eval_broken_out")));
+    EXPECT_FALSE(fs::exists(scratch("eval_broken_out")));
     std::ofstream(c.file) << kept;
   }
   // The files put back, the same estimate scores again.
