@@ -837,7 +837,8 @@ TEST(Eval, TargetsFileScoresItsImagesAsBopToolkit) {
 }
 
 // A broken dataset file is a clear error naming the file and the entry, and
-// eval writes nothing: an instance without its pose, a scene_gt_info.json
+// eval writes nothing: an instance without its pose, an image whose
+// instances are not a list, a scene_gt_info.json
 // that lists fewer instances than scene_gt.json, and models_info.json
 // without a diameter, with a key that is no obj_id, or with a symmetry that
 // is not a 4x4 matrix.
@@ -858,6 +859,7 @@ TEST(Eval, BrokenDatasetFilesAreClearErrors) {
   };
   const std::vector<Case> cases = {
       {sd / "scene_gt.json", [](nlohmann::json& j) { j["0"][1].erase("cam_t_m2c"); }, "image 0, instance 1"},
+      {sd / "scene_gt.json", [](nlohmann::json& j) { j["0"] = {{"obj_id", 1}}; }, "not a list of instances"},
       {sd / "scene_gt_info.json", [](nlohmann::json& j) { j["0"].erase(0); }, "entries for the"},
       {sd / "scene_gt_info.json", [](nlohmann::json& j) { j["0"][2].erase("visib_fract"); }, "image 0, instance 2"},
       {ds / "models/models_info.json", [](nlohmann::json& j) { j["1"].erase("diameter"); }, "object \"1\""},

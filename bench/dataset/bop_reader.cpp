@@ -49,11 +49,16 @@ BopFrame read_bop_frame(const fs::path& dir, int im_id) {
   f.depth_scale = cam[key].value("depth_scale", 1.0);
   f.depth_mm = frame.depth_mm;
   f.ir = frame.ir;
-  // scene_gt_info.json describes the same instances, one entry each, in order.
-  if (!info.contains(key) || !info[key].is_array() || !gt[key].is_array() || info[key].size() != gt[key].size())
+  if (!gt[key].is_array())
+    throw make_error((dir / "scene_gt.json").string(), "image " + key + ": not a list of instances",
+                     "Each image lists its instances: [{obj_id, cam_R_m2c, cam_t_m2c}, ...]");
+  // scene_gt_info.json describes the same instances, one entry each, in
+  // order (an image without instances may leave it out).
+  const size_t n_info = info.contains(key) && info[key].is_array() ? info[key].size() : 0;
+  if (n_info != gt[key].size())
     throw make_error((dir / "scene_gt_info.json").string(),
-                     "image " + key + ": " + std::to_string(info.contains(key) ? info[key].size() : 0) +
-                         " entries for the " + std::to_string(gt[key].size()) + " of scene_gt.json",
+                     "image " + key + ": " + std::to_string(n_info) + " entries for the " +
+                         std::to_string(gt[key].size()) + " of scene_gt.json",
                      "Regenerate scene_gt_info.json (bop_toolkit's calc_gt_info.py) for this scene");
   for (size_t g = 0; g < gt[key].size(); ++g) {
     BopObjectGt o;
