@@ -180,6 +180,8 @@ INSTANTIATE_TEST_SUITE_P(
                 "chooses by AP@0.5"},
         BadCase{"EvalDetectorNmsOrChooseNms",
                 "eval-detector --model {BASE}/model --dataset {BASE}/ds --choose-nms --nms 0.5", "", "excludes"},
+        BadCase{"EvalDetectorThresholdIsAScore",
+                "eval-detector --model {BASE}/model --dataset {BASE}/ds --threshold 1.5", "", "--threshold"},
         BadCase{"DatasetBadFormat", "dataset --config {CFG} --scenes 1 --format bop,jpeg --out {OUT}",
                 two_hex_rings(),
                 "unknown format 'jpeg'"}),

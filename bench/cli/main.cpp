@@ -281,7 +281,9 @@ int main(int argc, char** argv) {
   de->add_option("--model", de_model, "Model folder (NAME.cfg, NAME.weights, NAME.names), e.g. assets/detectors/hex_ring")->required();
   de->add_option("--dataset", de_dataset, "A binpick dataset made with --format darknet")->required();
   de->add_option("--list", de_list, "Image list inside the Darknet folder")->capture_default_str();
-  de->add_option("--threshold", de_threshold, "Score threshold of the precision and recall")->capture_default_str();
+  de->add_option("--threshold", de_threshold, "Score threshold of the precision and recall")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
   de->add_option("--iou", de_iou, "Box IoU a detection needs to match a labelled ring (0.5: AP@0.5; 0.75: COCO's AP75)")
       ->check(CLI::Range(0.05, 0.95))
       ->capture_default_str();
