@@ -126,6 +126,27 @@ EvalOptions eval_options(const fs::path& dataset, const fs::path& estimates, con
   return o;
 }
 
+// A BOP results CSV of the true poses of an eval_dataset's targets
+// (visib_fract >= 0.1), shifted by shift_mm along x, with time(im) as each
+// row's time column ("" leaves the column out).
+std::string true_pose_rows(const fs::path& ds, double shift_mm,
+                           const std::function<std::string(int)>& time = [](int) { return std::string("0.1"); }) {
+  std::string s = "scene_id,im_id,obj_id,score,R,t,time\n";
+  for (int im = 0; im < 2; ++im)
+    for (const auto& g : read_bop_frame(ds / "train_pbr/000000", im).objects) {
+      if (g.visib_fract < 0.1) continue;
+      std::ostringstream row;
+      row.precision(12);  // the poses as exact as a double's text allows
+      row << "0," << im << ",1,1.0,";
+      for (int k = 0; k < 9; ++k) row << (k ? " " : "") << g.R_cam_obj(k / 3, k % 3);
+      row << ",";
+      for (int k = 0; k < 3; ++k) row << (k ? " " : "") << g.t_cam_obj_mm(k) + (k == 0 ? shift_mm : 0);
+      const std::string t = time(im);
+      s += row.str() + (t.empty() ? "" : "," + t) + "\n";
+    }
+  return s;
+}
+
 }  // namespace
 
 // Seed 4: six rings lying in the bin. (Seed 3 leans one steeply against a
@@ -643,21 +664,7 @@ TEST(PickLoop, BadInputIsAClearErrorAndWritesNothing) {
 // the same poses 8 mm off score less, a bad row is named by file:line.
 TEST(Eval, TruePosesScoreOneAndShiftedPosesLess) {
   const fs::path ds = eval_dataset("eval_ds");
-  const auto csv = [&](double shift_mm) {
-    std::string s = "scene_id,im_id,obj_id,score,R,t,time\n";
-    for (int im = 0; im < 2; ++im)
-      for (const auto& g : read_bop_frame(ds / "train_pbr/000000", im).objects) {
-        if (g.visib_fract < 0.1) continue;
-        std::ostringstream row;
-        row.precision(12);  // the poses as exact as a double's text allows
-        row << "0," << im << ",1,1.0,";
-        for (int k = 0; k < 9; ++k) row << (k ? " " : "") << g.R_cam_obj(k / 3, k % 3);
-        row << ",";
-        for (int k = 0; k < 3; ++k) row << (k ? " " : "") << g.t_cam_obj_mm(k) + (k == 0 ? shift_mm : 0);
-        s += row.str() + ",0.1\n";
-      }
-    return s;
-  };
+  const auto csv = [&](double shift_mm) { return true_pose_rows(ds, shift_mm); };
   const fs::path est = temp("eval_est.csv");
   std::ofstream(est) << csv(0);
   const EvalResult exact = run_eval(eval_options(ds, est, temp("eval_out")));
@@ -738,6 +745,54 @@ TEST(Eval, TruePosesScoreOneAndShiftedPosesLess) {
     for (char c : csv(0)) crlf += c == '\n' ? std::string("\r\n") : std::string(1, c);
     std::ofstream(est) << crlf;
     EXPECT_NEAR(run_eval(eval_options(ds, est, temp("eval_crlf"))).ar.ar, 1.0, 1e-9);
+  }
+  fs::remove_all(ds);
+}
+
+// The time column, as bop_toolkit's eval_bop19_pose reads it: the mean over
+// the file's images of each image's time (bop19_average_time_per_image), -1
+// when a row has none or -1 (BOP's "not measured"), and an error when one
+// image's rows disagree by more than 1 ms. The scores do not depend on it.
+TEST(Eval, TimeColumnIsBopToolkitsAverageTimePerImage) {
+  const fs::path ds = eval_dataset("eval_time_ds");
+  const fs::path est = temp("eval_time.csv");
+  const auto eval_with = [&](const std::function<std::string(int)>& time, const std::string& out) {
+    std::ofstream(est) << true_pose_rows(ds, 0, time);
+    return run_eval(eval_options(ds, est, temp(out)));
+  };
+  const EvalResult timed = eval_with([](int im) { return im == 0 ? "0.25" : "0.35"; }, "eval_time_out");
+  EXPECT_NEAR(timed.ar.ar, 1.0, 1e-9);
+  EXPECT_DOUBLE_EQ(timed.average_time_per_image_s, 0.3);
+  EXPECT_DOUBLE_EQ(nlohmann::json::parse(read_file(scratch("eval_time_out") / "scores.json"))["average_time_per_image_s"]
+                       .get<double>(),
+                   0.3);
+  EXPECT_EQ(eval_with([](int im) { return im == 0 ? "0.25" : "-1"; }, "eval_time_out2").average_time_per_image_s, -1);
+  const EvalResult untimed = eval_with([](int) { return ""; }, "eval_time_out3");
+  EXPECT_EQ(untimed.average_time_per_image_s, -1);
+  EXPECT_EQ(untimed.ar.ar, timed.ar.ar);
+  // Within 1 ms the rows of an image agree (0.2504 and 0.25 are one time).
+  int row = 0;
+  EXPECT_NEAR(eval_with([&](int) { return ++row == 2 ? "0.2504" : "0.25"; }, "eval_time_out4").average_time_per_image_s,
+              0.25, 1e-3);
+  // Rows 2 and 3 are image 0's first two estimates: 0.25 s and 0.26 s for
+  // one image is an error naming the second row, as is a time that is no
+  // number, and a row with an 8th field; nothing is written.
+  const std::string header = "scene_id,im_id,obj_id,score,R,t,time\n";
+  const std::string rows = true_pose_rows(ds, 0, [](int) { return "0.25"; });
+  const std::string first = rows.substr(header.size(), rows.find('\n', header.size()) + 1 - header.size());
+  const std::string pose = first.substr(0, first.rfind(','));
+  for (const auto& [bad, says] : std::vector<std::pair<std::string, std::string>>{
+           {first + pose + ",0.26\n", "eval_time.csv:3: image 0 of scene 0 has time 0.26 s here and 0.25 s on line 2"},
+           {pose + ",fast\n", "eval_time.csv:2: not a BOP results row"},
+           {pose + ",0.25,x\n", "eval_time.csv:2: not a BOP results row"}}) {
+    std::ofstream(est) << header << bad;
+    try {
+      run_eval(eval_options(ds, est, temp("eval_time_bad")));
+      ADD_FAILURE() << "no error for " << bad;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(says), std::string::npos) << e.what();
+    }
+    EXPECT_FALSE(fs::exists(scratch("eval_time_bad")));
   }
   fs::remove_all(ds);
 }
@@ -865,7 +920,17 @@ TEST(Eval, BrokenDatasetFilesAreClearErrors) {
       {ds / "models/models_info.json", [](nlohmann::json& j) { j["1"].erase("diameter"); }, "object \"1\""},
       {ds / "models/models_info.json", [](nlohmann::json& j) { j["one"] = j["1"]; }, "object \"one\""},
       {ds / "models/models_info.json", [](nlohmann::json& j) { j["1"]["symmetries_discrete"][0].erase(15); },
-       "16 numbers"}};
+       "16 numbers"},
+      {ds / "models/models_info.json", [](nlohmann::json& j) { j["1"]["symmetries_discrete"][0][0] = 1.5; },
+       "not a rotation"},
+      {ds / "models/models_info.json",
+       [](nlohmann::json& j) { j["1"]["symmetries_discrete"][0] = {1, 0, 0, 0, 0, 1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 1}; },
+       "not a rotation"},
+      {ds / "models/models_info.json",
+       [](nlohmann::json& j) {
+         j["1"]["symmetries_continuous"] = {{{"axis", {0, 0, 0}}, {"offset", {0, 0, 0}}}};
+       },
+       "axis is zero"}};
   for (const Case& c : cases) {
     const std::string kept = read_file(c.file);
     edit(c.file, c.change);

@@ -354,6 +354,10 @@ int main(int argc, char** argv) {
                     "%.2f mm; MSSD <= 0.1 x diameter: %d of %d\n",
                     e.te_median_mm, e.te_p90_mm, e.re_median_deg, e.re_p90_deg, e.mssd_median_mm, e.mssd_p90_mm,
                     e.within_tenth_diameter, e.matched);
+      if (r.average_time_per_image_s >= 0)
+        std::printf("  average time per image (the estimates' time column): %.3f s\n", r.average_time_per_image_s);
+      else
+        std::printf("  average time per image: -1 (a row has no time, or -1)\n");
       return 0;
     }
     if (bn->parsed()) {

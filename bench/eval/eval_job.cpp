@@ -55,11 +55,18 @@ std::map<int, BopModel> load_bop_models(const fs::path& dir) {
         if (d.size() != 16) throw std::invalid_argument("a discrete symmetry is not 16 numbers (a 4x4 matrix, row-major)");
         Eigen::Matrix4d T;
         for (int k = 0; k < 16; ++k) T(k / 4, k % 4) = d.at(k).get<double>();
+        // BOP's files print rotations to ~6 decimals (YCB-V's are ~1e-5 off
+        // orthonormal); a scale, a shear or a reflection is no symmetry, and
+        // would score every pose of the object wrongly.
+        const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
+        if ((R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() > 1e-3 || R.determinant() < 0)
+          throw std::invalid_argument("a discrete symmetry's rotation part is not a rotation (orthonormal, det +1)");
         s.discrete.push_back(T);
       }
       for (const auto& c : it.value().value("symmetries_continuous", json::array())) {
         ContinuousSymmetry cs;
         for (int k = 0; k < 3; ++k) cs.axis[k] = c.at("axis").at(k), cs.offset_mm[k] = c.at("offset").at(k);
+        if (!(cs.axis.norm() > 1e-9)) throw std::invalid_argument("a continuous symmetry's axis is zero");
         s.continuous.push_back(cs);
       }
     } catch (const std::exception& e) {
@@ -82,11 +89,28 @@ struct Estimate {
   Eigen::Vector3d t;
 };
 
-// (scene_id, im_id) -> estimates; errors name file:line.
-std::map<std::pair<int, int>, std::vector<Estimate>> read_estimates(const fs::path& file) {
+struct Estimates {
+  std::map<std::pair<int, int>, std::vector<Estimate>> per_image;  // (scene_id, im_id) -> estimates
+  // bop_toolkit's bop19_average_time_per_image: the mean over the file's
+  // images of each image's time (s); -1 where a row has no time or a
+  // negative one (BOP's "not measured").
+  double average_time_per_image_s = -1;
+};
+
+std::string fmt_seconds(double s) {
+  std::ostringstream o;
+  o << s;
+  return o.str();
+}
+
+// Errors name file:line. Like bop_toolkit's load_bop_results and
+// check_consistent_timings, except that a row may leave the time out.
+Estimates read_estimates(const fs::path& file) {
   std::ifstream in(file);
   if (!in) throw make_error(file.string(), "cannot read the estimates", "Pass a BOP results CSV (binpick run writes one)");
-  std::map<std::pair<int, int>, std::vector<Estimate>> out;
+  Estimates out;
+  std::map<std::pair<int, int>, std::pair<double, int>> times;  // image -> (time, the line that gave it)
+  bool times_available = true;
   std::string line;
   int n = 0;
   while (std::getline(in, line)) {
@@ -107,9 +131,10 @@ std::map<std::pair<int, int>, std::vector<Estimate>> read_estimates(const fs::pa
       std::string rest;
       return !(in >> rest);
     };
-    double R[9], t[3], score = 0;
-    bool ok = f.size() >= 6 && integer(f[0], scene) && integer(f[1], im) && integer(f[2], e.obj_id) &&
-              numbers(f[3], &score, 1) && numbers(f[4], R, 9) && numbers(f[5], t, 3);
+    double R[9], t[3], score = 0, time = -1;
+    bool ok = (f.size() == 6 || f.size() == 7) && integer(f[0], scene) && integer(f[1], im) &&
+              integer(f[2], e.obj_id) && numbers(f[3], &score, 1) && numbers(f[4], R, 9) && numbers(f[5], t, 3) &&
+              (f.size() == 6 || numbers(f[6], &time, 1));
     if (!ok)
       throw make_error(file.string() + ":" + std::to_string(n),
                        "not a BOP results row (scene_id,im_id,obj_id,score,R (9 values),t (3 values),time)",
@@ -126,7 +151,24 @@ std::map<std::pair<int, int>, std::vector<Estimate>> read_estimates(const fs::pa
                        "R is not a rotation (|R^T R - I| up to " + std::to_string(off) + ", det " +
                            std::to_string(e.R.determinant()) + ")",
                        "R must be the rotation cam_R_m2c, row-major, with 4 decimals or more");
-    out[{scene, im}].push_back(e);
+    out.per_image[{scene, im}].push_back(e);
+    if (time < 0) {
+      times_available = false;
+      continue;
+    }
+    const auto [it, first] = times.emplace(std::make_pair(scene, im), std::make_pair(time, n));
+    if (!first && std::abs(it->second.first - time) > 0.001)
+      throw make_error(file.string() + ":" + std::to_string(n),
+                       "image " + std::to_string(im) + " of scene " + std::to_string(scene) + " has time " + f[6] +
+                           " s here and " + fmt_seconds(it->second.first) + " s on line " +
+                           std::to_string(it->second.second),
+                       "BOP's time is the whole image's, the same for all its estimates (bop_toolkit rejects "
+                       "such a file too); or write -1 for not measured");
+  }
+  if (times_available && !times.empty()) {
+    double sum = 0;
+    for (const auto& kv : times) sum += kv.second.first;
+    out.average_time_per_image_s = sum / static_cast<double>(times.size());
   }
   return out;
 }
@@ -233,7 +275,8 @@ EvalResult run_eval(const EvalOptions& o) {
     models_dir = fs::is_regular_file(o.dataset / "models_eval" / "models_info.json") ? o.dataset / "models_eval"
                                                                                      : o.dataset / "models";
   const auto models = load_bop_models(models_dir);
-  const auto estimates = read_estimates(o.estimates);
+  const Estimates read = read_estimates(o.estimates);
+  const auto& estimates = read.per_image;
   const Targets targets = o.targets.empty() ? Targets{} : read_targets(o.targets);
   // The scored images: the targets file's, else those with estimates.
   std::vector<std::pair<int, int>> scored;
@@ -323,6 +366,7 @@ EvalResult run_eval(const EvalOptions& o) {
   }
   EvalResult r;
   r.ar = metrics::bop_ar(images, th);
+  r.average_time_per_image_s = read.average_time_per_image_s;
   const metrics::ArScores& s = r.ar;
   EstimateErrors& er = r.errors;
   er.matched = static_cast<int>(mssd_all.size());
@@ -343,6 +387,9 @@ EvalResult run_eval(const EvalOptions& o) {
                                 "MSPD 5-50 px x width/640); estimate_errors: each estimate against its "
                                 "best-matching ground truth (least MSSD), nearest-rank quantiles"}};
   json scores_out = scores;
+  // From the file's time column, as bop_toolkit (over every image of the
+  // file, with a targets file too): the estimator's time, not eval's.
+  scores_out["average_time_per_image_s"] = r.average_time_per_image_s;
   scores_out["vsd_pixel_centres"] = o.vsd_integer_pixel_centres
                                         ? "integer: VSD renders sample pixel i at x = i of K (OpenCV)"
                                         : "bop_toolkit: VSD renders sample pixel i at x = i + 0.5 of K (its OpenGL renderers)";

@@ -3,8 +3,9 @@
 // bop_toolkit's eval_bop19 computes them (bench/metrics): AR_VSD, AR_MSSD,
 // AR_MSPD, AR, plus the errors of each estimate against its best-matching
 // ground truth.
-//   OUT/scores.json   the ARs, targets, estimates, and the spread of the
-//                     estimates' own errors (estimate_errors)
+//   OUT/scores.json   the ARs, targets, estimates, the spread of the
+//                     estimates' own errors (estimate_errors), and the
+//                     estimator's average time per image (the time column)
 //   OUT/errors.csv    per scored estimate: scene_id,im_id,obj_id,score,gt_index,te_mm,re_deg,adds_mm,mssd_mm,mspd_px
 // Which ground truth is a target:
 //   - with a BOP targets file (--targets, e.g. a BOP dataset's
@@ -59,6 +60,10 @@ struct EstimateErrors {
 struct EvalResult {
   metrics::ArScores ar;
   EstimateErrors errors;
+  // The mean over the estimates file's images of the time column (s), as
+  // bop_toolkit's bop19_average_time_per_image; -1 where a row has no time
+  // or a negative one. Rows of one image must agree within 1 ms.
+  double average_time_per_image_s = -1;
 };
 
 // Throws binpick::Error naming the file (and line) for bad input.
