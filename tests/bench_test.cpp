@@ -697,6 +697,26 @@ TEST(Eval, TruePosesScoreOneAndShiftedPosesLess) {
   const double near_int = run_eval(near_i).ar.ar_vsd,
                near_half = run_eval(eval_options(ds, est, temp("eval_out2nh"))).ar.ar_vsd;
   EXPECT_GT(near_int, near_half + 0.01);
+  // VSD's delta: 15 mm, or 5 mm where the results file's BOP name says
+  // ITODD, as bop_toolkit picks it; --vsd-delta sets it. Only AR_VSD moves.
+  EXPECT_EQ(bop_toolkit_vsd_delta_mm("res/mymethod_itodd-test.csv"), 5);
+  EXPECT_EQ(bop_toolkit_vsd_delta_mm("mymethod_itodd-test_1.csv"), 5);
+  EXPECT_EQ(bop_toolkit_vsd_delta_mm("mymethod_ycbv-test.csv"), 15);
+  EXPECT_EQ(bop_toolkit_vsd_delta_mm("itodd_ycbv-test.csv"), 15);
+  EXPECT_EQ(bop_toolkit_vsd_delta_mm("estimates.csv"), 15);
+  const fs::path itodd_named = temp("m_itodd-test.csv");
+  fs::copy_file(est, itodd_named);
+  EvalOptions delta5 = eval_options(ds, est, temp("eval_out2d5"));
+  delta5.vsd_delta_mm = 5;
+  const EvalResult near_5 = run_eval(delta5), near_named = run_eval(eval_options(ds, itodd_named, temp("eval_out2dn")));
+  const EvalResult near_15 = run_eval(eval_options(ds, est, temp("eval_out2d15")));
+  EXPECT_EQ(near_5.vsd_delta_mm, 5);
+  EXPECT_EQ(near_named.vsd_delta_mm, 5);
+  EXPECT_EQ(near_15.vsd_delta_mm, 15);
+  EXPECT_EQ(near_named.ar.ar_vsd, near_5.ar.ar_vsd);
+  EXPECT_NE(near_5.ar.ar_vsd, near_15.ar.ar_vsd);
+  EXPECT_EQ(near_5.ar.ar_mssd, near_15.ar.ar_mssd);
+  EXPECT_EQ(nlohmann::json::parse(read_file(scratch("eval_out2d5") / "scores.json"))["vsd_delta_mm"], 5);
   const auto centres = [](const fs::path& out) {
     return nlohmann::json::parse(read_file(out / "scores.json"))["vsd_pixel_centres"].get<std::string>();
   };

@@ -258,6 +258,10 @@ int main(int argc, char** argv) {
   ev->add_flag("--vsd-integer-pixels", eopt.vsd_integer_pixel_centres,
                "VSD renders sample pixel i at x = i of K (OpenCV's convention, binpick's simulator's) instead of "
                "bop_toolkit's x = i + 0.5");
+  ev->add_option("--vsd-delta", eopt.vsd_delta_mm,
+                 "VSD's misalignment tolerance in mm (default: bop_toolkit's, 5 where the results file's BOP name "
+                 "METHOD_DATASET-SPLIT.csv names itodd, else 15)")
+      ->check(CLI::PositiveNumber);
 
   auto* tr = app.add_subcommand("train", "Train the YOLO detector with darknet on a binpick Darknet dataset");
   TrainOptions topt;
@@ -345,8 +349,8 @@ int main(int argc, char** argv) {
       const EvalResult r = run_eval(eopt);
       const metrics::ArScores& s = r.ar;
       const EstimateErrors& e = r.errors;
-      std::printf("eval %s: AR %.3f (VSD %.3f, MSSD %.3f, MSPD %.3f), %d estimates, %d targets\n", eopt.out.c_str(),
-                  s.ar, s.ar_vsd, s.ar_mssd, s.ar_mspd, s.estimates, s.targets);
+      std::printf("eval %s: AR %.3f (VSD %.3f, MSSD %.3f, MSPD %.3f), %d estimates, %d targets; VSD delta %g mm\n",
+                  eopt.out.c_str(), s.ar, s.ar_vsd, s.ar_mssd, s.ar_mspd, s.estimates, s.targets, r.vsd_delta_mm);
       if (e.matched == 0)
         std::printf("  no estimate lies near a ground-truth object of its obj_id\n");
       else

@@ -265,6 +265,18 @@ double quantile(std::vector<double> v, double q) {
 
 }  // namespace
 
+double bop_toolkit_vsd_delta_mm(const fs::path& estimates) {
+  // bop_toolkit's inout.parse_result_filename: the name up to its first
+  // '.', split at '_'; the second part up to its first '-' is the dataset.
+  const std::string name = estimates.filename().string();
+  const std::string stem = name.substr(0, name.find('.'));
+  const size_t a = stem.find('_');
+  if (a == std::string::npos) return 15;
+  const size_t b = stem.find('_', a + 1);
+  const std::string second = stem.substr(a + 1, b == std::string::npos ? std::string::npos : b - a - 1);
+  return second.substr(0, second.find('-')) == "itodd" ? 5 : 15;
+}
+
 EvalResult run_eval(const EvalOptions& o) {
   if (o.out.empty()) throw make_error("--out", "missing", "Pass an output folder");
   check_new_output_folder(o.out);  // before any work: a run must not fail only at its end
@@ -274,6 +286,9 @@ EvalResult run_eval(const EvalOptions& o) {
   if (models_dir.empty())
     models_dir = fs::is_regular_file(o.dataset / "models_eval" / "models_info.json") ? o.dataset / "models_eval"
                                                                                      : o.dataset / "models";
+  if (o.vsd_delta_mm < 0 || !std::isfinite(o.vsd_delta_mm))
+    throw make_error("--vsd-delta", "must be a positive number of mm", "bop_toolkit uses 15 (5 for ITODD)");
+  const double vsd_delta_mm = o.vsd_delta_mm > 0 ? o.vsd_delta_mm : bop_toolkit_vsd_delta_mm(o.estimates);
   const auto models = load_bop_models(models_dir);
   const Estimates read = read_estimates(o.estimates);
   const auto& estimates = read.per_image;
@@ -300,6 +315,7 @@ EvalResult run_eval(const EvalOptions& o) {
     const std::vector<bool> is_target =
         target_mask(f.objects, o.targets.empty() ? nullptr : &targets.at(key));
     th = metrics::BopThresholds::bop19(f.depth_mm.cols);
+    th.vsd_delta_mm = vsd_delta_mm;
     metrics::DepthImage test{f.depth_mm.cols, f.depth_mm.rows, std::vector<float>(f.depth_mm.total())};
     for (int v = 0; v < f.depth_mm.rows; ++v)
       for (int u = 0; u < f.depth_mm.cols; ++u) test.z[size_t(v) * test.width + u] = f.depth_mm.at<float>(v, u);
@@ -367,6 +383,7 @@ EvalResult run_eval(const EvalOptions& o) {
   EvalResult r;
   r.ar = metrics::bop_ar(images, th);
   r.average_time_per_image_s = read.average_time_per_image_s;
+  r.vsd_delta_mm = vsd_delta_mm;
   const metrics::ArScores& s = r.ar;
   EstimateErrors& er = r.errors;
   er.matched = static_cast<int>(mssd_all.size());
@@ -374,6 +391,9 @@ EvalResult run_eval(const EvalOptions& o) {
   er.te_median_mm = quantile(te_all, 0.5), er.te_p90_mm = quantile(te_all, 0.9);
   er.re_median_deg = quantile(re_all, 0.5), er.re_p90_deg = quantile(re_all, 0.9);
   er.mssd_median_mm = quantile(mssd_all, 0.5), er.mssd_p90_mm = quantile(mssd_all, 0.9);
+  std::ostringstream delta_os;
+  delta_os << vsd_delta_mm;
+  const std::string delta_text = delta_os.str();
   const json scores = {{"ar", s.ar}, {"ar_vsd", s.ar_vsd}, {"ar_mssd", s.ar_mssd}, {"ar_mspd", s.ar_mspd},
                        {"targets_in_scored_images", s.targets}, {"estimates", s.estimates},
                        {"images", images.size()},
@@ -383,13 +403,14 @@ EvalResult run_eval(const EvalOptions& o) {
                          {"re_deg", {{"median", er.re_median_deg}, {"p90", er.re_p90_deg}}},
                          {"mssd_mm", {{"median", er.mssd_median_mm}, {"p90", er.mssd_p90_mm}}}}},
                        {"note", "targets: instances with visib_fract >= 0.1 in the images that have estimates; "
-                                "BOP 2019 thresholds (VSD delta 15 mm, taus and MSSD 0.05-0.5 x diameter, "
+                                "BOP 2019 thresholds (VSD delta " + delta_text + " mm, taus and MSSD 0.05-0.5 x diameter, "
                                 "MSPD 5-50 px x width/640); estimate_errors: each estimate against its "
                                 "best-matching ground truth (least MSSD), nearest-rank quantiles"}};
   json scores_out = scores;
   // From the file's time column, as bop_toolkit (over every image of the
   // file, with a targets file too): the estimator's time, not eval's.
   scores_out["average_time_per_image_s"] = r.average_time_per_image_s;
+  scores_out["vsd_delta_mm"] = vsd_delta_mm;
   scores_out["vsd_pixel_centres"] = o.vsd_integer_pixel_centres
                                         ? "integer: VSD renders sample pixel i at x = i of K (OpenCV)"
                                         : "bop_toolkit: VSD renders sample pixel i at x = i + 0.5 of K (its OpenGL renderers)";
@@ -398,7 +419,7 @@ EvalResult run_eval(const EvalOptions& o) {
     scores_out["estimates_not_scored"] = not_scored;  // of images the file does not list
     scores_out["note"] = "targets: the images the targets file lists, whether or not they have estimates, and in "
                          "each the inst_count most visible instances of each listed object (bop_toolkit, "
-                         "visib_gt_min -1); BOP 2019 thresholds (VSD delta 15 mm, taus and MSSD 0.05-0.5 x diameter, "
+                         "visib_gt_min -1); BOP 2019 thresholds (VSD delta " + delta_text + " mm, taus and MSSD 0.05-0.5 x diameter, "
                          "MSPD 5-50 px x width/640); estimate_errors: each scored estimate against its "
                          "best-matching ground truth (least MSSD), nearest-rank quantiles";
   }

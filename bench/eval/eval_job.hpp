@@ -42,7 +42,14 @@ struct EvalOptions {
   // simulator renders its depth images (exact for binpick's own sets; AR_VSD
   // moved by 0.001-0.003 on them).
   bool vsd_integer_pixel_centres = false;
+  // VSD's misalignment tolerance delta (mm). 0: bop_toolkit's choice, which
+  // reads the dataset from the results file's BOP name
+  // (METHOD_DATASET-SPLIT.csv): 5 mm for itodd, else 15 mm.
+  double vsd_delta_mm = 0;
 };
+
+// The delta that EvalOptions::vsd_delta_mm = 0 picks for a results file.
+double bop_toolkit_vsd_delta_mm(const std::filesystem::path& estimates);
 
 // The errors of the estimates, each against its best-matching ground truth
 // (least MSSD, same object): medians and 90th percentiles (nearest rank),
@@ -64,6 +71,7 @@ struct EvalResult {
   // bop_toolkit's bop19_average_time_per_image; -1 where a row has no time
   // or a negative one. Rows of one image must agree within 1 ms.
   double average_time_per_image_s = -1;
+  double vsd_delta_mm = 15;  // the one used
 };
 
 // Throws binpick::Error naming the file (and line) for bad input.
