@@ -38,8 +38,8 @@ add_library(binpick_run experiments/run_job.cpp experiments/capture_job.cpp expe
 target_link_libraries(binpick_run PUBLIC binpick_dataset binpick_pipeline binpick_metrics
                       PRIVATE nlohmann_json::nlohmann_json)
 
-# bench/experiments/bench_job: `binpick bench` (the paper's pick loop, scored).
-add_library(binpick_bench_job experiments/bench_job.cpp)
+# bench/experiments/bench_job: `binpick bench` (the paper's pick loop, scored; its shards and their merge).
+add_library(binpick_bench_job experiments/bench_job.cpp experiments/bench_shard.cpp)
 target_link_libraries(binpick_bench_job PUBLIC binpick_run binpick_metrics PRIVATE nlohmann_json::nlohmann_json TBB::tbb)
 
 # bench/eval: `binpick eval` (BOP scores of a results CSV on a BOP dataset).

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <stdexcept>
@@ -222,6 +223,90 @@ TEST(PickLoop, SeedOptionGivesHeldOutPiles) {
   EXPECT_NE(error_of(o).find("--seed -5"), std::string::npos);
   EXPECT_FALSE(fs::exists(scratch("seed_bad")));
   for (const auto& d : {a, b, c}) fs::remove_all(d);
+}
+
+// Every file under `dir`, by its path inside it.
+std::map<std::string, std::string> files_under(const fs::path& dir) {
+  std::map<std::string, std::string> out;
+  for (const auto& e : fs::recursive_directory_iterator(dir))
+    if (e.is_regular_file()) out[fs::relative(e.path(), dir).string()] = read_file(e.path());
+  return out;
+}
+
+// report.md less its wall-clock line (times differ from run to run).
+std::string without_times(const std::string& report) {
+  std::istringstream in(report);
+  std::string out;
+  for (std::string line; std::getline(in, line);)
+    if (line.find("| time per frame, ms") == std::string::npos) out += line + "\n";
+  return out;
+}
+
+// Shards of a run (--shard i/N), merged (--merge), write what the run writes:
+// every file byte for byte but report.md's times. Pile 2 of 3 is shard 1's,
+// so its overlay must give way to pile 1's when one TP overlay is kept. A
+// missing, repeated or foreign shard is an error, and nothing is written.
+TEST(PickLoop, ShardsMergeToWhatOneRunWrites) {
+  const fs::path cfg = pile_config("hex_ring", 5, 4), one = temp("shard_one"), merged = temp("shard_merged");
+  const fs::path s0 = temp("shard_0"), s1 = temp("shard_1");
+  BenchOptions o = oracle_options(cfg, one);
+  o.tests = 3;
+  o.overlays = 1;
+  o.command = "bench_test --out " + merged.string();  // what the merge writes at the top
+  const auto totals = run_bench(o);
+  BenchOptions shard = o;
+  shard.shard = true, shard.shard_count = 2, shard.rerun_command = "bench_test";
+  shard.out = s0, shard.shard_index = 0;
+  const auto totals0 = run_bench(shard);
+  shard.out = s1, shard.shard_index = 1;
+  const auto totals1 = run_bench(shard);
+  ASSERT_EQ(totals.size(), 1u);
+  EXPECT_EQ(totals0[0].picks + totals1[0].picks, totals[0].picks);
+  EXPECT_TRUE(fs::exists(s0 / "shard.json"));
+  EXPECT_FALSE(fs::exists(s0 / "report.md"));
+  BenchOptions m;
+  m.out = merged;
+  m.merge = {s1, s0};  // in any order
+  const auto merged_totals = run_bench(m);
+  EXPECT_EQ(merged_totals[0].tp, totals[0].tp);
+  EXPECT_EQ(merged_totals[0].ar, totals[0].ar);
+  auto a = files_under(one), b = files_under(merged);
+  ASSERT_EQ(a.size(), b.size());
+  for (auto& [name, bytes] : a) {
+    ASSERT_TRUE(b.count(name)) << name;
+    if (name == "report.md") EXPECT_EQ(without_times(bytes), without_times(b[name]));
+    else EXPECT_EQ(bytes, b[name]) << name;
+  }
+  EXPECT_TRUE(a.count("overlays/small_hex_ring_test1_pick01_TP.png"));
+  EXPECT_EQ(a.size(), 6u);  // report, per_pick, summary, 2 plots, 1 overlay
+  // A sweep's shards merge to its sweep.md as well.
+  o.sweep = "oracle", o.out = temp("shard_sweep_one"), o.command = "bench_test --out " + scratch("shard_sweep").string();
+  run_bench(o);
+  shard.sweep = "oracle", shard.out = temp("shard_sweep_0"), shard.shard_index = 0;
+  run_bench(shard);
+  shard.out = temp("shard_sweep_1"), shard.shard_index = 1;
+  run_bench(shard);
+  m.merge = {scratch("shard_sweep_0"), scratch("shard_sweep_1")}, m.out = temp("shard_sweep");
+  run_bench(m);
+  EXPECT_EQ(read_file(scratch("shard_sweep_one") / "sweep.md"), read_file(scratch("shard_sweep") / "sweep.md"));
+  EXPECT_EQ(read_file(scratch("shard_sweep_one") / "per_pick.csv"), read_file(scratch("shard_sweep") / "per_pick.csv"));
+  // Bad merges.
+  for (const auto& [dirs, says] : std::vector<std::pair<std::vector<fs::path>, std::string>>{
+           {{s0}, "shards 1 of 2 are missing"},
+           {{s0, s0}, "shard 0/2 is given twice"},
+           {{s0, scratch("shard_sweep_1")}, "a shard with another sweep"},
+           {{s0, one}, "shard.json: no shard file"}}) {
+    m.merge = dirs, m.out = temp("shard_bad");
+    EXPECT_NE(error_of(m).find(says), std::string::npos) << error_of(m);
+    EXPECT_FALSE(fs::exists(scratch("shard_bad")));
+  }
+  // The same command on another config (the file changed between shards).
+  shard.sweep = "", shard.configs = {pile_config("circular_ring", 3, 4)}, shard.out = temp("shard_other");
+  shard.shard_index = 1;
+  run_bench(shard);
+  m.merge = {s0, scratch("shard_other")}, m.out = temp("shard_bad");
+  EXPECT_NE(error_of(m).find("holds other configs or variants"), std::string::npos) << error_of(m);
+  EXPECT_FALSE(fs::exists(scratch("shard_bad")));
 }
 
 // Three sensor frames per pick, fused (bench.capture_frames / --capture-frames):

@@ -170,6 +170,13 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"BenchNegativeTests", "bench --config {CFG} --tests -2 --out {OUT}",
                 two_hex_rings(),
                 "--tests -2: must be >= 1"},
+        BadCase{"BenchNoConfig", "bench --out {OUT}", "", "--config: missing"},
+        BadCase{"BenchShardOutOfRange", "bench --config {CFG} --shard 2/2 --out {OUT}", two_hex_rings(),
+                "--shard 2/2: expected i/N"},
+        BadCase{"BenchMergeTakesOnlyOut", "bench --merge {BASE}/cfg --config {CFG} --out {OUT}", two_hex_rings(),
+                "--config: is taken from the shards"},
+        BadCase{"BenchMergeNeedsShards", "bench --merge {BASE}/cfg --out {OUT}", two_hex_rings(),
+                "shard.json: no shard file"},
         BadCase{"RunNoRecordedScene", "run --source file:{BASE}/cfg --config {CFG} --out {OUT}",
                 two_hex_rings(),
                 "no BOP scene here"},
@@ -394,4 +401,27 @@ TEST(Cli, RunAblationsAndTheYoloPathComplete) {
   EXPECT_NE(two.exit_code, 0);
   EXPECT_NE(two.output.find("classes"), std::string::npos) << two.output;
   EXPECT_TRUE(nothing_written(base / "yolo2"));
+}
+
+// `bench --shard i/N` then `bench --merge`: the merged report names the
+// command one run would be, without --shard, the shards' --out or
+// --no-progress, with the merge's --out (either option form).
+TEST(Cli, BenchShardsMergeUnderTheUnshardedCommand) {
+  const fs::path base = fresh("bench_shards");
+  const fs::path cfg = base / "two.yaml";
+  write(cfg, two_hex_rings());
+  const std::string common = "bench --config " + cfg.string() + " --detector oracle --tests 2 --overlays 0";
+  const CmdResult s0 = run(common + " --shard 0/2 --no-progress --out " + (base / "s0").string());
+  const CmdResult s1 = run(common + " --shard=1/2 --out=" + (base / "s1").string());
+  ASSERT_EQ(s0.exit_code, 0) << s0.output;
+  ASSERT_EQ(s1.exit_code, 0) << s1.output;
+  EXPECT_NE(s0.output.find("shard 0/2's piles"), std::string::npos) << s0.output;
+  const fs::path merged = base / "merged";
+  const CmdResult m = run("bench --merge " + (base / "s1").string() + " " + (base / "s0").string() + " --out " +
+                          merged.string());
+  ASSERT_EQ(m.exit_code, 0) << m.output;
+  EXPECT_NE(m.output.find("wrote " + (merged / "report.md").string()), std::string::npos) << m.output;
+  const std::string report = binpick::read_file(merged / "report.md");
+  EXPECT_NE(report.find("```\nbinpick " + common + " --out " + merged.string() + "\n```"), std::string::npos) << report;
+  EXPECT_NE(report.find("| TEST 2 |"), std::string::npos);
 }

@@ -2,6 +2,7 @@
 #include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <iostream>
 #include <map>
@@ -31,6 +32,28 @@ namespace {
 std::string command_line(int argc, char** argv) {
   std::string s = "binpick";
   for (int i = 1; i < argc; ++i) s += std::string(" ") + argv[i];
+  return s;
+}
+
+// The command line less the named options with their values ("--out DIR"
+// or "--out=DIR") and the named flags: what every shard of a bench run has
+// in common.
+std::string command_without(int argc, char** argv, const std::vector<std::string>& options,
+                            const std::vector<std::string>& flags) {
+  const auto has = [](const std::vector<std::string>& v, const std::string& a) {
+    return std::find(v.begin(), v.end(), a) != v.end();
+  };
+  std::string s = "binpick";
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    const size_t eq = a.find('=');
+    if (has(flags, a)) continue;
+    if (has(options, a.substr(0, eq))) {
+      if (eq == std::string::npos) ++i;  // its value is the next argument
+      continue;
+    }
+    s += " " + a;
+  }
   return s;
 }
 
@@ -222,7 +245,9 @@ int main(int argc, char** argv) {
   BenchOptions bopt;
   std::string b_search = "fast", b_method = "fast", b_channels = "all";
   bool b_no_filter = false, b_no_plane = false, b_no_verify = false;
-  bn->add_option("--config", bopt.configs, "Experiment YAML, once per object type (its bench: section)")->required();
+  std::string b_shard;
+  std::vector<std::string> b_merge;
+  bn->add_option("--config", bopt.configs, "Experiment YAML, once per object type (its bench: section)");
   bn->add_option("--out", bopt.out, "Output folder (new or empty), e.g. results/paper_reproduction")->required();
   bn->add_option("--detector", bopt.detector, "yolo:MODEL_DIR, geometric or oracle (default: each config's)");
   bn->add_option("--tests", bopt.tests, "Piles per config (default, or 0: each config's bench.tests)");
@@ -243,6 +268,11 @@ int main(int argc, char** argv) {
                  "Frames of the static bin per pick whose poses of the picked object are averaged (1 = the paper's)")
       ->capture_default_str();
   bn->add_flag("--no-progress", [&](int64_t) { bopt.progress = false; }, "No progress lines");
+  bn->add_option("--shard", b_shard,
+                 "i/N: only the piles t with t % N == i, written to OUT/shard.json for --merge (one machine each)");
+  bn->add_option("--merge", b_merge,
+                 "Shard folders (--out of every --shard i/N run of one command): write OUT as one run would; "
+                 "takes no other option but --out");
 
   auto* ev = app.add_subcommand("eval", "BOP scores (AR_VSD, AR_MSSD, AR_MSPD) of a BOP results CSV on a BOP dataset");
   EvalOptions eopt;
@@ -365,14 +395,29 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (bn->parsed()) {
+      if (!b_merge.empty()) {  // the shards hold the configs and options
+        for (const CLI::Option* opt : bn->get_options())
+          if (opt->count() > 0 && opt->get_name() != "--merge" && opt->get_name() != "--out" &&
+              opt->get_name() != "--no-progress")
+            throw make_error(opt->get_name(), "is taken from the shards with --merge",
+                             "Pass only --merge SHARD_DIR... --out DIR");
+        for (const std::string& d : b_merge) bopt.merge.emplace_back(d);
+      }
+      if (!b_shard.empty()) {
+        parse_shard(b_shard, bopt.shard_index, bopt.shard_count);
+        bopt.shard = true;
+        bopt.rerun_command = command_without(argc, argv, {"--shard", "--out"}, {"--no-progress"});
+      }
       apply_ablations(bopt.pipeline, b_search, b_method, b_channels, b_no_filter, b_no_plane, b_no_verify);
       bopt.command = command_line(argc, argv);
       for (const BenchTotals& t : run_bench(bopt))
-        std::printf("bench %s: %d picks, TP %d, FP %d, precision %.1f %% (95 %% CI %.1f-%.1f), recall of topmost "
+        std::printf("bench %s%s: %d picks, TP %d, FP %d, precision %.1f %% (95 %% CI %.1f-%.1f), recall of topmost "
                     "%.1f %%, %d of %d left in the bin, BOP AR %.3f\n",
-                    t.config.c_str(), t.picks, t.tp, t.fp, t.precision, t.precision_lo, t.precision_hi,
-                    t.recall_topmost, t.left_in_bin, t.objects, t.ar);
-      std::printf("  wrote %s\n", (bopt.out / (bopt.sweep.empty() ? "report.md" : "sweep.md")).c_str());
+                    t.config.c_str(), bopt.shard ? (", shard " + b_shard + "'s piles").c_str() : "", t.picks, t.tp,
+                    t.fp, t.precision, t.precision_lo, t.precision_hi, t.recall_topmost, t.left_in_bin, t.objects,
+                    t.ar);
+      const char* wrote = bopt.shard ? "shard.json" : fs::exists(bopt.out / "sweep.md") ? "sweep.md" : "report.md";
+      std::printf("  wrote %s\n", (bopt.out / wrote).c_str());
       return 0;
     }
     if (de->parsed()) {

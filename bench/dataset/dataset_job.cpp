@@ -393,14 +393,16 @@ void parse_formats(const std::string& list, DatasetOptions& o) {
   if (!o.bop && !o.coco && !o.darknet) throw make_error("--format", "no format given", "Use e.g. --format bop,darknet");
 }
 
-void parse_shard(const std::string& text, DatasetOptions& o) {
+void parse_shard(const std::string& text, int& index, int& count) {
   int i = -1, n = -1;
   char extra;
   if (std::sscanf(text.c_str(), "%d/%d%c", &i, &n, &extra) != 2 || n < 1 || i < 0 || i >= n)
     throw make_error("--shard " + text, "expected i/N with 0 <= i < N", "E.g. --shard 0/4 for the first of 4 shards");
-  o.shard_index = i;
-  o.shard_count = n;
+  index = i;
+  count = n;
 }
+
+void parse_shard(const std::string& text, DatasetOptions& o) { parse_shard(text, o.shard_index, o.shard_count); }
 
 cv::Rect bin_roi(const ExperimentSpec& spec) {
   const Isometry3 T_cam_world = experiment_T_world_cam(spec).inverse();

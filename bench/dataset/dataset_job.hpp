@@ -51,6 +51,7 @@ struct DatasetOptions {
 // Parses "bop,coco,darknet" and "i/N"; throws binpick::Error with the flag.
 void parse_formats(const std::string& list, DatasetOptions& o);
 void parse_shard(const std::string& text, DatasetOptions& o);
+void parse_shard(const std::string& text, int& index, int& count);  // the same for any job (binpick bench)
 
 struct DatasetReport {
   int frames_written = 0;

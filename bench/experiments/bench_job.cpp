@@ -14,6 +14,7 @@
 #include <tbb/task_arena.h>
 
 #include "bench/dataset/dataset_job.hpp"
+#include "bench/experiments/bench_run.hpp"
 #include "bench/experiments/oracle_detector.hpp"
 #include "bench/experiments/run_job.hpp"
 #include "bench/metrics/pose_error.hpp"
@@ -80,27 +81,6 @@ constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
 constexpr int kLevelContactPx = 20;
 
 using Pick = PickScore;
-
-struct TestResult {
-  std::vector<Pick> picks;
-  int pickable_frames = 0;  // frames with a topmost object in the bin
-  int left_in_bin = 0, objects = 0;
-  std::string stop;  // why the loop ended
-};
-
-struct ConfigRun {
-  std::string name, detector;
-  uint64_t seed = 0;  // of the piles
-  std::vector<TestResult> tests;
-  std::vector<metrics::ImageErrors> bop_images;
-  StageTimes time_ms;  // summed over frames
-  int frames = 0, detector_runs = 0;
-  int capture_frames = 1;  // sensor frames fused into each pipeline frame
-  int average_frames = 1;  // pipeline frames whose poses of the picked object are averaged
-  long averaged_poses = 0;  // poses that went into the picks' averages, summed
-  std::vector<std::pair<std::string, cv::Mat>> overlays;
-  metrics::ArScores ar;
-};
 
 // Sensor noise x s: the random effects (shot, axial, amplitude, lateral).
 void scale_noise(sensor::ToFParams& p, double s) {
@@ -321,12 +301,15 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
   const Isometry3 T_world_cam = experiment_T_world_cam(spec);
   scene::check_camera_sees_bin(spec.sensor.camera, T_world_cam, spec.bin);
   int tp_overlays = 0, fp_overlays = 0;
+  std::vector<metrics::ImageErrors> bop_images;  // every frame's
   for (int test = 0; test < tests; ++test) {
+    if (o.shard && test % o.shard_count != o.shard_index) continue;  // another shard's pile
     const uint64_t seed = mix_seed(spec.seed, static_cast<uint64_t>(test));
     physics::Pile pile(spec.bin, spec.physics, models.models);
     pile.drop(models.drop_order, seed);
     scene::SimWorld world(pile, sensor, T_world_cam, spec.bin_ir_albedo);
     TestResult tr;
+    tr.test = test;
     tr.objects = static_cast<int>(pile.objects().size());
     const int max_picks = spec.bench.max_picks > 0 ? spec.bench.max_picks : 2 * tr.objects;
     for (int k = 0;; ++k) {
@@ -363,7 +346,7 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
       for (double StageTimes::*m : {&StageTimes::encode, &StageTimes::filter_detect, &StageTimes::back_project,
                                     &StageTimes::plane, &StageTimes::reg, &StageTimes::verify, &StageTimes::total})
         run.time_ms.*m += r.times.*m;
-      run.bop_images.push_back(image_errors(r, fr.gt, f, models.models, syms, th));
+      bop_images.push_back(image_errors(r, fr.gt, f, models.models, syms, th));
       if (r.objects.empty()) {
         tr.stop = "nothing detected";
         break;
@@ -420,7 +403,7 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
         char name[96];
         std::snprintf(name, sizeof(name), "overlays/%s_test%d_pick%02d_%s.png", spec.name.c_str(), test + 1, k + 1,
                       p.tp ? "TP" : ("FP_" + p.reason).c_str());
-        run.overlays.emplace_back(name, pipeline_overlay(f, r.encoded, one, models.models));
+        run.overlays.push_back({name, test + 1, k + 1, p.tp, pipeline_overlay(f, r.encoded, one, models.models)});
         ++(p.tp ? tp_overlays : fp_overlays);
       }
       if (p.gt_id >= 0) pile.remove(p.gt_id);
@@ -431,7 +414,8 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
     for (const auto& s : pile.objects()) tr.left_in_bin += s.in_bin;
     run.tests.push_back(std::move(tr));
   }
-  run.ar = metrics::bop_ar(run.bop_images, th);
+  run.ar_counts = metrics::bop_ar_counts(bop_images, th);
+  run.ar = metrics::bop_ar_from_counts(run.ar_counts, th);
   return run;
 }
 
@@ -484,7 +468,7 @@ struct Written {
   std::vector<std::pair<std::string, std::vector<unsigned char>>> pngs;
 };
 
-Written summarise(const ConfigRun& run, const std::string& class_name, const BenchOptions& o) {
+Written summarise(const ConfigRun& run, const std::string& class_name) {
   Written w;
   BenchTotals& t = w.totals;
   t.config = run.name;
@@ -535,7 +519,7 @@ Written summarise(const ConfigRun& run, const std::string& class_name, const Ben
     for (const auto& p : run.tests[i].picks) tp += p.tp;
     const int tot = static_cast<int>(run.tests[i].picks.size());
     per_test.push_back(tot ? 100.0 * tp / tot : 0);
-    md << "| TEST " << i + 1 << " | " << tot << " | " << tp << " | " << tot - tp << " | " << f1(per_test.back())
+    md << "| TEST " << run.tests[i].test + 1 << " | " << tot << " | " << tp << " | " << tot - tp << " | " << f1(per_test.back())
        << " | ";
     if (i < paper.size()) {
       md << paper[i][0] << " | " << paper[i][1] << " | " << paper[i][2] << " | " << f1(100.0 * paper[i][1] / paper[i][0])
@@ -642,18 +626,18 @@ Written summarise(const ConfigRun& run, const std::string& class_name, const Ben
 
   const std::string prefix = run.name + "_";
   std::vector<std::string> labels;
-  for (size_t i = 0; i < per_test.size(); ++i) labels.push_back("TEST " + std::to_string(i + 1));
+  for (const auto& tr : run.tests) labels.push_back("TEST " + std::to_string(tr.test + 1));
   w.pngs.emplace_back(prefix + "precision.png",
                       plot::bars("precision per test (%), " + run.name, labels, per_test, 100.0));
   w.pngs.emplace_back(prefix + "errors.png",
                       plot::histograms({{"translation (mm)", te}, {"rotation (deg)", re}, {"ADD-S (mm)", adds},
                                         {"MSSD (mm)", mssd}}));
   md << "![precision per test](" << prefix << "precision.png)\n![pose errors](" << prefix << "errors.png)\n\n";
-  for (const auto& [name, img] : run.overlays) {
-    md << "![" << name << "](" << name << ") ";
+  for (const Overlay& ov : run.overlays) {
+    md << "![" << ov.name << "](" << ov.name << ") ";
     std::vector<unsigned char> buf;
-    cv::imencode(".png", img, buf);
-    w.pngs.emplace_back(name, std::move(buf));
+    cv::imencode(".png", ov.image, buf);
+    w.pngs.emplace_back(ov.name, std::move(buf));
   }
   md << "\n\n";
   w.report = md.str();
@@ -676,7 +660,6 @@ Written summarise(const ConfigRun& run, const std::string& class_name, const Ben
                         {"ar_mspd", run.ar.ar_mspd}, {"targets", run.ar.targets}, {"estimates", run.ar.estimates}}},
                {"detector_runs_per_frame", run.detector_runs / n}, {"capture_frames", run.capture_frames}};
   if (run.average_frames > 1) w.summary["average_frames"] = run.average_frames;  // absent: one frame, as before
-  (void)o;
   return w;
 }
 
@@ -732,10 +715,71 @@ std::vector<BenchVariant> bench_variants() {
   return v;
 }
 
+namespace {
+
+// What one run writes for its runs (a variant x config each): report.md or
+// sweep.md and sweep.png, per_pick.csv, summary.json and the PNGs.
+std::vector<BenchTotals> write_report(const fs::path& out, const std::string& command, const std::string& sweep,
+                                      const std::vector<VariantRun>& runs) {
+  std::vector<BenchTotals> totals;
+  std::vector<std::pair<std::string, std::vector<unsigned char>>> files;
+  std::string report = "# binpick bench: the paper's pick loop (section 4.1)\n\nRegenerate with:\n\n```\n" +
+                       command + "\n```\n\n";
+  std::string csv;
+  json summary = json::array();
+  std::string sweep_md = "| variant | config | detector | picks | TP | FP | precision (%) | 95 % CI | recall of topmost (%) | FP reasons |\n|---|---|---|---|---|---|---|---|---|---|\n";
+  std::vector<std::string> sweep_labels;
+  std::vector<double> sweep_values;
+  for (const VariantRun& v : runs) {
+    const ConfigRun& run = v.run;
+    Written w = summarise(run, v.class_name);
+    if (!v.variant.empty()) w.summary["variant"] = v.variant;
+    totals.push_back(w.totals);
+    summary.push_back(w.summary);
+    csv += csv.empty() ? w.csv : w.csv.substr(w.csv.find('\n') + 1);
+    if (sweep.empty()) {
+      report += w.report;
+      for (auto& p : w.pngs) files.push_back(std::move(p));
+    } else {
+      std::string reasons;
+      for (auto it = w.summary["fp_reasons"].begin(); it != w.summary["fp_reasons"].end(); ++it)
+        reasons += (reasons.empty() ? "" : ", ") + it.key() + " " + std::to_string(it.value().get<int>());
+      sweep_md += "| " + v.variant + " | " + run.name + " | " + run.detector + " | " + std::to_string(w.totals.picks) +
+                  " | " + std::to_string(w.totals.tp) + " | " + std::to_string(w.totals.fp) + " | " +
+                  f1(w.totals.precision) + " | " + f1(w.totals.precision_lo) + "-" + f1(w.totals.precision_hi) +
+                  " | " + f1(w.totals.recall_topmost) + " | " + reasons + " |\n";
+      sweep_labels.push_back(v.variant + " " + run.name.substr(run.name.find('_') + 1));
+      sweep_values.push_back(w.totals.precision);
+    }
+  }
+  if (!sweep.empty()) {
+    report += "## Ablations and sweeps\n\n" + sweep_md + "\n![precision per variant](sweep.png)\n";
+    files.emplace_back("sweep.md", bytes(report));
+    files.emplace_back("sweep.png", plot::bars("precision (%) per variant", sweep_labels, sweep_values, 100.0));
+  } else {
+    files.emplace_back("report.md", bytes(report));
+  }
+  files.emplace_back("per_pick.csv", bytes(csv));
+  files.emplace_back("summary.json", bytes(summary.dump(2) + "\n"));
+  write_all(out, files);
+  return totals;
+}
+
+}  // namespace
+
 std::vector<BenchTotals> run_bench(const BenchOptions& o) {
-  if (o.configs.empty()) throw make_error("--config", "missing", "Pass at least one experiment config");
   if (o.out.empty()) throw make_error("--out", "missing", "Pass an output folder");
   check_new_output_folder(o.out);  // before any work: a run must not fail only at its end
+  if (!o.merge.empty()) {
+    ShardHeader h;
+    const std::vector<VariantRun> runs = merge_shards(o.merge, h);
+    return write_report(o.out, h.rerun_command + " --out " + o.out.string(), h.sweep, runs);
+  }
+  if (o.configs.empty())
+    throw make_error("--config", "missing", "Pass at least one experiment config (or --merge with shard folders)");
+  if (o.shard && (o.shard_count < 1 || o.shard_index < 0 || o.shard_index >= o.shard_count))
+    throw make_error("--shard " + std::to_string(o.shard_index) + "/" + std::to_string(o.shard_count),
+                     "expected i/N with 0 <= i < N", "E.g. --shard 0/4 for the first of 4 shards");
   if (!(o.noise_scale >= 0)) throw make_error("--noise-scale", "must be >= 0", "");
   if (o.seed < -1) throw make_error("--seed " + std::to_string(o.seed), "must be >= 0", "Use e.g. 2");
   if (o.tests < 0)
@@ -767,52 +811,18 @@ std::vector<BenchTotals> run_bench(const BenchOptions& o) {
     }
   }
 
-  std::vector<BenchTotals> totals;
-  std::vector<std::pair<std::string, std::vector<unsigned char>>> files;
-  std::string report = "# binpick bench: the paper's pick loop (section 4.1)\n\nRegenerate with:\n\n```\n" +
-                       o.command + "\n```\n\n";
-  std::string csv;
-  json summary = json::array();
-  std::string sweep_md = "| variant | config | detector | picks | TP | FP | precision (%) | 95 % CI | recall of topmost (%) | FP reasons |\n|---|---|---|---|---|---|---|---|---|---|\n";
-  std::vector<std::string> sweep_labels;
-  std::vector<double> sweep_values;
-  for (const auto& v : variants) {
+  std::vector<VariantRun> runs;
+  for (const auto& v : variants)
     for (const auto& c : o.configs) {
-      const ExperimentSpec spec = load_experiment(c);
-      const ExperimentModels models = load_models(spec);
-      const ConfigRun run =
-          run_config(c, o, v.detector, v.noise_scale, v.pipeline, v.capture_frames, o.sweep.empty() ? o.overlays : 0);
-      Written w = summarise(run, models.models.front().class_name, o);
-      if (!v.name.empty()) w.summary["variant"] = v.name;
-      totals.push_back(w.totals);
-      summary.push_back(w.summary);
-      csv += csv.empty() ? w.csv : w.csv.substr(w.csv.find('\n') + 1);
-      if (o.sweep.empty()) {
-        report += w.report;
-        for (auto& p : w.pngs) files.push_back(std::move(p));
-      } else {
-        std::string reasons;
-        for (auto it = w.summary["fp_reasons"].begin(); it != w.summary["fp_reasons"].end(); ++it)
-          reasons += (reasons.empty() ? "" : ", ") + it.key() + " " + std::to_string(it.value().get<int>());
-        sweep_md += "| " + v.name + " | " + run.name + " | " + run.detector + " | " + std::to_string(w.totals.picks) +
-                    " | " + std::to_string(w.totals.tp) + " | " + std::to_string(w.totals.fp) + " | " +
-                    f1(w.totals.precision) + " | " + f1(w.totals.precision_lo) + "-" + f1(w.totals.precision_hi) +
-                    " | " + f1(w.totals.recall_topmost) + " | " + reasons + " |\n";
-        sweep_labels.push_back(v.name + " " + run.name.substr(run.name.find('_') + 1));
-        sweep_values.push_back(w.totals.precision);
-      }
+      const ExperimentModels models = load_models(load_experiment(c));
+      runs.push_back({v.name, models.models.front().class_name,
+                      run_config(c, o, v.detector, v.noise_scale, v.pipeline, v.capture_frames,
+                                 o.sweep.empty() ? o.overlays : 0)});
     }
-  }
-  if (!o.sweep.empty()) {
-    report += "## Ablations and sweeps\n\n" + sweep_md + "\n![precision per variant](sweep.png)\n";
-    files.emplace_back("sweep.md", bytes(report));
-    files.emplace_back("sweep.png", plot::bars("precision (%) per variant", sweep_labels, sweep_values, 100.0));
-  } else {
-    files.emplace_back("report.md", bytes(report));
-  }
-  files.emplace_back("per_pick.csv", bytes(csv));
-  files.emplace_back("summary.json", bytes(summary.dump(2) + "\n"));
-  write_all(o.out, files);
+  if (!o.shard) return write_report(o.out, o.command, o.sweep, runs);
+  write_shard(o.out, {o.rerun_command, o.sweep, o.overlays, o.shard_index, o.shard_count}, runs);
+  std::vector<BenchTotals> totals;  // of this shard's piles
+  for (const VariantRun& v : runs) totals.push_back(summarise(v.run, v.class_name).totals);
   return totals;
 }
 

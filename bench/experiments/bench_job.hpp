@@ -39,6 +39,8 @@
 // On every pick the corresponding object is removed, as in the paper (a
 // person took it out by hand).
 //
+// Shards (--shard i/N) and their --merge give the same output as one run
+// (bench_run.hpp).
 // Output in OUT/ (per config NAME/ when several):
 //   report.md        the command, Tables 2-3 in the paper's form beside the
 //                    paper's numbers, recall, objects left, errors, BOP AR,
@@ -126,6 +128,15 @@ struct BenchOptions {
   // Ablations and sweeps: "" or a comma list of variant names (see
   // bench_variants()), or "all". Writes OUT/sweep.md and OUT/sweep.png.
   std::string sweep;
+  // Shard i of N (--shard i/N): only the piles t with t % N == i, written
+  // to OUT/shard.json for --merge (bench_run.hpp) instead of a report.
+  bool shard = false;
+  int shard_index = 0, shard_count = 1;
+  std::string rerun_command;  // with shard_count > 1: the command without --shard and --out
+  // --merge: the shard folders of one command; nothing else is needed
+  // (configs and options come from the shards). Writes OUT as one run of
+  // that command would.
+  std::vector<std::filesystem::path> merge;
 };
 
 struct BenchVariant {

@@ -57,27 +57,38 @@ int matched(const ImageErrors& im, const std::vector<std::vector<double>>& err, 
 }
 }  // namespace
 
-ArScores bop_ar(const std::vector<ImageErrors>& images, const BopThresholds& th) {
-  ArScores s;
+ArCounts bop_ar_counts(const std::vector<ImageErrors>& images, const BopThresholds& th) {
+  ArCounts c;
   for (const auto& im : images) {
-    s.targets += static_cast<int>(std::count(im.gt_target.begin(), im.gt_target.end(), true));
-    s.estimates += static_cast<int>(im.est_score.size());
+    c.targets += std::count(im.gt_target.begin(), im.gt_target.end(), true);
+    c.estimates += static_cast<long long>(im.est_score.size());
   }
-  if (s.targets == 0) return s;
-  double vsd = 0, mssd = 0, mspd = 0;
   for (size_t k = 0; k < th.vsd_taus_frac.size(); ++k)
-    for (const double c : th.vsd_correct)
+    for (const double t : th.vsd_correct)
       for (const auto& im : images)
-        if (!im.vsd.empty()) vsd += matched(im, im.vsd[k], c, false);
-  for (const double c : th.mssd_correct_frac)
-    for (const auto& im : images) mssd += matched(im, im.mssd, c, true);
-  for (const double c : th.mspd_correct_px)
-    for (const auto& im : images) mspd += matched(im, im.mspd, c, false);
-  s.ar_vsd = vsd / (double(s.targets) * th.vsd_taus_frac.size() * th.vsd_correct.size());
-  s.ar_mssd = mssd / (double(s.targets) * th.mssd_correct_frac.size());
-  s.ar_mspd = mspd / (double(s.targets) * th.mspd_correct_px.size());
+        if (!im.vsd.empty()) c.vsd_matched += matched(im, im.vsd[k], t, false);
+  for (const double t : th.mssd_correct_frac)
+    for (const auto& im : images) c.mssd_matched += matched(im, im.mssd, t, true);
+  for (const double t : th.mspd_correct_px)
+    for (const auto& im : images) c.mspd_matched += matched(im, im.mspd, t, false);
+  return c;
+}
+
+ArScores bop_ar_from_counts(const ArCounts& c, const BopThresholds& th) {
+  ArScores s;
+  s.targets = static_cast<int>(c.targets);
+  s.estimates = static_cast<int>(c.estimates);
+  if (c.targets == 0) return s;
+  const double n = static_cast<double>(c.targets);
+  s.ar_vsd = static_cast<double>(c.vsd_matched) / (n * th.vsd_taus_frac.size() * th.vsd_correct.size());
+  s.ar_mssd = static_cast<double>(c.mssd_matched) / (n * th.mssd_correct_frac.size());
+  s.ar_mspd = static_cast<double>(c.mspd_matched) / (n * th.mspd_correct_px.size());
   s.ar = (s.ar_vsd + s.ar_mssd + s.ar_mspd) / 3;
   return s;
+}
+
+ArScores bop_ar(const std::vector<ImageErrors>& images, const BopThresholds& th) {
+  return bop_ar_from_counts(bop_ar_counts(images, th), th);
 }
 
 }  // namespace binpick::metrics

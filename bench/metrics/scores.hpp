@@ -45,4 +45,15 @@ struct ArScores {
 // pooled over all targets of all images, as bop_toolkit does per dataset.
 ArScores bop_ar(const std::vector<ImageErrors>& images, const BopThresholds& th);
 
+// What bop_ar divides: the targets, the estimates, and each error's matched
+// targets summed over its thresholds (and taus). Whole numbers that add up
+// over images, so the AR of a benchmark run in shards is the AR of one run.
+struct ArCounts {
+  long long targets = 0, estimates = 0;
+  long long vsd_matched = 0, mssd_matched = 0, mspd_matched = 0;
+};
+ArCounts bop_ar_counts(const std::vector<ImageErrors>& images, const BopThresholds& th);
+// bop_ar from the counts (th gives the number of thresholds only).
+ArScores bop_ar_from_counts(const ArCounts& counts, const BopThresholds& th);
+
 }  // namespace binpick::metrics

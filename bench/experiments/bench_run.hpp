@@ -1,0 +1,77 @@
+#pragma once
+// What `binpick bench` keeps of a run before it writes its report, and the
+// shard file that carries it between machines (`bench --shard i/N`, then
+// `bench --merge`). Internal to bench/experiments.
+//
+// Piles are independent (pile t's seed is mix(seed, t)), so shard i of N
+// runs the piles t with t % N == i, and writes OUT/shard.json plus its
+// overlay PNGs. `--merge` reads every shard of one command, puts the piles
+// back in order and writes what one run of that command writes:
+// per_pick.csv, summary.json and every PNG byte for byte, report.md too
+// except its wall-clock times (and the thread count beside them).
+#include <filesystem>
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+#include "bench/experiments/bench_job.hpp"
+#include "bench/metrics/scores.hpp"
+#include "pipeline/pipeline.hpp"
+
+namespace binpick {
+
+struct TestResult {
+  int test = 0;  // pile index (0-based)
+  std::vector<PickScore> picks;
+  int pickable_frames = 0;  // frames with a topmost object in the bin
+  int left_in_bin = 0, objects = 0;
+  std::string stop;  // why the loop ended
+};
+
+struct Overlay {
+  std::string name;  // overlays/...png
+  int test = 0, pick = 0;
+  bool tp = false;
+  cv::Mat image;
+};
+
+struct ConfigRun {
+  std::string name, detector;
+  uint64_t seed = 0;  // of the piles
+  std::vector<TestResult> tests;
+  std::vector<metrics::ImageErrors> bop_images;  // every frame's, for ar_counts (not in shard files)
+  metrics::ArCounts ar_counts;
+  StageTimes time_ms;  // summed over frames
+  int frames = 0, detector_runs = 0;
+  int capture_frames = 1;   // sensor frames fused into each pipeline frame
+  int average_frames = 1;   // pipeline frames whose poses of the picked object are averaged
+  long averaged_poses = 0;  // poses that went into the picks' averages, summed
+  std::vector<Overlay> overlays;  // in (test, pick) order
+  metrics::ArScores ar;
+};
+
+// One config under one variant ("" without --sweep).
+struct VariantRun {
+  std::string variant, class_name;
+  ConfigRun run;
+};
+
+// What a shard was run with. Shards merge only when all but `index` agree.
+struct ShardHeader {
+  std::string rerun_command;  // the command without --shard and --out
+  std::string sweep;
+  int overlays = 4;
+  int index = 0, count = 1;
+};
+
+// Writes OUT/shard.json and OUT/overlays/*.png (the folder must be new or
+// empty); a failed write leaves nothing.
+void write_shard(const std::filesystem::path& out, const ShardHeader& header, const std::vector<VariantRun>& runs);
+
+// Reads the shards of one command, checks that they are shards 0..N-1 of
+// it, each once, and merges them: piles in order, sums added, the first
+// `overlays` TP and FP overlays in (test, pick) order. Throws
+// binpick::Error naming the folder.
+std::vector<VariantRun> merge_shards(const std::vector<std::filesystem::path>& shards, ShardHeader& header);
+
+}  // namespace binpick
