@@ -663,7 +663,11 @@ Written summarise(const ConfigRun& run, const std::string& class_name) {
   return w;
 }
 
-void write_all(const fs::path& out, const std::vector<std::pair<std::string, std::vector<unsigned char>>>& files) {
+std::vector<unsigned char> bytes(const std::string& s) { return {s.begin(), s.end()}; }
+
+}  // namespace
+
+void write_bench_files(const fs::path& out, const std::vector<std::pair<std::string, std::vector<unsigned char>>>& files) {
   std::error_code ec;
   const auto created = create_directories_tracked(out / "overlays");
   try {
@@ -674,10 +678,6 @@ void write_all(const fs::path& out, const std::vector<std::pair<std::string, std
     throw;
   }
 }
-
-std::vector<unsigned char> bytes(const std::string& s) { return {s.begin(), s.end()}; }
-
-}  // namespace
 
 PickScore score_pick(const ObjectEstimate& e, const scene::FrameGroundTruth& gt, const Frame& f,
                      const std::vector<ObjectModel>& models, const BenchSpec& bench) {
@@ -761,7 +761,7 @@ std::vector<BenchTotals> write_report(const fs::path& out, const std::string& co
   }
   files.emplace_back("per_pick.csv", bytes(csv));
   files.emplace_back("summary.json", bytes(summary.dump(2) + "\n"));
-  write_all(out, files);
+  write_bench_files(out, files);
   return totals;
 }
 

@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <opencv2/core.hpp>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "bench/experiments/bench_job.hpp"
@@ -63,6 +64,11 @@ struct ShardHeader {
   int overlays = 4;
   int index = 0, count = 1;
 };
+
+// Writes the named files (paths inside OUT, overlays/ made), each
+// atomically; a failed write removes what it wrote.
+void write_bench_files(const std::filesystem::path& out,
+                       const std::vector<std::pair<std::string, std::vector<unsigned char>>>& files);
 
 // Writes OUT/shard.json and OUT/overlays/*.png (the folder must be new or
 // empty); a failed write leaves nothing.

@@ -159,15 +159,7 @@ void write_shard(const fs::path& out, const ShardHeader& h, const std::vector<Va
   }
   const std::string text = j.dump(1) + "\n";
   files.emplace_back("shard.json", std::vector<unsigned char>(text.begin(), text.end()));
-  std::error_code ec;
-  const auto created = create_directories_tracked(out / "overlays");
-  try {
-    for (const auto& [name, bytes] : files) write_file_atomic(out / name, bytes);
-  } catch (...) {
-    for (const auto& f : files) fs::remove(out / f.first, ec);
-    remove_created_directories(created);
-    throw;
-  }
+  write_bench_files(out, files);
 }
 
 std::vector<VariantRun> merge_shards(const std::vector<fs::path>& dirs, ShardHeader& header) {
