@@ -128,17 +128,18 @@ EvalOptions eval_options(const fs::path& dataset, const fs::path& estimates, con
 }
 
 // A BOP results CSV of the true poses of an eval_dataset's targets
-// (visib_fract >= 0.1), shifted by shift_mm along x, with time(im) as each
-// row's time column ("" leaves the column out).
+// (visib_fract >= 0.1; of obj_id only_obj_id, or all), shifted by shift_mm
+// along x, with time(im) as each row's time column ("" leaves it out).
 std::string true_pose_rows(const fs::path& ds, double shift_mm,
-                           const std::function<std::string(int)>& time = [](int) { return std::string("0.1"); }) {
+                           const std::function<std::string(int)>& time = [](int) { return std::string("0.1"); },
+                           int only_obj_id = 0) {
   std::string s = "scene_id,im_id,obj_id,score,R,t,time\n";
   for (int im = 0; im < 2; ++im)
     for (const auto& g : read_bop_frame(ds / "train_pbr/000000", im).objects) {
-      if (g.visib_fract < 0.1) continue;
+      if (g.visib_fract < 0.1 || (only_obj_id && g.obj_id != only_obj_id)) continue;
       std::ostringstream row;
       row.precision(12);  // the poses as exact as a double's text allows
-      row << "0," << im << ",1,1.0,";
+      row << "0," << im << "," << g.obj_id << ",1.0,";
       for (int k = 0; k < 9; ++k) row << (k ? " " : "") << g.R_cam_obj(k / 3, k % 3);
       row << ",";
       for (int k = 0; k < 3; ++k) row << (k ? " " : "") << g.t_cam_obj_mm(k) + (k == 0 ? shift_mm : 0);
@@ -900,6 +901,40 @@ TEST(Eval, TimeColumnIsBopToolkitsAverageTimePerImage) {
     EXPECT_FALSE(fs::exists(scratch("eval_time_bad")));
   }
   fs::remove_all(ds);
+}
+
+// Per object, as bop_toolkit's obj_recalls: on a pile of both rings with
+// the true poses of the hex rings only, the hex ring scores 1 and the
+// circular ring 0, their targets add up to all, and the AR over all is the
+// hex ring's share of the targets.
+TEST(Eval, PerObjectScoresAreEachObjectsOwn) {
+  const fs::path cfg = temp("eval_two_cfg") / "two.yaml";
+  fs::create_directories(cfg.parent_path());
+  std::ofstream(cfg) << "name: two_rings\nseed: 3\nobjects:\n  - model: " << BINPICK_SOURCE_DIR
+                     << "/assets/objects/hex_ring\n    count: 4\n  - model: " << BINPICK_SOURCE_DIR
+                     << "/assets/objects/circular_ring\n    count: 3\nsensor: " << kKinectV2.string()
+                     << "\nencode:\n  ir_threshold: 14000\n";
+  DatasetOptions d;
+  d.config = cfg, d.out = temp("eval_two_ds"), d.scenes = 1, d.frames_per_scene = 2;
+  d.coco = d.darknet = false, d.progress = false;
+  run_dataset(d);
+  const fs::path est = temp("eval_two.csv");
+  std::ofstream(est) << true_pose_rows(d.out, 0, [](int) { return "0.1"; }, 1);
+  const EvalResult r = run_eval(eval_options(d.out, est, temp("eval_two_out")));
+  ASSERT_EQ(r.per_object.size(), 2u);
+  const metrics::ArScores &hex = r.per_object.at(1), &circular = r.per_object.at(2);
+  EXPECT_GT(hex.targets, 0);
+  EXPECT_GT(circular.targets, 0);
+  EXPECT_EQ(hex.targets + circular.targets, r.ar.targets);
+  EXPECT_EQ(hex.estimates, r.ar.estimates);
+  EXPECT_EQ(circular.estimates, 0);
+  EXPECT_NEAR(hex.ar, 1.0, 1e-9);
+  EXPECT_EQ(circular.ar, 0);
+  EXPECT_NEAR(r.ar.ar, double(hex.targets) / r.ar.targets, 1e-9);
+  const auto j = nlohmann::json::parse(read_file(scratch("eval_two_out") / "scores.json"));
+  EXPECT_EQ(j["per_object"]["2"]["targets"], circular.targets);
+  EXPECT_EQ(j["per_object"]["2"]["ar"], 0.0);
+  fs::remove_all(d.out);
 }
 
 // With a BOP targets file, binpick eval scores the images it lists, as

@@ -255,6 +255,32 @@ std::vector<bool> target_mask(const std::vector<BopObjectGt>& gts, const std::ma
   return mask;
 }
 
+// One object's estimates and ground truth of an image alone. Matching never
+// pairs two objects, so scoring these gives that object's share of every
+// count: bop_toolkit's obj_recalls.
+metrics::ImageErrors only_object(const metrics::ImageErrors& im, int obj_id) {
+  metrics::ImageErrors o;
+  std::vector<size_t> est, gt;
+  for (size_t e = 0; e < im.est_obj.size(); ++e)
+    if (im.est_obj[e] == obj_id) est.push_back(e);
+  for (size_t g = 0; g < im.gt_obj.size(); ++g)
+    if (im.gt_obj[g] == obj_id) gt.push_back(g);
+  const auto pick = [&](const std::vector<std::vector<double>>& err) {
+    std::vector<std::vector<double>> out;
+    for (const size_t e : est) {
+      out.emplace_back();
+      for (const size_t g : gt) out.back().push_back(err[e][g]);
+    }
+    return out;
+  };
+  for (const size_t e : est) o.est_score.push_back(im.est_score[e]), o.est_obj.push_back(obj_id);
+  for (const size_t g : gt)
+    o.gt_obj.push_back(obj_id), o.gt_target.push_back(im.gt_target[g]), o.gt_diameter_mm.push_back(im.gt_diameter_mm[g]);
+  for (const auto& tau : im.vsd) o.vsd.push_back(pick(tau));
+  o.mssd = pick(im.mssd), o.mspd = pick(im.mspd);
+  return o;
+}
+
 // Nearest rank: the value at index round(q (n - 1)) of the sorted values;
 // NaN (null in scores.json) for none.
 double quantile(std::vector<double> v, double q) {
@@ -382,6 +408,11 @@ EvalResult run_eval(const EvalOptions& o) {
   }
   EvalResult r;
   r.ar = metrics::bop_ar(images, th);
+  for (const auto& [obj_id, model] : models) {  // every object of the dataset, as bop_toolkit's obj_recalls
+    std::vector<metrics::ImageErrors> mine;
+    for (const auto& im : images) mine.push_back(only_object(im, obj_id));
+    r.per_object[obj_id] = metrics::bop_ar(mine, th);
+  }
   r.average_time_per_image_s = read.average_time_per_image_s;
   r.vsd_delta_mm = vsd_delta_mm;
   const metrics::ArScores& s = r.ar;
@@ -407,6 +438,11 @@ EvalResult run_eval(const EvalOptions& o) {
                                 "MSPD 5-50 px x width/640); estimate_errors: each estimate against its "
                                 "best-matching ground truth (least MSSD), nearest-rank quantiles"}};
   json scores_out = scores;
+  json per_object = json::object();
+  for (const auto& [obj_id, a] : r.per_object)
+    per_object[std::to_string(obj_id)] = {{"ar", a.ar}, {"ar_vsd", a.ar_vsd}, {"ar_mssd", a.ar_mssd},
+                                           {"ar_mspd", a.ar_mspd}, {"targets", a.targets}, {"estimates", a.estimates}};
+  scores_out["per_object"] = per_object;
   // From the file's time column, as bop_toolkit (over every image of the
   // file, with a targets file too): the estimator's time, not eval's.
   scores_out["average_time_per_image_s"] = r.average_time_per_image_s;

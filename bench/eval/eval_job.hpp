@@ -3,9 +3,10 @@
 // bop_toolkit's eval_bop19 computes them (bench/metrics): AR_VSD, AR_MSSD,
 // AR_MSPD, AR, plus the errors of each estimate against its best-matching
 // ground truth.
-//   OUT/scores.json   the ARs, targets, estimates, the spread of the
-//                     estimates' own errors (estimate_errors), and the
-//                     estimator's average time per image (the time column)
+//   OUT/scores.json   the ARs, targets, estimates, the same per object
+//                     (per_object), the spread of the estimates' own errors
+//                     (estimate_errors), and the estimator's average time
+//                     per image (the time column)
 //   OUT/errors.csv    per scored estimate: scene_id,im_id,obj_id,score,gt_index,te_mm,re_deg,adds_mm,mssd_mm,mspd_px
 // Which ground truth is a target:
 //   - with a BOP targets file (--targets, e.g. a BOP dataset's
@@ -22,6 +23,7 @@
 // the scene, or DATASET/SSSSSS, or DATASET itself as the scene). Written at
 // the end; bad input writes nothing.
 #include <filesystem>
+#include <map>
 #include <string>
 
 #include "bench/metrics/scores.hpp"
@@ -72,6 +74,10 @@ struct EvalResult {
   // or a negative one. Rows of one image must agree within 1 ms.
   double average_time_per_image_s = -1;
   double vsd_delta_mm = 15;  // the one used
+  // Per obj_id of the dataset's models: the same scores over that object's
+  // targets and estimates alone (bop_toolkit's obj_recalls, averaged over
+  // the thresholds as AR is); 0 for an object without targets, as there.
+  std::map<int, metrics::ArScores> per_object;
 };
 
 // Throws binpick::Error naming the file (and line) for bad input.
