@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "bench/config/experiment.hpp"
+#include "bench/experiments/run_job.hpp"
 #include "pipeline/types/error.hpp"
 
 using namespace binpick;
@@ -71,6 +72,25 @@ TEST(Experiment, WrongTypeAndRangeNameTheKey) {
   EXPECT_NE(error_of("bin: [1, 2\n").find("YAML syntax error"), std::string::npos);
   const std::string relook = error_of(std::string(kMinimal) + "pipeline:\n  relook: maybe\n");
   EXPECT_NE(relook.find("exp.yaml:5:11: pipeline.relook"), std::string::npos) << relook;
+  EXPECT_NE(error_of(std::string(kMinimal) + "pipeline:\n  plane_delta_mm: 0\n").find("pipeline.plane_delta_mm: must be"),
+            std::string::npos);
+  EXPECT_NE(error_of(std::string(kMinimal) + "pipeline:\n  plane_delta_height_frac: 2\n")
+                .find("pipeline.plane_delta_height_frac: must be"),
+            std::string::npos);
+}
+
+// Eq. 5's delta from the config reaches the pipeline's plane stage (3 mm
+// when the config is silent: what every committed result ran with).
+TEST(Experiment, PlaneDeltaReachesThePipeline) {
+  const ExperimentSpec silent = parse_experiment(kMinimal, "/cfg/exp.yaml");
+  EXPECT_EQ(pipeline_params_for(silent, {}).plane.delta_mm, PlaneFitParams{}.delta_mm);
+  EXPECT_EQ(pipeline_params_for(silent, {}).delta_height_frac, 0);
+  const ExperimentSpec set = parse_experiment(
+      std::string(kMinimal) + "pipeline:\n  plane_delta_mm: 1.5\n  plane_delta_height_frac: 0.3\n", "/cfg/exp.yaml");
+  EXPECT_EQ(pipeline_params_for(set, {}).plane.delta_mm, 1.5);
+  EXPECT_EQ(pipeline_params_for(set, {}).delta_height_frac, 0.3);
+  const std::string j = experiment_to_json(set);
+  EXPECT_NE(j.find("\"plane_delta_mm\":1.5"), std::string::npos) << j;
 }
 
 TEST(Experiment, ZeroObjectsIsAnError) {

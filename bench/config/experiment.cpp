@@ -87,6 +87,9 @@ ExperimentSpec from_yaml(YamlMap y, const std::filesystem::path& file) {
   s.dataset.filter_variants = static_cast<int>(ds.integer("filter_variants", s.dataset.filter_variants, 0, 16));
   YamlMap pl = y.map("pipeline");
   s.pipeline.relook = pl.boolean("relook", s.pipeline.relook);
+  s.pipeline.plane_delta_mm = pl.number("plane_delta_mm", s.pipeline.plane_delta_mm, NumberRange::closed(0.1, 100));
+  s.pipeline.plane_delta_height_frac =
+      pl.number("plane_delta_height_frac", s.pipeline.plane_delta_height_frac, NumberRange::closed(0, 1));
   YamlMap bn = y.map("bench");
   s.bench.tests = static_cast<int>(bn.integer("tests", s.bench.tests, 1, 1000));
   s.bench.detector = bn.string("detector", s.bench.detector);
@@ -155,7 +158,8 @@ std::string experiment_to_json(const ExperimentSpec& s) {
                   {"min_visib_fract", s.dataset.min_visib_fract}, {"valid_fraction", s.dataset.valid_fraction},
                   {"dont_care_band", s.dataset.dont_care_band},
                   {"filter_variants", s.dataset.filter_variants}};
-  j["pipeline"] = {{"relook", s.pipeline.relook}};
+  j["pipeline"] = {{"relook", s.pipeline.relook}, {"plane_delta_mm", s.pipeline.plane_delta_mm},
+                   {"plane_delta_height_frac", s.pipeline.plane_delta_height_frac}};
   j["bench"] = {{"tests", s.bench.tests}, {"detector", s.bench.detector}, {"mask_iou_min", s.bench.mask_iou_min},
                 {"mssd_max_frac", s.bench.mssd_max_frac}, {"max_picks", s.bench.max_picks},
                 {"capture_frames", s.bench.capture_frames}};

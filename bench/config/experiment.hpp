@@ -53,6 +53,13 @@ struct BenchSpec {
 // Pipeline settings that depend on the objects (pipeline/verify/verify.hpp).
 struct PipelineSpec {
   bool relook = false;  // VerifyParams::relook: a detector run on the unfiltered image
+  // Eq. 5's delta (PlaneFitParams::delta_mm): keep points up to this far
+  // beyond the top plane. It must stay under the thinnest part's height, or
+  // the floor seen through a ring's hole counts as its top face; for
+  // another CAD part, set it here.
+  double plane_delta_mm = 3.0;
+  // > 0: delta = this x each model's height instead (PipelineParams::delta_height_frac).
+  double plane_delta_height_frac = 0;
 };
 
 struct ExperimentSpec {

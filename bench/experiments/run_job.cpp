@@ -103,6 +103,8 @@ PipelineParams pipeline_params_for(const ExperimentSpec& spec, PipelineParams ba
   base.encode = encode_params_for(spec);
   base.reg.silhouette_sigma_mm = silhouette_sigma_for(spec);
   base.verify.relook = spec.pipeline.relook;
+  base.plane.delta_mm = spec.pipeline.plane_delta_mm;
+  base.delta_height_frac = spec.pipeline.plane_delta_height_frac;
   return base;
 }
 
