@@ -25,18 +25,22 @@ struct CmdResult {
   std::string output;  // stdout + stderr
 };
 
-CmdResult run(const std::string& args) {
+// A shell command line, run in the source folder; scripts find this build's
+// binary through BINPICK.
+CmdResult run_shell(const std::string& line) {
   // One log per call and process: ctest runs tests in parallel.
   static int calls = 0;
   const fs::path log = fs::temp_directory_path() /
                        ("binpick_cli_test_" + std::to_string(::getpid()) + "_" + std::to_string(calls++) + ".log");
-  const std::string cmd = std::string("cd ") + BINPICK_SOURCE_DIR + " && " + BINPICK_EXE + " " + args + " > " +
-                          log.string() + " 2>&1";
+  const std::string cmd = std::string("cd ") + BINPICK_SOURCE_DIR + " && BINPICK=" + BINPICK_EXE + " " + line +
+                          " > " + log.string() + " 2>&1";
   const int status = std::system(cmd.c_str());
   CmdResult r{WIFEXITED(status) ? WEXITSTATUS(status) : -1, binpick::read_file(log)};
   fs::remove(log);
   return r;
 }
+
+CmdResult run(const std::string& args) { return run_shell(std::string(BINPICK_EXE) + " " + args); }
 
 fs::path fresh(const std::string& name) {
   const fs::path d = binpick::test::scratch_root("cli_test") / name;
@@ -424,4 +428,78 @@ TEST(Cli, BenchShardsMergeUnderTheUnshardedCommand) {
   const std::string report = binpick::read_file(merged / "report.md");
   EXPECT_NE(report.find("```\nbinpick " + common + " --out " + merged.string() + "\n```"), std::string::npos) << report;
   EXPECT_NE(report.find("| TEST 2 |"), std::string::npos);
+}
+
+namespace {
+// Every regular file under `root`, by its path relative to it, with its bytes.
+std::map<std::string, std::string> tree(const fs::path& root) {
+  std::map<std::string, std::string> files;
+  for (const auto& e : fs::recursive_directory_iterator(root))
+    if (e.is_regular_file()) files[fs::relative(e.path(), root).string()] = binpick::read_file(e.path());
+  return files;
+}
+}  // namespace
+
+// scripts/cluster: a job in shards, through each way a task learns its shard
+// (local.sh's BINPICK_SHARD, a Slurm array's, a Kubernetes Indexed Job's), and
+// finish.sh, writes what one run of the job writes.
+TEST(Cli, ClusterScriptsShardAJobAndFinishIt) {
+  const fs::path base = fresh("cluster");
+  const fs::path cfg = base / "three.yaml";
+  write(cfg, "objects:\n  - model: " + std::string(BINPICK_SOURCE_DIR) + "/assets/objects/hex_ring\n    count: 3\n");
+  // No scheduler's variables from the machine running the tests.
+  const std::string clean = "env -u BINPICK_SHARD -u SLURM_ARRAY_TASK_ID -u SLURM_ARRAY_TASK_MIN -u JOB_COMPLETION_INDEX ";
+
+  const std::string ds = "dataset --config " + cfg.string() + " --scenes 3 --frames-per-scene 2 --format bop,darknet";
+  ASSERT_EQ(run(ds + " --no-progress --out " + (base / "ds_one").string()).exit_code, 0);
+  const CmdResult l = run_shell(clean + "scripts/cluster/local.sh 2 " + ds + " --out " + (base / "ds_two").string());
+  ASSERT_EQ(l.exit_code, 0) << l.output;
+  const auto one = tree(base / "ds_one");
+  EXPECT_GT(one.size(), 20u);
+  EXPECT_TRUE(one == tree(base / "ds_two")) << "the sharded dataset differs from one run";
+  EXPECT_TRUE(fs::exists(base / "ds_two.logs" / "1.log"));
+
+  const std::string bench = "bench --config " + cfg.string() + " --detector oracle --tests 2 --overlays 1";
+  const fs::path b_one = base / "b_one", b_two = base / "b_two";
+  ASSERT_EQ(run(bench + " --no-progress --out " + b_one.string()).exit_code, 0);
+  const std::string job = bench + " --out " + b_two.string();
+  const CmdResult slurm = run_shell(clean + "SLURM_ARRAY_TASK_ID=11 SLURM_ARRAY_TASK_MIN=10 SLURM_ARRAY_TASK_COUNT=2 "
+                                            "scripts/cluster/task.sh " + job);
+  ASSERT_EQ(slurm.exit_code, 0) << slurm.output;
+  EXPECT_TRUE(fs::exists(base / "b_two.shards" / "1" / "shard.json"));
+  // finish.sh stops, writing nothing, while a shard is missing.
+  const CmdResult early = run_shell(clean + "scripts/cluster/finish.sh " + job);
+  EXPECT_NE(early.exit_code, 0) << early.output;
+  EXPECT_TRUE(nothing_written(b_two));
+  const CmdResult k8s = run_shell(clean + "JOB_COMPLETION_INDEX=0 BINPICK_SHARDS=2 scripts/cluster/task.sh " + job);
+  ASSERT_EQ(k8s.exit_code, 0) << k8s.output;
+  const CmdResult fin = run_shell(clean + "scripts/cluster/finish.sh " + job);
+  ASSERT_EQ(fin.exit_code, 0) << fin.output;
+  for (const char* f : {"per_pick.csv", "summary.json"})
+    EXPECT_EQ(binpick::read_file(b_one / f), binpick::read_file(b_two / f)) << f;
+  size_t pngs = 0;
+  for (const auto& [name, bytes] : tree(b_one))
+    if (fs::path(name).extension() == ".png") {
+      ++pngs;
+      EXPECT_EQ(bytes, binpick::read_file(b_two / name)) << name;
+    }
+  EXPECT_GE(pngs, 3u);
+
+  // A task that fails is named, and the job is not finished.
+  const CmdResult bad = run_shell(clean + "scripts/cluster/local.sh 2 bench --config " + (base / "none.yaml").string() +
+                                  " --out " + (base / "bad").string());
+  EXPECT_EQ(bad.exit_code, 1) << bad.output;
+  EXPECT_NE(bad.output.find("2 of 2 shards failed; see " + (base / "bad.logs" / "0.log").string()), std::string::npos)
+      << bad.output;
+  EXPECT_TRUE(nothing_written(base / "bad"));
+  // Usage errors: no shard to take, a shard given by hand, no --out.
+  const CmdResult none = run_shell(clean + "scripts/cluster/task.sh " + job);
+  EXPECT_EQ(none.exit_code, 2);
+  EXPECT_NE(none.output.find("no shard: set BINPICK_SHARD=i/N"), std::string::npos) << none.output;
+  const CmdResult own = run_shell(clean + "scripts/cluster/local.sh 2 " + job + " --shard 0/2");
+  EXPECT_EQ(own.exit_code, 2);
+  EXPECT_NE(own.output.find("--shard: the shards are this script's to set"), std::string::npos) << own.output;
+  const CmdResult no_out = run_shell(clean + "BINPICK_SHARD=0/2 scripts/cluster/task.sh " + bench);
+  EXPECT_EQ(no_out.exit_code, 2);
+  EXPECT_NE(no_out.output.find("the job has no --out DIR"), std::string::npos) << no_out.output;
 }

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates results/still_average (after scripts/build.sh), about 14 min on 2 cores.
+# Usage: bash results/still_average/run.sh [OUT]   (OUT: results/still_average unless given)
 # Per ring: 100 simulated recordings of a still bin (binpick dataset --still:
 # 5 frames each of the paper's piles, seed 1), posed by the pipeline with the
 # shipped YOLO detector three ways, each scored by binpick eval, all poses
@@ -10,7 +11,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 B=build/bench/binpick
-OUT=results/still_average
+OUT=${1:-results/still_average}
 WORK=$(mktemp -d)
 trap 'rm -rf "$WORK"' EXIT
 for ring in hex circular; do
