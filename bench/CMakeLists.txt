@@ -53,6 +53,7 @@ target_link_libraries(binpick_bench INTERFACE binpick_experiments binpick_datase
 # The CLI: CLI11 is seen only by this file (compile cost, TOOLCHAIN.md).
 add_executable(binpick cli/main.cpp)
 target_link_libraries(binpick PRIVATE binpick_bench CLI11::CLI11 spdlog::spdlog)
+target_compile_definitions(binpick PRIVATE BINPICK_VERSION="${PROJECT_VERSION}")
 
 if(BINPICK_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED)

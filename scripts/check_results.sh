@@ -3,8 +3,8 @@
 # them: reruns each result's "Regenerate" command into a scratch folder and
 # compares every committed file with the new one, byte for byte.
 #
-#   scripts/check_results.sh                 the quick ones (about 3 min on 2 cores)
-#   scripts/check_results.sh --all           every result with a command (about 3 h)
+#   scripts/check_results.sh                 the quick ones (about 90 s on 2 cores)
+#   scripts/check_results.sh --all           every result with a command (about 80 min)
 #   scripts/check_results.sh results/NAME... the named ones
 #
 # Run after scripts/build.sh. Nothing under results/ is written. Not compared:

@@ -4,7 +4,7 @@ function(binpick_test name)
   add_executable(${name} ${ARGN})
   target_link_libraries(${name} PRIVATE binpick_bench GTest::gtest_main nlohmann_json::nlohmann_json)
   target_compile_definitions(${name} PRIVATE BINPICK_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-                                             BINPICK_EXE="$<TARGET_FILE:binpick>")
+                                             BINPICK_EXE="$<TARGET_FILE:binpick>" BINPICK_VERSION="${PROJECT_VERSION}")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endfunction()
 

@@ -214,6 +214,12 @@ TEST(Cli, UsageErrorsAreNonZero) {
   EXPECT_NE(run("frobnicate").exit_code, 0);
 }
 
+TEST(Cli, VersionNeedsNoSubcommand) {
+  const CmdResult r = run("--version");
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(r.output, std::string("binpick ") + BINPICK_VERSION + "\n");  // CMakeLists.txt project(VERSION)
+}
+
 TEST(Cli, UnknownSensorKeyNamesTheSensorFile) {
   const fs::path base = fresh("sensor_key");
   write(base / "sensor.yaml", "axial_noise:\n  enabled: true\n  sigma: 3\n");
@@ -498,7 +504,7 @@ TEST(Cli, ClusterScriptsShardAJobAndFinishIt) {
   EXPECT_NE(none.output.find("no shard: set BINPICK_SHARD=i/N"), std::string::npos) << none.output;
   const CmdResult own = run_shell(clean + "scripts/cluster/local.sh 2 " + job + " --shard 0/2");
   EXPECT_EQ(own.exit_code, 2);
-  EXPECT_NE(own.output.find("--shard: the shards are this script's to set"), std::string::npos) << own.output;
+  EXPECT_NE(own.output.find("--shard is this script's to set; leave it out of the job"), std::string::npos) << own.output;
   const CmdResult no_out = run_shell(clean + "BINPICK_SHARD=0/2 scripts/cluster/task.sh " + bench);
   EXPECT_EQ(no_out.exit_code, 2);
   EXPECT_NE(no_out.output.find("the job has no --out DIR"), std::string::npos) << no_out.output;

@@ -139,6 +139,7 @@ void apply_ablations(PipelineParams& p, const std::string& search, const std::st
 int main(int argc, char** argv) {
   CLI::App app{"binpick: simulation and benchmark harness for robotic bin picking"};
   app.require_subcommand(1);
+  app.set_version_flag("--version", std::string("binpick ") + BINPICK_VERSION);
 
   auto* model = app.add_subcommand("model", "Generate object models")->require_subcommand(1);
   auto* ring = model->add_subcommand("ring", "A ring with an n-gon or round outer boundary and a round hole");

@@ -21,7 +21,7 @@ parse_job() {
     case "$1" in
       --out) [ $# -ge 2 ] || die "--out needs a folder"; OUT=$2; shift 2 ;;
       --out=*) OUT=${1#--out=}; shift ;;
-      --shard | --shard=* | --merge | --resume) die "$1: the shards are this script's to set; leave it out" ;;
+      --shard | --shard=* | --merge | --resume) die "$1 is this script's to set; leave it out of the job" ;;
       *) ARGS+=("$1"); shift ;;
     esac
   done
