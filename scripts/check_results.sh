@@ -10,26 +10,25 @@
 # Run after scripts/build.sh. Nothing under results/ is written. Not compared:
 # README.md files (written by hand), and the lines of a generated report
 # (report.md, sweep.md, noise.md) that hold wall-clock times, since those
-# differ on every run. results/perf holds
-# timings only and is never rerun here. Floats come from Embree and libm, so
-# another CPU may differ in the last bits: a difference there says "look",
-# not "wrong". Exit status: 0 when every result matches, 1 when one differs,
-# 2 on a usage error.
+# differ on every run. results/perf holds timings only and is never rerun
+# here. Floats come from Embree and libm, so another CPU may differ in the
+# last bits: a difference there says "look", not "wrong". Exit status: 0
+# when every result matches, 1 when one differs, 2 on a usage error.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 B=$PWD/build/bench/binpick
 QUICK=(results/frames results/scenes results/sensor_noise results/paper_reproduction)
 
-usage() {
-  sed -n '2,20p' "$0" | sed 's/^# \{0,1\}//' >&2
-  exit 2
+usage() {  # the header above; exit status $1
+  awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"
+  exit "$1"
 }
 targets=()
 for a in "$@"; do
   case "$a" in
     --all) for d in results/*/; do [ "$d" = results/perf/ ] || targets+=("${d%/}"); done ;;
-    -h | --help) usage ;;
-    -*) echo "check_results: unknown option $a" >&2; usage ;;
+    -h | --help) usage 0 ;;
+    -*) echo "check_results: unknown option $a" >&2; usage 2 >&2 ;;
     *) targets+=("${a%/}") ;;
   esac
 done
