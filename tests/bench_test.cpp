@@ -226,13 +226,7 @@ TEST(PickLoop, SeedOptionGivesHeldOutPiles) {
   for (const auto& d : {a, b, c}) fs::remove_all(d);
 }
 
-// Every file under `dir`, by its path inside it.
-std::map<std::string, std::string> files_under(const fs::path& dir) {
-  std::map<std::string, std::string> out;
-  for (const auto& e : fs::recursive_directory_iterator(dir))
-    if (e.is_regular_file()) out[fs::relative(e.path(), dir).string()] = read_file(e.path());
-  return out;
-}
+using binpick::test::files_under;
 
 // report.md less its wall-clock line (times differ from run to run).
 std::string without_times(const std::string& report) {

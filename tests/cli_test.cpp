@@ -255,11 +255,7 @@ TEST(Cli, DatasetKilledMidRunResumesByteIdentical) {
                " --out " + (base / "killed").string() + " > /dev/null 2>&1").c_str());
   const CmdResult r = run(args + " --resume --out " + (base / "killed").string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  std::map<std::string, std::string> a, b;
-  for (const auto& e : fs::recursive_directory_iterator(base / "clean"))
-    if (e.is_regular_file()) a[fs::relative(e.path(), base / "clean").string()] = binpick::read_file(e.path());
-  for (const auto& e : fs::recursive_directory_iterator(base / "killed"))
-    if (e.is_regular_file()) b[fs::relative(e.path(), base / "killed").string()] = binpick::read_file(e.path());
+  const auto a = binpick::test::files_under(base / "clean"), b = binpick::test::files_under(base / "killed");
   EXPECT_EQ(a.size(), b.size());
   EXPECT_TRUE(a == b);
   // Killed while writing the manifest (the first file): only its hidden
@@ -436,16 +432,6 @@ TEST(Cli, BenchShardsMergeUnderTheUnshardedCommand) {
   EXPECT_NE(report.find("| TEST 2 |"), std::string::npos);
 }
 
-namespace {
-// Every regular file under `root`, by its path relative to it, with its bytes.
-std::map<std::string, std::string> tree(const fs::path& root) {
-  std::map<std::string, std::string> files;
-  for (const auto& e : fs::recursive_directory_iterator(root))
-    if (e.is_regular_file()) files[fs::relative(e.path(), root).string()] = binpick::read_file(e.path());
-  return files;
-}
-}  // namespace
-
 // scripts/cluster: a job in shards, through each way a task learns its shard
 // (local.sh's BINPICK_SHARD, a Slurm array's, a Kubernetes Indexed Job's), and
 // finish.sh, writes what one run of the job writes.
@@ -460,9 +446,9 @@ TEST(Cli, ClusterScriptsShardAJobAndFinishIt) {
   ASSERT_EQ(run(ds + " --no-progress --out " + (base / "ds_one").string()).exit_code, 0);
   const CmdResult l = run_shell(clean + "scripts/cluster/local.sh 2 " + ds + " --out " + (base / "ds_two").string());
   ASSERT_EQ(l.exit_code, 0) << l.output;
-  const auto one = tree(base / "ds_one");
+  const auto one = binpick::test::files_under(base / "ds_one");
   EXPECT_GT(one.size(), 20u);
-  EXPECT_TRUE(one == tree(base / "ds_two")) << "the sharded dataset differs from one run";
+  EXPECT_TRUE(one == binpick::test::files_under(base / "ds_two")) << "the sharded dataset differs from one run";
   EXPECT_TRUE(fs::exists(base / "ds_two.logs" / "1.log"));
 
   const std::string bench = "bench --config " + cfg.string() + " --detector oracle --tests 2 --overlays 1";
@@ -484,7 +470,7 @@ TEST(Cli, ClusterScriptsShardAJobAndFinishIt) {
   for (const char* f : {"per_pick.csv", "summary.json"})
     EXPECT_EQ(binpick::read_file(b_one / f), binpick::read_file(b_two / f)) << f;
   size_t pngs = 0;
-  for (const auto& [name, bytes] : tree(b_one))
+  for (const auto& [name, bytes] : binpick::test::files_under(b_one))
     if (fs::path(name).extension() == ".png") {
       ++pngs;
       EXPECT_EQ(bytes, binpick::read_file(b_two / name)) << name;

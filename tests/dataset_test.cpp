@@ -58,13 +58,7 @@ DatasetOptions options(const fs::path& out, int scenes, int frames) {
   return o;
 }
 
-// Every file under a folder, path -> bytes.
-std::map<std::string, std::string> tree(const fs::path& root) {
-  std::map<std::string, std::string> out;
-  for (const auto& e : fs::recursive_directory_iterator(root))
-    if (e.is_regular_file()) out[fs::relative(e.path(), root).string()] = read_file(e.path());
-  return out;
-}
+using binpick::test::files_under;
 
 }  // namespace
 
@@ -316,7 +310,7 @@ TEST(Dataset, ResumeAfterAnInterruptionIsByteIdentical) {
   const DatasetReport r = run_dataset(again);
   EXPECT_EQ(r.frames_written, 1);
   EXPECT_EQ(r.frames_skipped, 3);
-  EXPECT_EQ(tree(cut), tree(full));
+  EXPECT_EQ(files_under(cut), files_under(full));
 }
 
 // --still: every frame of a scene shows the unchanged pile, each with its
@@ -365,7 +359,7 @@ TEST(Dataset, UnionOfTwoShardsEqualsASingleRun) {
     o.shard_count = 2;
     run_dataset(o);
   }
-  EXPECT_EQ(tree(shared), tree(single));
+  EXPECT_EQ(files_under(shared), files_under(single));
   // Two shards on different machines, copied together, completed by --resume.
   for (int i = 0; i < 2; ++i) {
     DatasetOptions o = options(i == 0 ? a : b, 3, 1);
@@ -381,7 +375,7 @@ TEST(Dataset, UnionOfTwoShardsEqualsASingleRun) {
   const DatasetReport r = run_dataset(o);
   EXPECT_EQ(r.frames_written, 0);
   EXPECT_TRUE(r.finalized);
-  EXPECT_EQ(tree(a), tree(single));
+  EXPECT_EQ(files_under(a), files_under(single));
 }
 
 TEST(Dataset, BadOptionsAreClearErrors) {

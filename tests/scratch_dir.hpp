@@ -10,9 +10,12 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <map>
 #include <string>
 #include <system_error>
 #include <utility>
+
+#include "pipeline/types/atomic_file.hpp"
 
 namespace binpick::test {
 
@@ -32,6 +35,15 @@ inline std::filesystem::path scratch_root(const std::string& suite) {
   // Constructed after gtest's UnitTest, so destroyed before it.
   static const Root root(std::filesystem::temp_directory_path() / ("binpick_" + suite + "_" + std::to_string(::getpid())));
   return root.dir;
+}
+
+// Every regular file under `dir`, by its path inside it, with its bytes: two
+// outputs that should be byte-identical compare as one value.
+inline std::map<std::string, std::string> files_under(const std::filesystem::path& dir) {
+  std::map<std::string, std::string> out;
+  for (const auto& e : std::filesystem::recursive_directory_iterator(dir))
+    if (e.is_regular_file()) out[std::filesystem::relative(e.path(), dir).string()] = binpick::read_file(e.path());
+  return out;
 }
 
 }  // namespace binpick::test
