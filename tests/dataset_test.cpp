@@ -378,6 +378,39 @@ TEST(Dataset, UnionOfTwoShardsEqualsASingleRun) {
   EXPECT_EQ(files_under(a), files_under(single));
 }
 
+// Shards share one folder on a cluster and start in any order: a shard
+// never removes the hidden temporary files of another shard's writes in
+// flight (that broke the other's rename), and the unsharded finish removes
+// what interrupted writes left.
+TEST(Dataset, AShardLeavesAnotherShardsWritesInFlight) {
+  const fs::path single = temp("single_inflight"), shared = temp("inflight");
+  run_dataset(options(single, 3, 1));
+  // Shard 1 on another machine is writing the manifest: only its temp file is there.
+  const fs::path manifest_tmp = shared / ".binpick/.dataset.json.other-node.7.tmp";
+  fs::create_directories(manifest_tmp.parent_path());
+  std::ofstream(manifest_tmp) << "{\"format\": \"binp";
+  DatasetOptions o = options(shared, 3, 1);
+  o.shard_index = 0;
+  o.shard_count = 2;
+  ASSERT_NO_THROW(run_dataset(o));
+  EXPECT_TRUE(fs::exists(manifest_tmp));
+  EXPECT_TRUE(fs::exists(shared / ".binpick/dataset.json"));
+  // Shard 1 is now writing scene 1 when shard 0 runs again (a retried task).
+  const fs::path scene_tmp = shared / "train_pbr/000001/.scene_gt.json.other-node.7.tmp";
+  fs::create_directories(scene_tmp.parent_path());
+  std::ofstream(scene_tmp) << "half";
+  ASSERT_NO_THROW(run_dataset(o));
+  EXPECT_TRUE(fs::exists(scene_tmp));
+  // The finish, unsharded, writes scene 1 and removes both temp files.
+  o.shard_index = 0;
+  o.shard_count = 1;
+  o.resume = true;
+  run_dataset(o);
+  EXPECT_FALSE(fs::exists(manifest_tmp));
+  EXPECT_FALSE(fs::exists(scene_tmp));
+  EXPECT_EQ(files_under(shared), files_under(single));
+}
+
 TEST(Dataset, BadOptionsAreClearErrors) {
   DatasetOptions o;
   EXPECT_THROW(parse_formats("bop,png", o), Error);

@@ -462,15 +462,20 @@ DatasetReport run_dataset(const DatasetOptions& o) {
   const bool exists = fs::exists(o.out, ec);
   if (exists && !fs::is_directory(o.out, ec))
     throw make_error(o.out.string(), "output path exists and is not a folder", "Choose another --out");
-  const bool has_manifest = fs::exists(L.manifest(), ec);
-  // A run killed while writing its manifest leaves only that write's hidden
-  // temporary file: the folder holds no dataset yet, so start afresh.
+  bool has_manifest = fs::exists(L.manifest(), ec);
+  // Hidden temporary files are interrupted atomic writes, or, when shards
+  // share the folder, another shard's writes in flight. Only an unsharded
+  // run (a plain run, --resume, a cluster job's finish) removes them: a
+  // shard removing them would break the rename of a shard still running.
+  const bool may_remove_temps = o.shard_count == 1;
   const auto interrupted_temp = [](const fs::directory_entry& e) {
     std::error_code ec2;
     const std::string n = e.path().filename().string();
     return e.is_regular_file(ec2) && n.size() > 5 && n[0] == '.' && n.substr(n.size() - 4) == ".tmp";
   };
   if (exists && !has_manifest && fs::is_directory(o.out, ec)) {
+    // A folder with nothing but temporary files holds no dataset yet (a run
+    // killed while writing its manifest, or shards starting together): start afresh.
     bool only_temp = true;
     std::vector<fs::path> temps;
     for (auto it = fs::recursive_directory_iterator(o.out, ec); it != fs::recursive_directory_iterator(); ++it) {
@@ -478,10 +483,15 @@ DatasetReport run_dataset(const DatasetOptions& o) {
       if (interrupted_temp(*it)) temps.push_back(it->path());
       else only_temp = false;
     }
-    if (only_temp) {
+    if (only_temp && may_remove_temps) {
       for (const fs::path& p : temps) fs::remove(p, ec);
       fs::remove(L.manifest().parent_path(), ec);  // its folder, if empty now
     }
+    // Another shard may have put its manifest in place since the first look.
+    if (!only_temp) has_manifest = fs::exists(L.manifest(), ec);
+    if (!only_temp && !has_manifest)
+      throw make_error(o.out.string(), "folder is not empty and holds no binpick dataset",
+                       "Choose an empty or new --out");
   }
   if (has_manifest) {
     if (read_json(L.manifest()) != manifest)
@@ -489,11 +499,8 @@ DatasetReport run_dataset(const DatasetOptions& o) {
                        "Rerun with the same options, or choose a new --out");
     if (!o.resume && o.shard_count == 1)
       throw make_error(o.out.string(), "folder already holds this dataset", "Add --resume to continue it");
-  } else if (exists && !fs::is_empty(o.out, ec)) {
-    throw make_error(o.out.string(), "folder is not empty and holds no binpick dataset",
-                     "Choose an empty or new --out");
   }
-  if (has_manifest) {
+  if (has_manifest && may_remove_temps) {
     // A killed run may leave temporary files of interrupted atomic writes.
     std::vector<fs::path> stale;
     for (auto it = fs::recursive_directory_iterator(o.out, ec); it != fs::recursive_directory_iterator(); ++it)

@@ -14,11 +14,27 @@
 namespace binpick {
 namespace fs = std::filesystem;
 
+namespace {
+
+std::string host_name() {
+  char buf[256] = {};
+  if (::gethostname(buf, sizeof buf - 1) != 0 || buf[0] == '\0') return "host";
+  std::string h(buf);
+  for (char& c : h)
+    if (c == '/' || c == '.') c = '-';  // keeps the name one path part, with ".tmp" its only suffix
+  return h;
+}
+
+}  // namespace
+
 void write_file_atomic(const fs::path& path, std::string_view bytes, bool durable) {
-  // Hidden temp name beside the target (built with append: GCC 12 warns
-  // falsely on "." + std::string).
+  // Hidden temp name beside the target, unique to this process on this host:
+  // dataset shards on several machines (or in containers, where every pid
+  // may be the same) write the same shared files into one folder. Built
+  // with append: GCC 12 warns falsely on "." + std::string.
   std::string name = ".";
-  name.append(path.filename().string()).append(".").append(std::to_string(::getpid())).append(".tmp");
+  name.append(path.filename().string()).append(".").append(host_name());
+  name.append(".").append(std::to_string(::getpid())).append(".tmp");
   const fs::path tmp = path.parent_path() / name;
   {
     std::FILE* f = std::fopen(tmp.c_str(), "wb");
