@@ -313,6 +313,25 @@ TEST(Dataset, ResumeAfterAnInterruptionIsByteIdentical) {
   EXPECT_EQ(files_under(cut), files_under(full));
 }
 
+// Killed after a scene's last record but before its scene_*.json were
+// rewritten: they hold every frame but the last, and --resume completes them.
+TEST(Dataset, ResumeCompletesSceneFilesOneFrameBehindTheRecords) {
+  const fs::path full = temp("full_behind"), cut = temp("behind");
+  run_dataset(options(full, 2, 2));
+  run_dataset(options(cut, 2, 2));
+  for (const char* name : {"scene_camera.json", "scene_gt.json", "scene_gt_info.json", "scene_gt_binpick.json"}) {
+    const fs::path p = cut / "train_pbr/000001" / name;
+    json j = json::parse(read_file(p));
+    ASSERT_EQ(j.erase("1"), 1u) << p;
+    std::ofstream(p) << j.dump(1) << "\n";
+  }
+  DatasetOptions again = options(cut, 2, 2);
+  again.resume = true;
+  const DatasetReport r = run_dataset(again);
+  EXPECT_EQ(r.frames_written, 0);
+  EXPECT_TRUE(files_under(cut) == files_under(full));
+}
+
 // --still: every frame of a scene shows the unchanged pile, each with its
 // own sensor noise (the frame seeds of a pick sequence), as a camera
 // records a still bin.
@@ -408,7 +427,7 @@ TEST(Dataset, AShardLeavesAnotherShardsWritesInFlight) {
   run_dataset(o);
   EXPECT_FALSE(fs::exists(manifest_tmp));
   EXPECT_FALSE(fs::exists(scene_tmp));
-  EXPECT_EQ(files_under(shared), files_under(single));
+  EXPECT_TRUE(files_under(shared) == files_under(single));
 }
 
 TEST(Dataset, BadOptionsAreClearErrors) {

@@ -244,7 +244,20 @@ void write_json(const fs::path& p, const json& j) {
   write_file_atomic(p, j.dump(1) + "\n");
 }
 
-// scene_camera.json, scene_gt.json, scene_gt_info.json, scene_gt_binpick.json from the records.
+// write_json, skipped when the file already holds these bytes (a resumed
+// scene's files are checked, not rewritten: each write is an fsync).
+void write_json_if_changed(const fs::path& p, const json& j) {
+  const std::string bytes = j.dump(1) + "\n";
+  std::error_code ec;
+  if (fs::file_size(p, ec) == bytes.size() && !ec && read_file(p) == bytes) return;
+  fs::create_directories(p.parent_path(), ec);
+  write_file_atomic(p, bytes);
+}
+
+// scene_camera.json, scene_gt.json, scene_gt_info.json, scene_gt_binpick.json
+// from the records. Called after each frame's record, and again for a done
+// scene on --resume: a kill between the last record and these writes leaves
+// them one frame behind.
 void assemble_scene(const Layout& L, int scene, const std::vector<json>& recs) {
   json cam = json::object(), gt = json::object(), info = json::object(), bp = json::object();
   for (const auto& r : recs) {
@@ -255,10 +268,10 @@ void assemble_scene(const Layout& L, int scene, const std::vector<json>& recs) {
     bp[k] = r["binpick"];
   }
   const fs::path sd = L.scene_dir(scene);
-  write_json(sd / "scene_camera.json", cam);
-  write_json(sd / "scene_gt.json", gt);
-  write_json(sd / "scene_gt_info.json", info);
-  write_json(sd / "scene_gt_binpick.json", bp);
+  write_json_if_changed(sd / "scene_camera.json", cam);
+  write_json_if_changed(sd / "scene_gt.json", gt);
+  write_json_if_changed(sd / "scene_gt_info.json", info);
+  write_json_if_changed(sd / "scene_gt_binpick.json", bp);
 }
 
 // BOP 2019's target list of every frame (bop_toolkit's
@@ -529,7 +542,7 @@ DatasetReport run_dataset(const DatasetOptions& o) {
       rep.frames_skipped += static_cast<int>(recs.size());
       done_frames += o.frames_per_scene;
       bar.tick(done_frames);
-      if (o.bop && !fs::exists(L.scene_dir(s) / "scene_gt.json", ec)) assemble_scene(L, s, recs);
+      if (o.bop) assemble_scene(L, s, recs);
       continue;
     }
     const uint64_t scene_seed = mix_seed(spec.seed, static_cast<uint64_t>(s));
