@@ -432,6 +432,65 @@ TEST(Cli, BenchShardsMergeUnderTheUnshardedCommand) {
   EXPECT_NE(report.find("| TEST 2 |"), std::string::npos);
 }
 
+// A cluster task may run again (a retry, the job submitted again): with
+// --resume a shard that finished is done at once, one whose write was cut
+// short runs again, and another command's shard is refused untouched.
+TEST(Cli, ARetriedBenchShardSkipsWhatItFinishedAndRedoesACutWrite) {
+  const fs::path base = fresh("bench_resume");
+  const fs::path cfg = base / "two.yaml";
+  write(cfg, two_hex_rings());
+  const std::string common = "bench --config " + cfg.string() + " --detector oracle --tests 2 --overlays 1";
+  const fs::path s0 = base / "s0";
+  const CmdResult first = run(common + " --shard 0/2 --no-progress --out " + s0.string());
+  ASSERT_EQ(first.exit_code, 0) << first.output;
+  const auto done = binpick::test::files_under(s0);
+  ASSERT_EQ(done.size(), 2u) << "expected one overlay and shard.json";
+  const std::string overlay = done.begin()->first;  // "overlays/..." sorts before "shard.json"
+  ASSERT_EQ(overlay.rfind("overlays/", 0), 0u) << overlay;
+
+  const CmdResult again = run(common + " --shard 0/2 --resume --out " + s0.string());
+  EXPECT_EQ(again.exit_code, 0) << again.output;
+  EXPECT_NE(again.output.find("shard 0/2 is done: " + s0.string() + " holds its shard.json"), std::string::npos)
+      << again.output;
+  EXPECT_TRUE(binpick::test::files_under(s0) == done);
+  EXPECT_NE(run(common + " --shard 0/2 --out " + s0.string()).exit_code, 0);  // without --resume: not empty
+  // Another command's or shard's folder is refused, untouched.
+  const CmdResult other = run(common + " --seed 3 --shard 0/2 --resume --out " + s0.string());
+  EXPECT_NE(other.exit_code, 0);
+  EXPECT_NE(other.output.find("holds shard 0/2 of `binpick " + common + "`, not shard 0/2 of `binpick " + common +
+                              " --seed 3`"),
+            std::string::npos)
+      << other.output;
+  const CmdResult shard1 = run(common + " --shard 1/2 --resume --out " + s0.string());
+  EXPECT_NE(shard1.exit_code, 0);
+  EXPECT_NE(shard1.output.find("not shard 1/2 of"), std::string::npos) << shard1.output;
+  EXPECT_TRUE(binpick::test::files_under(s0) == done);
+
+  // Cut short while writing: its overlay there, shard.json only a temp file.
+  const fs::path cut = base / "cut";
+  write(cut / overlay, done.at(overlay));
+  write(cut / ".shard.json.other-node.7.tmp", "{\"binpick_bench_sh");
+  const CmdResult redo = run(common + " --shard 0/2 --resume --out " + cut.string());
+  ASSERT_EQ(redo.exit_code, 0) << redo.output;
+  EXPECT_NE(redo.output.find("wrote " + (cut / "shard.json").string()), std::string::npos) << redo.output;
+  const auto redone = binpick::test::files_under(cut);  // shard.json's stage times are the run's own
+  EXPECT_EQ(redone.size(), 2u);
+  EXPECT_TRUE(redone.count("shard.json") && redone.count(overlay) && redone.at(overlay) == done.at(overlay));
+  // A folder with anything else in it is no shard's and stays as it was.
+  const fs::path foreign = base / "foreign";
+  write(foreign / overlay, "x");
+  write(foreign / "notes.txt", "mine");
+  const CmdResult refused = run(common + " --shard 0/2 --resume --out " + foreign.string());
+  EXPECT_NE(refused.exit_code, 0);
+  EXPECT_NE(refused.output.find("output folder exists and is not empty"), std::string::npos) << refused.output;
+  EXPECT_EQ(binpick::test::files_under(foreign).size(), 2u);
+  // --resume belongs to shards.
+  const CmdResult alone = run(common + " --resume --out " + (base / "alone").string());
+  EXPECT_NE(alone.exit_code, 0);
+  EXPECT_NE(alone.output.find("--resume: continues a --shard i/N run"), std::string::npos) << alone.output;
+  EXPECT_TRUE(nothing_written(base / "alone"));
+}
+
 // scripts/cluster: a job in shards, through each way a task learns its shard
 // (local.sh's BINPICK_SHARD, a Slurm array's, a Kubernetes Indexed Job's), and
 // finish.sh, writes what one run of the job writes.
@@ -459,6 +518,9 @@ TEST(Cli, ClusterScriptsShardAJobAndFinishIt) {
                                             "scripts/cluster/task.sh " + job);
   ASSERT_EQ(slurm.exit_code, 0) << slurm.output;
   EXPECT_TRUE(fs::exists(base / "b_two.shards" / "1" / "shard.json"));
+  const CmdResult retried = run_shell(clean + "BINPICK_SHARD=1/2 scripts/cluster/task.sh " + job);
+  EXPECT_EQ(retried.exit_code, 0) << retried.output;
+  EXPECT_NE(retried.output.find("shard 1/2 is done"), std::string::npos) << retried.output;
   // finish.sh stops, writing nothing, while a shard is missing.
   const CmdResult early = run_shell(clean + "scripts/cluster/finish.sh " + job);
   EXPECT_NE(early.exit_code, 0) << early.output;
@@ -476,6 +538,21 @@ TEST(Cli, ClusterScriptsShardAJobAndFinishIt) {
       EXPECT_EQ(bytes, binpick::read_file(b_two / name)) << name;
     }
   EXPECT_GE(pngs, 3u);
+
+  // A job whose task failed is run again as it was: the task that finished
+  // is done at once, the other runs, and the finish follows.
+  const fs::path b_three = base / "b_three";
+  write(base / "b_three.shards" / "1", "a file where shard 1's folder goes");
+  const std::string job3 = bench + " --out " + b_three.string();
+  const CmdResult failed = run_shell(clean + "scripts/cluster/local.sh 2 " + job3);
+  EXPECT_EQ(failed.exit_code, 1) << failed.output;
+  EXPECT_TRUE(fs::exists(base / "b_three.shards" / "0" / "shard.json"));
+  fs::remove(base / "b_three.shards" / "1");
+  const CmdResult rerun = run_shell(clean + "scripts/cluster/local.sh 2 " + job3);
+  ASSERT_EQ(rerun.exit_code, 0) << rerun.output;
+  EXPECT_NE(binpick::read_file(base / "b_three.logs" / "0.log").find("shard 0/2 is done"), std::string::npos);
+  for (const char* f : {"per_pick.csv", "summary.json"})
+    EXPECT_EQ(binpick::read_file(b_one / f), binpick::read_file(b_three / f)) << f;
 
   // A task that fails is named, and the job is not finished.
   const CmdResult bad = run_shell(clean + "scripts/cluster/local.sh 2 bench --config " + (base / "none.yaml").string() +

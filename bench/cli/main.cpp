@@ -271,6 +271,9 @@ int main(int argc, char** argv) {
   bn->add_flag("--no-progress", [&](int64_t) { bopt.progress = false; }, "No progress lines");
   bn->add_option("--shard", b_shard,
                  "i/N: only the piles t with t % N == i, written to OUT/shard.json for --merge (one machine each)");
+  bn->add_flag("--resume", bopt.resume,
+              "With --shard: a retried task. Done if OUT holds this shard's shard.json; a write cut short "
+              "is run again");
   bn->add_option("--merge", b_merge,
                  "Shard folders (--out of every --shard i/N run of one command): write OUT as one run would; "
                  "takes no other option but --out");
@@ -407,10 +410,14 @@ int main(int argc, char** argv) {
       if (!b_shard.empty()) {
         parse_shard(b_shard, bopt.shard_index, bopt.shard_count);
         bopt.shard = true;
-        bopt.rerun_command = command_without(argc, argv, {"--shard", "--out"}, {"--no-progress"});
+        bopt.rerun_command = command_without(argc, argv, {"--shard", "--out"}, {"--no-progress", "--resume"});
       }
       apply_ablations(bopt.pipeline, b_search, b_method, b_channels, b_no_filter, b_no_plane, b_no_verify);
       bopt.command = command_line(argc, argv);
+      if (bopt.resume && bench_shard_done(bopt)) {
+        std::printf("bench: shard %s is done: %s holds its shard.json\n", b_shard.c_str(), bopt.out.c_str());
+        return 0;
+      }
       for (const BenchTotals& t : run_bench(bopt))
         std::printf("bench %s%s: %d picks, TP %d, FP %d, precision %.1f %% (95 %% CI %.1f-%.1f), recall of topmost "
                     "%.1f %%, %d of %d left in the bin, BOP AR %.3f\n",

@@ -765,7 +765,19 @@ std::vector<BenchTotals> write_report(const fs::path& out, const std::string& co
   return totals;
 }
 
+ShardHeader shard_header(const BenchOptions& o) {
+  return {o.rerun_command, o.sweep, o.overlays, o.shard_index, o.shard_count};
+}
+
 }  // namespace
+
+bool bench_shard_done(const BenchOptions& o) {
+  if (!o.shard)
+    throw make_error("--resume", "continues a --shard i/N run (a retried task of a cluster job)",
+                     "Add --shard i/N, or leave out --resume: an unsharded bench writes its report once, at its end");
+  if (o.out.empty()) throw make_error("--out", "missing", "Pass an output folder");
+  return shard_already_done(o.out, shard_header(o));
+}
 
 std::vector<BenchTotals> run_bench(const BenchOptions& o) {
   if (o.out.empty()) throw make_error("--out", "missing", "Pass an output folder");
@@ -820,7 +832,7 @@ std::vector<BenchTotals> run_bench(const BenchOptions& o) {
                                  o.sweep.empty() ? o.overlays : 0)});
     }
   if (!o.shard) return write_report(o.out, o.command, o.sweep, runs);
-  write_shard(o.out, {o.rerun_command, o.sweep, o.overlays, o.shard_index, o.shard_count}, runs);
+  write_shard(o.out, shard_header(o), runs);
   std::vector<BenchTotals> totals;  // of this shard's piles
   for (const VariantRun& v : runs) totals.push_back(summarise(v.run, v.class_name).totals);
   return totals;

@@ -132,7 +132,9 @@ struct BenchOptions {
   // to OUT/shard.json for --merge (bench_run.hpp) instead of a report.
   bool shard = false;
   int shard_index = 0, shard_count = 1;
-  std::string rerun_command;  // with shard_count > 1: the command without --shard and --out
+  std::string rerun_command;  // with shard_count > 1: the command without --shard, --out and --resume
+  // --resume, with --shard: a retried task of a cluster job. See bench_shard_done.
+  bool resume = false;
   // --merge: the shard folders of one command; nothing else is needed
   // (configs and options come from the shards). Writes OUT as one run of
   // that command would.
@@ -162,5 +164,12 @@ struct BenchTotals {
 
 // Throws binpick::Error for bad options or input; nothing is written then.
 std::vector<BenchTotals> run_bench(const BenchOptions& options);
+
+// With --shard and --resume: true when OUT already holds this shard's
+// shard.json (the task is done: run_bench need not run). Otherwise it
+// removes what a write cut short left in OUT, so run_bench can run there.
+// Throws binpick::Error when OUT holds another command's or shard's file,
+// or without --shard.
+bool bench_shard_done(const BenchOptions& options);
 
 }  // namespace binpick

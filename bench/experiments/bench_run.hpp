@@ -74,6 +74,13 @@ void write_bench_files(const std::filesystem::path& out,
 // empty); a failed write leaves nothing.
 void write_shard(const std::filesystem::path& out, const ShardHeader& header, const std::vector<VariantRun>& runs);
 
+// For --shard with --resume (a retried cluster task): true when OUT already
+// holds this shard's shard.json, so there is nothing to do. False when OUT
+// is new, or held only what a write cut short leaves (overlay PNGs, hidden
+// temporary files), which it removes so the shard runs again. Throws
+// binpick::Error, touching nothing, when OUT holds another shard's file.
+bool shard_already_done(const std::filesystem::path& out, const ShardHeader& want);
+
 // Reads the shards of one command, checks that they are shards 0..N-1 of
 // it, each once, and merges them: piles in order, sums added, the first
 // `overlays` TP and FP overlays in (test, pick) order. Throws

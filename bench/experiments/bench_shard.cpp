@@ -138,7 +138,59 @@ VariantRun from_json(const json& r, const fs::path& dir) {
   return v;
 }
 
+ShardHeader header_from_json(const json& j) {
+  if (j.at("binpick_bench_shard").get<int>() != kShardFormat)
+    throw std::invalid_argument("shard format " + j.at("binpick_bench_shard").dump() + ", this binpick reads " +
+                                std::to_string(kShardFormat));
+  ShardHeader h;
+  h.index = j.at("shard").at(0).get<int>(), h.count = j.at("shard").at(1).get<int>();
+  h.rerun_command = j.at("rerun_command").get<std::string>();
+  h.sweep = j.at("sweep").get<std::string>();
+  h.overlays = j.at("overlays").get<int>();
+  return h;
+}
+
+std::string shard_name(const ShardHeader& h) {
+  return "shard " + std::to_string(h.index) + "/" + std::to_string(h.count) + " of `" + h.rerun_command + "`";
+}
+
 }  // namespace
+
+bool shard_already_done(const fs::path& out, const ShardHeader& want) {
+  std::error_code ec;
+  if (!fs::exists(out, ec)) return false;
+  const fs::path file = out / "shard.json";
+  if (fs::is_regular_file(file, ec)) {
+    ShardHeader h;
+    try {
+      h = header_from_json(json::parse(read_file(file)));
+    } catch (const std::exception& e) {
+      throw make_error(file.string(), std::string("not a binpick bench shard file: ") + e.what(),
+                       "Remove the folder to run the shard again, or choose another --out");
+    }
+    if (h.rerun_command == want.rerun_command && h.index == want.index && h.count == want.count &&
+        h.sweep == want.sweep && h.overlays == want.overlays)
+      return true;
+    throw make_error(file.string(), "holds " + shard_name(h) + ", not " + shard_name(want),
+                     "Choose another --out, or remove the folder to run this shard there");
+  }
+  // No shard.json: a write cut short leaves some of the overlay PNGs
+  // (written before shard.json) and hidden temporary files. Anything else
+  // is not this shard's, and the new-folder check refuses it untouched.
+  std::vector<fs::path> partial;
+  for (auto it = fs::recursive_directory_iterator(out, ec); it != fs::recursive_directory_iterator(); ++it) {
+    if (it->is_directory(ec)) continue;
+    const fs::path rel = it->path().lexically_relative(out);
+    const std::string n = rel.filename().string();
+    const bool temp = n.size() > 5 && n[0] == '.' && n.substr(n.size() - 4) == ".tmp";
+    const bool overlay = rel.parent_path() == "overlays" && rel.extension() == ".png";
+    if (!temp && !overlay) return false;
+    partial.push_back(it->path());
+  }
+  for (const fs::path& p : partial) fs::remove(p, ec);
+  fs::remove(out / "overlays", ec);  // if empty now
+  return false;
+}
 
 void write_shard(const fs::path& out, const ShardHeader& h, const std::vector<VariantRun>& runs) {
   json j = {{"binpick_bench_shard", kShardFormat},
@@ -174,13 +226,7 @@ std::vector<VariantRun> merge_shards(const std::vector<fs::path>& dirs, ShardHea
     std::vector<VariantRun> runs;
     try {
       const json j = json::parse(read_file(file));
-      if (j.at("binpick_bench_shard").get<int>() != kShardFormat)
-        throw std::invalid_argument("shard format " + j.at("binpick_bench_shard").dump() + ", this binpick reads " +
-                                    std::to_string(kShardFormat));
-      h.index = j.at("shard").at(0).get<int>(), h.count = j.at("shard").at(1).get<int>();
-      h.rerun_command = j.at("rerun_command").get<std::string>();
-      h.sweep = j.at("sweep").get<std::string>();
-      h.overlays = j.at("overlays").get<int>();
+      h = header_from_json(j);
       for (const json& r : j.at("runs")) runs.push_back(from_json(r, dirs[s]));
     } catch (const Error&) {
       throw;

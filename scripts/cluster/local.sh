@@ -6,8 +6,9 @@
 #   scripts/cluster/local.sh N bench ARGS... --out DIR
 #
 # Each task's output goes to DIR.logs/i.log. If a task fails, the job stops
-# after the others, names its log and leaves DIR unfinished (a dataset task
-# can be rerun; finish.sh's --resume then completes it).
+# after the others, names its log and leaves DIR unfinished. Run the same
+# command again: the tasks that finished are done at once (task.sh), and
+# the others run again before the finish.
 set -euo pipefail
 here=$(dirname "$0")
 # shellcheck source=scripts/cluster/common.sh

@@ -9,7 +9,8 @@
 # limit). Each task asks for 2 CPUs: binpick's stages use every core they get
 # (TBB), so more per task shortens each one. DIR must be on a filesystem every
 # node sees, and the binary built where the nodes can run it. Logs go to
-# DIR.logs/. Not run here: this machine has no Slurm.
+# DIR.logs/. If a task fails, submit the same job again: the tasks that
+# finished are done at once (task.sh). Not run here: this machine has no Slurm.
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 # shellcheck source=scripts/cluster/common.sh

@@ -12,6 +12,9 @@
 #   filesystem; binpick writes each file atomically and the last task to finish
 #   writes the lists).
 # bench: task i writes DIR.shards/i (shard.json and its overlays).
+# A task may run again (a scheduler's retry, the job submitted again): a
+# dataset task redoes no finished frame, and a bench task whose shard.json
+# is there is done at once (bench --resume).
 # When every task is done, run scripts/cluster/finish.sh with the same job.
 set -euo pipefail
 # shellcheck source=scripts/cluster/common.sh
@@ -34,5 +37,5 @@ fi
 if [ "$KIND" = dataset ]; then
   exec "$B" dataset "${ARGS[@]}" --shard "$shard" --no-progress --out "$OUT"
 else
-  exec "$B" bench "${ARGS[@]}" --shard "$shard" --no-progress --out "$(shard_dir "${shard%/*}")"
+  exec "$B" bench "${ARGS[@]}" --shard "$shard" --resume --no-progress --out "$(shard_dir "${shard%/*}")"
 fi
