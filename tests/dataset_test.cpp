@@ -430,6 +430,18 @@ TEST(Dataset, AShardLeavesAnotherShardsWritesInFlight) {
   EXPECT_TRUE(files_under(shared) == files_under(single));
 }
 
+TEST(AtomicFile, TempNamesAreKnownAndNothingElseIs) {
+  EXPECT_TRUE(is_atomic_temp_name(".scene_gt.json.node-7.4242.tmp"));
+  EXPECT_TRUE(is_atomic_temp_name(".shard.json.other-node.7.tmp"));
+  for (const char* n : {"scene_gt.json", "x.tmp", ".tmp", ".hidden", ".a.tmp.png", ""})
+    EXPECT_FALSE(is_atomic_temp_name(n)) << n;
+  // A write leaves only its target.
+  const fs::path d = temp("atomic");
+  fs::create_directories(d);
+  write_file_atomic(d / "a.json", std::string_view("{}\n"));
+  EXPECT_EQ(files_under(d), (std::map<std::string, std::string>{{"a.json", "{}\n"}}));
+}
+
 TEST(Dataset, BadOptionsAreClearErrors) {
   DatasetOptions o;
   EXPECT_THROW(parse_formats("bop,png", o), Error);

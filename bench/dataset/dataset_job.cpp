@@ -483,8 +483,7 @@ DatasetReport run_dataset(const DatasetOptions& o) {
   const bool may_remove_temps = o.shard_count == 1;
   const auto interrupted_temp = [](const fs::directory_entry& e) {
     std::error_code ec2;
-    const std::string n = e.path().filename().string();
-    return e.is_regular_file(ec2) && n.size() > 5 && n[0] == '.' && n.substr(n.size() - 4) == ".tmp";
+    return e.is_regular_file(ec2) && is_atomic_temp_name(e.path().filename().string());
   };
   if (exists && !has_manifest && fs::is_directory(o.out, ec)) {
     // A folder with nothing but temporary files holds no dataset yet (a run

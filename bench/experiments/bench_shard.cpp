@@ -181,8 +181,7 @@ bool shard_already_done(const fs::path& out, const ShardHeader& want) {
   for (auto it = fs::recursive_directory_iterator(out, ec); it != fs::recursive_directory_iterator(); ++it) {
     if (it->is_directory(ec)) continue;
     const fs::path rel = it->path().lexically_relative(out);
-    const std::string n = rel.filename().string();
-    const bool temp = n.size() > 5 && n[0] == '.' && n.substr(n.size() - 4) == ".tmp";
+    const bool temp = is_atomic_temp_name(rel.filename().string());
     const bool overlay = rel.parent_path() == "overlays" && rel.extension() == ".png";
     if (!temp && !overlay) return false;
     partial.push_back(it->path());

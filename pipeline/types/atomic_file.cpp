@@ -57,6 +57,10 @@ void write_file_atomic(const fs::path& path, std::string_view bytes, bool durabl
   }
 }
 
+bool is_atomic_temp_name(const std::string& n) {
+  return n.size() > 5 && n[0] == '.' && n.compare(n.size() - 4, 4, ".tmp") == 0;
+}
+
 void write_file_atomic(const fs::path& path, const std::vector<unsigned char>& bytes, bool durable) {
   write_file_atomic(path, std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()), durable);
 }

@@ -14,6 +14,10 @@ void write_file_atomic(const std::filesystem::path& path, std::string_view bytes
 void write_file_atomic(const std::filesystem::path& path, const std::vector<unsigned char>& bytes,
                        bool durable = true);
 
+// Whether a file name is one of write_file_atomic's temporaries
+// (".NAME.HOST.PID.tmp"): a write in flight, or one a kill cut short.
+bool is_atomic_temp_name(const std::string& file_name);
+
 // Flushes everything written to the filesystem that holds `path` (syncfs).
 void sync_filesystem(const std::filesystem::path& path);
 
