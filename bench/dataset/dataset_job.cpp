@@ -492,8 +492,11 @@ DatasetReport run_dataset(const DatasetOptions& o) {
     std::vector<fs::path> temps;
     for (auto it = fs::recursive_directory_iterator(o.out, ec); it != fs::recursive_directory_iterator(); ++it) {
       if (it->is_directory(ec)) continue;
-      if (interrupted_temp(*it)) temps.push_back(it->path());
-      else only_temp = false;
+      if (!interrupted_temp(*it)) {
+        only_temp = false;  // no need to look further (an --out pointed at a large folder)
+        break;
+      }
+      temps.push_back(it->path());
     }
     if (only_temp && may_remove_temps) {
       for (const fs::path& p : temps) fs::remove(p, ec);
