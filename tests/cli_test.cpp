@@ -127,6 +127,9 @@ INSTANTIATE_TEST_SUITE_P(
     ::testing::Values(
         BadCase{"NegativeSize", "model ring --outer-mm -45 --inner-mm 30 --height-mm 5 --out {OUT}", "",
                 "--outer-mm must be a positive size"},
+        BadCase{"AlbedoOutOfRange",
+                "model ring --outer-mm 45 --inner-mm 30 --height-mm 5 --ir-albedo 1.5 --out {OUT}", "",
+                "--ir-albedo must be >= 0 and <= 1"},
         BadCase{"InnerNotSmaller", "model ring --outer-mm 30 --inner-mm 30 --height-mm 5 --out {OUT}", "",
                 "must be smaller than --outer-mm"},
         BadCase{"UnknownYamlKey", "scene --config {CFG} --out {OUT}",
@@ -175,6 +178,8 @@ INSTANTIATE_TEST_SUITE_P(
                 two_hex_rings(),
                 "--tests -2: must be >= 1"},
         BadCase{"BenchNoConfig", "bench --out {OUT}", "", "--config: missing"},
+        BadCase{"BenchNoiseScaleInfinite", "bench --config {CFG} --noise-scale inf --out {OUT}", two_hex_rings(),
+                "--noise-scale: must be >= 0 and <= 20, got inf"},
         BadCase{"BenchShardOutOfRange", "bench --config {CFG} --shard 2/2 --out {OUT}", two_hex_rings(),
                 "--shard 2/2: expected i/N"},
         BadCase{"BenchMergeTakesOnlyOut", "bench --merge {BASE}/cfg --config {CFG} --out {OUT}", two_hex_rings(),

@@ -60,7 +60,7 @@ TEST(Experiment, WrongTypeAndRangeNameTheKey) {
                 .find("exp.yaml:5:19: bin.wall_height_mm: expected a number, got 'tall'"),
             std::string::npos);
   EXPECT_NE(error_of(std::string(kMinimal) + "bin:\n  wall_height_mm: -5\n")
-                .find("bin.wall_height_mm: must be > 0, got -5"),
+                .find("bin.wall_height_mm: must be > 0 and <= 10000, got -5"),
             std::string::npos);
   EXPECT_NE(error_of(std::string(kMinimal) + "physics:\n  substep_hz: 30\n").find("physics.substep_hz: must be >= 60"),
             std::string::npos);
@@ -77,6 +77,24 @@ TEST(Experiment, WrongTypeAndRangeNameTheKey) {
   EXPECT_NE(error_of(std::string(kMinimal) + "pipeline:\n  plane_delta_height_frac: 2\n")
                 .find("pipeline.plane_delta_height_frac: must be"),
             std::string::npos);
+}
+
+// Sizes and simulated times far past any bin's are refused: a spawn gap of
+// 1e300 mm aborted inside Embree, and a wave interval of 1e9 s simulated for
+// ever.
+TEST(Experiment, AbsurdSizesAndTimesAreRefused) {
+  const std::pair<const char*, const char*> cases[] = {
+      {"physics:\n  spawn_gap_mm: 1e300\n", "physics.spawn_gap_mm: must be >= 0 and <= 1000"},
+      {"physics:\n  wave_interval_s: 1e9\n", "physics.wave_interval_s: must be > 0 and <= 60"},
+      {"physics:\n  max_settle_s: 1e300\n", "physics.max_settle_s: must be > 0 and <= 3600"},
+      {"physics:\n  rest_hold_s: 100\n", "physics.rest_hold_s: must be > 0 and <= 60"},
+      {"bin:\n  floor_thickness_mm: 1e300\n", "bin.floor_thickness_mm: must be > 0 and <= 10000"},
+      {"bin:\n  inner_size_mm: [1e9, 200]\n", "bin.inner_size_mm: value 1e+09 is out of range (must be > 0 and <= 10000)"},
+  };
+  for (const auto& [yaml, expected] : cases) {
+    const std::string e = error_of(std::string(kMinimal) + yaml);
+    EXPECT_NE(e.find(expected), std::string::npos) << e;
+  }
 }
 
 // Eq. 5's delta from the config reaches the pipeline's plane stage (3 mm

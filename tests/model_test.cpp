@@ -4,6 +4,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <set>
 #include <unistd.h>
 
@@ -128,6 +129,39 @@ TEST(Ring, BadDimensionsAreClearErrors) {
   EXPECT_NE(message({30, 30, 5, 6, 0}).find("must be smaller than --outer-mm"), std::string::npos);
   EXPECT_NE(message({30, 45, 5, 0, 0}).find("must be smaller than --outer-mm"), std::string::npos);
   EXPECT_NE(message({45, 30, 5, 2, 0}).find("--sides"), std::string::npos);
+  // A huge size reads as one, not as 300 digits.
+  EXPECT_NE(message({45, 1e308, 5, 6, 0}).find("absurdly large"), std::string::npos);
+  EXPECT_NE(message({45, 30, -1e300, 6, 0}).find("got -1e+300"), std::string::npos);
+}
+
+// `binpick model` refuses a material that object.yaml's loader would refuse,
+// so it never writes a model that cannot be loaded. Before, --ir-albedo 1.5
+// or --friction inf were written as given.
+TEST(Ring, MaterialOutsideTheLoadersRangesIsRefused) {
+  auto message = [](RingMaterial m) {
+    try {
+      make_ring_model("r", kHex, m);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  const double nan = std::numeric_limits<double>::quiet_NaN(), inf = std::numeric_limits<double>::infinity();
+  EXPECT_NE(message({1.5, 7.85, 0.5, 0.1}).find("ring: --ir-albedo must be >= 0 and <= 1, got 1.5"), std::string::npos);
+  EXPECT_NE(message({0.5, inf, 0.5, 0.1}).find("--density-g-cm3 must be > 0 and <= 30, got inf"), std::string::npos);
+  EXPECT_NE(message({0.5, 0, 0.5, 0.1}).find("--density-g-cm3 must be > 0"), std::string::npos);
+  EXPECT_NE(message({0.5, 7.85, nan, 0.1}).find("--friction must be >= 0 and <= 10, got nan"), std::string::npos);
+  EXPECT_NE(message({0.5, 7.85, 0.5, -0.1}).find("--restitution must be >= 0 and <= 1"), std::string::npos);
+  // The range's ends are written and load again.
+  const fs::path d = temp_dir("material_bounds");
+  const ObjectModel m = make_ring_model("r", kHex, RingMaterial{1, 30, 10, 0});
+  write(d / "r.ply", mesh_to_ply(m.mesh, "test"));
+  write(d / "object.yaml", object_yaml(m, "r.ply", "test"));
+  const ObjectModel l = load_object_model(d);
+  EXPECT_DOUBLE_EQ(l.ir_albedo, 1);
+  EXPECT_NEAR(l.density_g_cm3, 30, 1e-6);  // read back from mass_g (10 digits)
+  EXPECT_DOUBLE_EQ(l.friction, 10);
+  EXPECT_DOUBLE_EQ(l.restitution, 0);
 }
 
 TEST(ObjectModel, GeneratedYamlRoundTrips) {

@@ -403,6 +403,31 @@ TEST(Sensor, ProfileReadsTheMultipathRays) {
   }
 }
 
+// Values the renderer cannot take are refused when the profile is read, with
+// its file named, before any command writes output. Before, a huge lateral
+// jitter or tangential distortion aborted inside Embree on a non-finite ray.
+TEST(Sensor, ProfileRefusesWhatTheRendererCannotTake) {
+  const std::pair<const char*, const char*> cases[] = {
+      {"lateral_noise:\n  sigma_px: 60\n", "kinect.yaml: sensor: lateral jitter of 60 px is past 50 px"},
+      {"lateral_noise:\n  scale: 40\n", "kinect.yaml: sensor: lateral jitter of 64 px is past 50 px"},
+      {"camera:\n  p1: 1e300\n", "no finite ray"},
+      {"camera:\n  cx: 1e300\n", "kinect.yaml:2:7: camera.cx: must be >= 0 and <= 512"},
+      {"axial_noise:\n  scale: 1e9\n", "kinect.yaml:2:10: axial_noise.scale: must be >= 0 and <= 100"},
+      {"range_limits:\n  min_mm: 5000\n", "kinect.yaml:2:11: range_limits.min_mm: must be smaller than max_mm"},
+  };
+  for (const auto& [yaml, expected] : cases) {
+    try {
+      parse_sensor_profile(yaml, "kinect.yaml");
+      ADD_FAILURE() << "no error for " << yaml;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(expected), std::string::npos) << e.what();
+    }
+  }
+  // The bounds themselves are accepted.
+  EXPECT_NO_THROW(parse_sensor_profile("lateral_noise:\n  sigma_px: 50\n", "kinect.yaml"));
+  EXPECT_NO_THROW(parse_sensor_profile("axial_noise:\n  scale: 100\n", "kinect.yaml"));
+}
+
 TEST(Sensor, CommittedProfileEqualsTheBuiltInDefaults) {
   const ToFParams file = load_sensor_profile(std::string(BINPICK_SOURCE_DIR) + "/assets/sensors/kinect_v2.yaml");
   EXPECT_EQ(sensor_profile_to_json(file), sensor_profile_to_json(ToFParams{}));

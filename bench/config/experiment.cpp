@@ -9,6 +9,10 @@
 namespace binpick {
 namespace {
 
+// Sizes up to 10 m, as the mesh loader's "absurdly large" check: past that
+// a value is not millimetres, and far past it the geometry overflows.
+const NumberRange kBinSizeMm = {0, 10000, true};
+
 ExperimentSpec from_yaml(YamlMap y, const std::filesystem::path& file) {
   ExperimentSpec s;
   s.config_file = file;
@@ -18,12 +22,12 @@ ExperimentSpec from_yaml(YamlMap y, const std::filesystem::path& file) {
   YamlMap b = y.map("bin");
   const physics::BinSpec db;
   const auto inner = b.numbers("inner_size_mm", std::vector<double>{db.inner_x_mm, db.inner_y_mm}, 2,
-                               NumberRange::positive());
+                               kBinSizeMm);
   s.bin.inner_x_mm = inner[0];
   s.bin.inner_y_mm = inner[1];
-  s.bin.wall_height_mm = b.number("wall_height_mm", db.wall_height_mm, NumberRange::positive());
-  s.bin.wall_thickness_mm = b.number("wall_thickness_mm", db.wall_thickness_mm, NumberRange::positive());
-  s.bin.floor_thickness_mm = b.number("floor_thickness_mm", db.floor_thickness_mm, NumberRange::positive());
+  s.bin.wall_height_mm = b.number("wall_height_mm", db.wall_height_mm, kBinSizeMm);
+  s.bin.wall_thickness_mm = b.number("wall_thickness_mm", db.wall_thickness_mm, kBinSizeMm);
+  s.bin.floor_thickness_mm = b.number("floor_thickness_mm", db.floor_thickness_mm, kBinSizeMm);
   s.bin.friction = b.number("friction", db.friction, NumberRange::closed(0, 10));
   s.bin.restitution = b.number("restitution", db.restitution, NumberRange::closed(0, 1));
   s.bin_ir_albedo = b.number("ir_albedo", s.bin_ir_albedo, NumberRange::closed(0, 1));
@@ -34,12 +38,14 @@ ExperimentSpec from_yaml(YamlMap y, const std::filesystem::path& file) {
   s.physics.solver_iterations = static_cast<int>(p.integer("solver_iterations", dp.solver_iterations, 1, 1000));
   s.physics.collision_margin_mm = p.number("collision_margin_mm", dp.collision_margin_mm, {0.01, 5.0});
   s.physics.wave_size = static_cast<int>(p.integer("wave_size", dp.wave_size, 1, 1000));
-  s.physics.spawn_gap_mm = p.number("spawn_gap_mm", dp.spawn_gap_mm, NumberRange::non_negative());
-  s.physics.wave_interval_s = p.number("wave_interval_s", dp.wave_interval_s, NumberRange::positive());
+  s.physics.spawn_gap_mm = p.number("spawn_gap_mm", dp.spawn_gap_mm, NumberRange::closed(0, 1000));
+  // Simulated time is stepped at substep_hz: bounded so that a typo cannot
+  // ask for years of it.
+  s.physics.wave_interval_s = p.number("wave_interval_s", dp.wave_interval_s, {0, 60, true});
   s.physics.rest_linear_mm_s = p.number("rest_linear_mm_s", dp.rest_linear_mm_s, NumberRange::positive());
   s.physics.rest_angular_deg_s = p.number("rest_angular_deg_s", dp.rest_angular_deg_s, NumberRange::positive());
-  s.physics.rest_hold_s = p.number("rest_hold_s", dp.rest_hold_s, NumberRange::positive());
-  s.physics.max_settle_s = p.number("max_settle_s", dp.max_settle_s, NumberRange::positive());
+  s.physics.rest_hold_s = p.number("rest_hold_s", dp.rest_hold_s, {0, 60, true});
+  s.physics.max_settle_s = p.number("max_settle_s", dp.max_settle_s, {0, 3600, true});
   s.physics.linear_damping = p.number("linear_damping", dp.linear_damping, NumberRange::closed(0, 1));
   s.physics.angular_damping = p.number("angular_damping", dp.angular_damping, NumberRange::closed(0, 1));
   s.physics.ccd = p.boolean("ccd", dp.ccd);

@@ -3,6 +3,7 @@
 #include <nlohmann/json.hpp>
 
 #include "pipeline/config/yaml_reader.hpp"
+#include "pipeline/types/error.hpp"
 
 namespace binpick {
 namespace {
@@ -12,7 +13,8 @@ namespace {
 YamlMap effect(YamlMap& y, const char* key, sensor::Effect& e) {
   YamlMap m = y.map(key);
   e.enabled = m.boolean("enabled", true);
-  e.scale = m.number("scale", 1.0, NumberRange::non_negative());
+  // Bounded: far past the defaults the jittered rays overflow.
+  e.scale = m.number("scale", 1.0, NumberRange::closed(0, 100));
   return m;
 }
 
@@ -24,8 +26,9 @@ sensor::ToFParams from_yaml(YamlMap y) {
   p.camera.height = static_cast<int>(c.integer("height", d.camera.height, 1, 8192));
   p.camera.fx = c.number("fx", d.camera.fx, NumberRange::positive());
   p.camera.fy = c.number("fy", d.camera.fy, NumberRange::positive());
-  p.camera.cx = c.number("cx", d.camera.cx);
-  p.camera.cy = c.number("cy", d.camera.cy);
+  // The principal point lies in the image.
+  p.camera.cx = c.number("cx", d.camera.cx, NumberRange::closed(0, p.camera.width));
+  p.camera.cy = c.number("cy", d.camera.cy, NumberRange::closed(0, p.camera.height));
   p.camera.k1 = c.number("k1", d.camera.k1);
   p.camera.k2 = c.number("k2", d.camera.k2);
   p.camera.k3 = c.number("k3", d.camera.k3);
@@ -52,6 +55,9 @@ sensor::ToFParams from_yaml(YamlMap y) {
   YamlMap m_range_limits = effect(y, "range_limits", p.range_limits);
   p.min_range_mm = m_range_limits.number("min_mm", d.min_range_mm, NumberRange::non_negative());
   p.max_range_mm = m_range_limits.number("max_mm", d.max_range_mm, NumberRange::positive());
+  if (p.min_range_mm >= p.max_range_mm)
+    throw make_error(m_range_limits.where("min_mm"), "must be smaller than max_mm, or no depth is valid",
+                     "Kinect v2: min_mm 500, max_mm 4500");
   YamlMap m_flying_pixel_filter = effect(y, "flying_pixel_filter", p.flying_pixel_filter);
   p.edge_ab_avg_min_value = m_flying_pixel_filter.number("edge_ab_avg_min_value", d.edge_ab_avg_min_value, NumberRange::non_negative());
   p.edge_ab_std_dev_threshold = m_flying_pixel_filter.number("edge_ab_std_dev_threshold", d.edge_ab_std_dev_threshold, NumberRange::non_negative());
@@ -64,6 +70,11 @@ sensor::ToFParams from_yaml(YamlMap y) {
   YamlMap m_depth_offset = effect(y, "depth_offset", p.depth_offset);
   p.depth_offset_mm = m_depth_offset.number("offset_mm", d.depth_offset_mm);
   y.finish();
+  try {
+    sensor::ToFSensor::check(p);
+  } catch (const Error& e) {
+    throw Error(y.file() + ": " + e.what());
+  }
   return p;
 }
 

@@ -792,7 +792,14 @@ std::vector<BenchTotals> run_bench(const BenchOptions& o) {
   if (o.shard && (o.shard_count < 1 || o.shard_index < 0 || o.shard_index >= o.shard_count))
     throw make_error("--shard " + std::to_string(o.shard_index) + "/" + std::to_string(o.shard_count),
                      "expected i/N with 0 <= i < N", "E.g. --shard 0/4 for the first of 4 shards");
-  if (!(o.noise_scale >= 0)) throw make_error("--noise-scale", "must be >= 0", "");
+  // 20 x: past it every frame is noise (the edge jitter alone 32 px), and far
+  // past it the jittered rays overflow.
+  if (!(o.noise_scale >= 0 && o.noise_scale <= 20)) {
+    std::ostringstream got;
+    got << o.noise_scale;
+    throw make_error("--noise-scale", "must be >= 0 and <= 20, got " + got.str(),
+                     "Use e.g. 2 (the sweep's noise_N variants go up to 4)");
+  }
   if (o.seed < -1) throw make_error("--seed " + std::to_string(o.seed), "must be >= 0", "Use e.g. 2");
   if (o.tests < 0)
     throw make_error("--tests " + std::to_string(o.tests), "must be >= 1 (0: each config's bench.tests)", "Use e.g. 5");

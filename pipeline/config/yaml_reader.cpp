@@ -42,6 +42,16 @@ std::string fmt(double v) {
 
 }  // namespace
 
+bool NumberRange::contains(double v) const {
+  return std::isfinite(v) && (min_exclusive ? v > min : v >= min) && v <= max;
+}
+
+std::string NumberRange::text() const {
+  std::string t = std::string(min_exclusive ? "> " : ">= ") + fmt(min);
+  if (std::isfinite(max)) t += " and <= " + fmt(max);
+  return t;
+}
+
 YamlMap YamlMap::load_string(const std::string& text, const std::string& file) {
   YAML::Node root;
   try {
@@ -108,12 +118,7 @@ double YamlMap::number(const std::string& key, std::optional<double> def, Number
     if (!std::isfinite(v))
       throw make_error(where(key), "must be finite, got " + scalar_text(n), "Write a finite number");
   }
-  const bool below = r.min_exclusive ? !(v > r.min) : !(v >= r.min);
-  if (below || v > r.max) {
-    std::string range = std::string(r.min_exclusive ? "> " : ">= ") + fmt(r.min);
-    if (std::isfinite(r.max)) range += " and <= " + fmt(r.max);
-    throw make_error(where(key), "must be " + range + ", got " + fmt(v), "Fix the value");
-  }
+  if (!r.contains(v)) throw make_error(where(key), "must be " + r.text() + ", got " + fmt(v), "Fix the value");
   return v;
 }
 
@@ -185,10 +190,8 @@ std::vector<double> YamlMap::numbers(const std::string& key, std::optional<std::
     } catch (const YAML::Exception&) {
       throw make_error(where(key), "expected numbers, got " + scalar_text(e), "Write numbers");
     }
-    const bool below = r.min_exclusive ? !(v > r.min) : !(v >= r.min);
-    if (!std::isfinite(v) || below || v > r.max)
-      throw make_error(where(key), "value " + fmt(v) + " is out of range (must be " +
-                                       (r.min_exclusive ? "> " : ">= ") + fmt(r.min) + ")",
+    if (!r.contains(v))
+      throw make_error(where(key), "value " + fmt(v) + " is out of range (must be " + r.text() + ")",
                        "Fix the value");
     out.push_back(v);
   }

@@ -21,6 +21,10 @@ struct NumberRange {
   static NumberRange positive() { return {0.0, std::numeric_limits<double>::infinity(), true}; }
   static NumberRange non_negative() { return {0.0}; }
   static NumberRange closed(double lo, double hi) { return {lo, hi, false}; }
+  // NaN and the infinities are never inside.
+  bool contains(double v) const;
+  // "> 0", ">= 0 and <= 1": what a message says a value must be.
+  std::string text() const;
 };
 
 class YamlMap {

@@ -43,7 +43,32 @@ int ring_collision_pieces(const RingParams& p) {
   return (n + step - 1) / step * step;
 }
 
+namespace {
+
+// The ranges the loader accepts. `binpick model` checks its material against
+// the same ones before it writes, so that every object.yaml it writes loads.
+const NumberRange kAlbedoRange = NumberRange::closed(0, 1);
+const NumberRange kDensityRange = {0, 30, true};
+const NumberRange kFrictionRange = NumberRange::closed(0, 10);
+const NumberRange kRestitutionRange = NumberRange::closed(0, 1);
+
+void check_material(const RingMaterial& m) {
+  auto check = [](double v, const NumberRange& r, const char* flag) {
+    if (r.contains(v)) return;
+    std::ostringstream got;
+    got << v;
+    throw make_error("ring", std::string(flag) + " must be " + r.text() + ", got " + got.str(), "Fix the value");
+  };
+  check(m.ir_albedo, kAlbedoRange, "--ir-albedo");
+  check(m.density_g_cm3, kDensityRange, "--density-g-cm3");
+  check(m.friction, kFrictionRange, "--friction");
+  check(m.restitution, kRestitutionRange, "--restitution");
+}
+
+}  // namespace
+
 ObjectModel make_ring_model(const std::string& class_name, const RingParams& p, const RingMaterial& m) {
+  check_material(m);
   ObjectModel model;
   model.class_name = class_name;
   model.ring = p;
@@ -203,11 +228,11 @@ ObjectModel load_object_model(const fs::path& dir_or_yaml) {
   }
 
   YamlMap mat = y.map("material");
-  m.ir_albedo = mat.number("ir_albedo", 0.5, NumberRange::closed(0, 1));
+  m.ir_albedo = mat.number("ir_albedo", 0.5, kAlbedoRange);
 
   YamlMap ph = y.map("physics");
   const bool has_density = ph.has("density_g_cm3"), has_mass = ph.has("mass_g");
-  m.density_g_cm3 = ph.number("density_g_cm3", 1.0, {0, 30, true});
+  m.density_g_cm3 = ph.number("density_g_cm3", 1.0, kDensityRange);
   m.mass_g = m.density_g_cm3 * m.volume_mm3 / 1000.0;
   const double mass = ph.number("mass_g", m.mass_g, NumberRange::positive());
   if (has_mass) {
@@ -218,8 +243,8 @@ ObjectModel load_object_model(const fs::path& dir_or_yaml) {
     m.mass_g = mass;
     m.density_g_cm3 = mass * 1000.0 / m.volume_mm3;
   }
-  m.friction = ph.number("friction", 0.5, NumberRange::closed(0, 10));
-  m.restitution = ph.number("restitution", 0.1, NumberRange::closed(0, 1));
+  m.friction = ph.number("friction", 0.5, kFrictionRange);
+  m.restitution = ph.number("restitution", 0.1, kRestitutionRange);
   const std::string method = ph.string("collision", m.ring ? "ring_sectors" : "hacd");
   if (method == "ring_sectors") {
     if (!m.ring)

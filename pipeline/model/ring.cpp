@@ -1,6 +1,7 @@
 #include "pipeline/model/ring.hpp"
 
 #include <cmath>
+#include <cstdio>
 #include <numeric>
 #include <string>
 
@@ -10,24 +11,28 @@ namespace binpick {
 
 void validate_ring(const RingParams& p) {
   const std::string where = "ring";
+  auto mm = [](double v) {  // %g: a huge or tiny value stays readable
+    char buf[32];
+    std::snprintf(buf, sizeof(buf), "%g", v);
+    return std::string(buf);
+  };
   auto positive = [&](double v, const char* name) {
     if (!(v > 0) || !std::isfinite(v))
-      throw make_error(where, std::string(name) + " must be a positive size in mm, got " + std::to_string(v),
-                       "Give a value > 0");
+      throw make_error(where, std::string(name) + " must be a positive size in mm, got " + mm(v), "Give a value > 0");
   };
   positive(p.outer_mm, "--outer-mm");
   positive(p.inner_mm, "--inner-mm");
   positive(p.height_mm, "--height-mm");
+  if (p.outer_mm > 10000 || p.inner_mm > 10000 || p.height_mm > 10000)
+    throw make_error(where, "ring is absurdly large (over 10 m)", "Sizes are in millimetres");
   if (p.inner_mm >= p.outer_mm)
-    throw make_error(where, "--inner-mm (" + std::to_string(p.inner_mm) + ") must be smaller than --outer-mm (" +
-                                std::to_string(p.outer_mm) + ")",
+    throw make_error(where, "--inner-mm (" + mm(p.inner_mm) + ") must be smaller than --outer-mm (" +
+                                mm(p.outer_mm) + ")",
                      "A ring needs material between the hole and the outside");
   if (p.sides < 0 || p.sides == 1 || p.sides == 2 || p.sides > 64)
     throw make_error(where, "--sides must be 0 (round) or 3..64, got " + std::to_string(p.sides), "");
   if (p.segments < 0 || p.segments > 4096)
     throw make_error(where, "--segments must be 0 (auto) or 1..4096, got " + std::to_string(p.segments), "");
-  if (p.outer_mm > 10000 || p.height_mm > 10000)
-    throw make_error(where, "ring is absurdly large (over 10 m)", "Sizes are in millimetres");
 }
 
 int ring_segments(const RingParams& p) {

@@ -59,13 +59,34 @@ double ToFSensor::axial_sigma_mm(double z_mm, double theta) {
   return 1.5 - 0.5 * z + 0.3 * z * z + 0.1 * std::pow(z, 1.5) * theta * theta / ((M_PI / 2 - theta) * (M_PI / 2 - theta));
 }
 
-ToFSensor::ToFSensor(const ToFParams& p) : params_(p) {
+void ToFSensor::check(const ToFParams& p) {
   if (p.multipath_rays < 1 || p.multipath_rays > 64)
     throw make_error("sensor", "multipath rays must be 1..64", "Fix the sensor profile (multipath.rays)");
   if (p.samples_per_pixel < 1 || p.samples_per_pixel > 64)
     throw make_error("sensor", "samples_per_pixel must be 1..64", "Fix the sensor profile");
   if (p.camera.width < 1 || p.camera.height < 1 || p.camera.fx <= 0 || p.camera.fy <= 0)
     throw make_error("sensor", "camera size and focal lengths must be positive", "Fix the sensor profile");
+  const double lateral = p.lateral_noise.factor() * p.lateral_sigma_px;
+  if (!(lateral <= 50))
+    throw make_error("sensor", "lateral jitter of " + std::to_string(static_cast<long long>(std::min(lateral, 1e18))) +
+                                   " px is past 50 px",
+                     "Lower lateral_noise.sigma_px x its scale x --noise-scale (the Kinect v2's is 1.6 px)");
+  // A ray that is not finite aborts inside Embree. Undistortion fails first
+  // where the radius is largest, so the border's pixels are checked here and
+  // the constructor checks every ray.
+  const int W = p.camera.width, H = p.camera.height;
+  auto finite = [&](int u, int v) {
+    if (!p.camera.pixel_to_normalized(Eigen::Vector2d(u, v)).allFinite())
+      throw make_error("sensor", "the camera's distortion gives pixel (" + std::to_string(u) + ", " +
+                                     std::to_string(v) + ") no finite ray",
+                       "Fix camera.k1-k3, p1, p2, cx or cy in the sensor profile");
+  };
+  for (int u = 0; u < W; ++u) finite(u, 0), finite(u, H - 1);
+  for (int v = 0; v < H; ++v) finite(0, v), finite(W - 1, v);
+}
+
+ToFSensor::ToFSensor(const ToFParams& p) : params_(p) {
+  check(p);
   offsets_px_ = sample_offsets(p.samples_per_pixel);
   const int W = p.camera.width, H = p.camera.height, S = p.samples_per_pixel;
   dirs_cam_.resize(static_cast<size_t>(W) * H * S);
@@ -79,6 +100,13 @@ ToFSensor::ToFSensor(const ToFParams& p) : params_(p) {
           dirs_cam_[(static_cast<size_t>(v) * W + u) * S + s] = Eigen::Vector3f(float(n.x()), float(n.y()), 1.f);
         }
   });
+  for (size_t i = 0; i < dirs_cam_.size(); ++i)
+    if (!dirs_cam_[i].allFinite()) {
+      const size_t px = i / S;
+      throw make_error("sensor", "the camera's distortion gives pixel (" + std::to_string(px % W) + ", " +
+                                     std::to_string(px / W) + ") no finite ray",
+                       "Fix camera.k1-k3, p1, p2, cx or cy in the sensor profile");
+    }
 }
 
 SensorFrame ToFSensor::capture(const render::RayScene& scene, const Isometry3& T_world_cam, uint64_t seed) const {

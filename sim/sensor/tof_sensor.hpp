@@ -59,6 +59,10 @@ struct SensorFrame {
 class ToFSensor {
  public:
   explicit ToFSensor(const ToFParams& params);
+  // Throws binpick::Error for parameters the constructor cannot take (a
+  // lateral jitter past 50 px, a distortion that gives no finite ray), so
+  // that a config loader can refuse them before any output is written.
+  static void check(const ToFParams& params);
   // One frame. `seed` drives every noise draw; the same seed gives the same
   // frame whatever the thread count.
   SensorFrame capture(const render::RayScene& scene, const Isometry3& T_world_cam, uint64_t seed) const;
