@@ -11,6 +11,8 @@
 #include <limits>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "bench/experiments/capture_job.hpp"
 #include "bench/experiments/noise_job.hpp"
 #include "pipeline/sources/file_source.hpp"
@@ -170,6 +172,39 @@ TEST(Recording, ReplaysThroughFileSourceFrameForFrame) {
       EXPECT_LT(worst_plane_error(f), 0.1);
     }
   }
+}
+
+// A scene_camera.json whose distortion gives no finite ray, or whose depth
+// scale overflows a float, is refused with the file and image named. Before,
+// both ran, on rays and depths that were not finite.
+TEST(Recording, ACameraWithoutFiniteRaysOrAHugeDepthScaleIsRefused) {
+  CameraModel cam = true_camera();
+  EXPECT_FALSE(cam.border_pixel_without_finite_ray());
+  std::vector<Frame> frames(1);
+  plane_view(cam, frames[0].depth_mm, frames[0].ir);
+  frames[0].camera = cam;
+  auto message = [&](const std::string& name, const std::function<void(nlohmann::json&)>& edit) {
+    const fs::path dir = temp(name);
+    write_recording(dir, frames);
+    nlohmann::json j = nlohmann::json::parse(std::ifstream(dir / "scene_camera.json"));
+    edit(j["0"]);
+    std::ofstream(dir / "scene_camera.json") << j.dump();
+    try {
+      FileSource(dir).read(0);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  const std::string dist = message("dist", [](nlohmann::json& e) { e["cam_dist"] = {0, 0, 1e300, 0, 0}; });
+  EXPECT_NE(dist.find("scene_camera.json: image 0: cam_dist gives pixel (0, 0) no finite ray"), std::string::npos)
+      << dist;
+  const std::string scale = message("scale", [](nlohmann::json& e) { e["depth_scale"] = 1e300; });
+  EXPECT_NE(scale.find("image 0: depth_scale must be > 0 and <= 100"), std::string::npos) << scale;
+  EXPECT_EQ(message("fine", [](nlohmann::json&) {}), "no error");
+  cam.p1 = 1e300;
+  ASSERT_TRUE(cam.border_pixel_without_finite_ray());
+  EXPECT_EQ(*cam.border_pixel_without_finite_ray(), Eigen::Vector2i(0, 0));
 }
 
 TEST(Recording, BadOutputOrFramesWriteNothing) {

@@ -55,8 +55,9 @@ FileSource::FileSource(const fs::path& dir) : dir_(dir) {
         !std::isfinite(k.cy))
       throw make_error(where, "cam_K needs fx, fy > 0 and finite cx, cy",
                        "cam_K is [fx, 0, cx, 0, fy, cy, 0, 0, 1] in pixels");
-    if (!(c.depth_scale > 0) || !std::isfinite(c.depth_scale))
-      throw make_error(where, "depth_scale must be > 0 (mm per PNG unit)", "BOP's is e.g. 0.1 or 1");
+    // Up to 100 mm a unit: 6.5 km at 65535, past any sensor's range.
+    if (!(c.depth_scale > 0 && c.depth_scale <= 100))
+      throw make_error(where, "depth_scale must be > 0 and <= 100 (mm per PNG unit)", "BOP's is e.g. 0.1 or 1");
     entries.emplace_back(id, c);
   }
   if (entries.empty())
@@ -87,6 +88,12 @@ Frame FileSource::read(int im_id) const {
   d16.convertTo(f.depth_mm, CV_32F, c.depth_scale);
   f.camera.width = d16.cols;
   f.camera.height = d16.rows;
+  if (f.camera.has_distortion())
+    if (const auto px = f.camera.border_pixel_without_finite_ray())
+      throw make_error((dir_ / "scene_camera.json").string() + ": image " + std::to_string(im_id),
+                       "cam_dist gives pixel (" + std::to_string(px->x()) + ", " + std::to_string(px->y()) +
+                           ") no finite ray",
+                       "cam_dist is OpenCV's [k1, k2, p1, p2, k3]; check its values");
   const fs::path ipath = dir_ / "ir" / name;
   std::error_code ec;
   if (has_ir_ || fs::exists(ipath, ec)) {

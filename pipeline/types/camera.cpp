@@ -43,6 +43,19 @@ Eigen::Vector3d CameraModel::back_project(const Eigen::Vector2d& uv, double dept
   return {n.x() * depth_mm, n.y() * depth_mm, depth_mm};
 }
 
+std::optional<Eigen::Vector2i> CameraModel::border_pixel_without_finite_ray() const {
+  auto bad = [&](int u, int v) { return !pixel_to_normalized(Eigen::Vector2d(u, v)).allFinite(); };
+  for (int u = 0; u < width; ++u) {
+    if (bad(u, 0)) return Eigen::Vector2i(u, 0);
+    if (bad(u, height - 1)) return Eigen::Vector2i(u, height - 1);
+  }
+  for (int v = 0; v < height; ++v) {
+    if (bad(0, v)) return Eigen::Vector2i(0, v);
+    if (bad(width - 1, v)) return Eigen::Vector2i(width - 1, v);
+  }
+  return std::nullopt;
+}
+
 Eigen::Matrix3d CameraModel::K() const {
   Eigen::Matrix3d K;
   K << fx, 0, cx, 0, fy, cy, 0, 0, 1;

@@ -4,6 +4,7 @@
 // y down, z forward; depth is Z, not the distance along the ray.
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
+#include <optional>
 #include <string>
 
 #include "pipeline/types/pose.hpp"
@@ -26,6 +27,11 @@ struct CameraModel {
   // Distorted pixel + depth Z (mm) -> camera-frame point (mm).
   Eigen::Vector3d back_project(const Eigen::Vector2d& uv, double depth_mm) const;
   Eigen::Matrix3d K() const;
+  // The first pixel of the image's border whose undistorted ray is not
+  // finite, if any. A distortion that diverges does so first where the radius
+  // is largest, and a ray that is not finite aborts inside Embree or poisons
+  // a fit, so sources and the simulator refuse such a camera up front.
+  std::optional<Eigen::Vector2i> border_pixel_without_finite_ray() const;
   bool has_distortion() const { return k1 != 0 || k2 != 0 || k3 != 0 || p1 != 0 || p2 != 0; }
 };
 

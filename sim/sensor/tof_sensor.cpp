@@ -71,18 +71,12 @@ void ToFSensor::check(const ToFParams& p) {
     throw make_error("sensor", "lateral jitter of " + std::to_string(static_cast<long long>(std::min(lateral, 1e18))) +
                                    " px is past 50 px",
                      "Lower lateral_noise.sigma_px x its scale x --noise-scale (the Kinect v2's is 1.6 px)");
-  // A ray that is not finite aborts inside Embree. Undistortion fails first
-  // where the radius is largest, so the border's pixels are checked here and
-  // the constructor checks every ray.
-  const int W = p.camera.width, H = p.camera.height;
-  auto finite = [&](int u, int v) {
-    if (!p.camera.pixel_to_normalized(Eigen::Vector2d(u, v)).allFinite())
-      throw make_error("sensor", "the camera's distortion gives pixel (" + std::to_string(u) + ", " +
-                                     std::to_string(v) + ") no finite ray",
-                       "Fix camera.k1-k3, p1, p2, cx or cy in the sensor profile");
-  };
-  for (int u = 0; u < W; ++u) finite(u, 0), finite(u, H - 1);
-  for (int v = 0; v < H; ++v) finite(0, v), finite(W - 1, v);
+  // The constructor checks every ray; the border is where a diverging
+  // distortion fails first, and cheap to check when a profile is read.
+  if (const auto px = p.camera.border_pixel_without_finite_ray())
+    throw make_error("sensor", "the camera's distortion gives pixel (" + std::to_string(px->x()) + ", " +
+                                   std::to_string(px->y()) + ") no finite ray",
+                     "Fix camera.k1-k3, p1, p2, cx or cy in the sensor profile");
 }
 
 ToFSensor::ToFSensor(const ToFParams& p) : params_(p) {
