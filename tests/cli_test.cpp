@@ -178,6 +178,10 @@ INSTANTIATE_TEST_SUITE_P(
                 two_hex_rings(),
                 "--tests -2: must be >= 1"},
         BadCase{"BenchNoConfig", "bench --out {OUT}", "", "--config: missing"},
+        // An empty value (an unset shell variable) was an internal error in
+        // dataset, render and train.
+        BadCase{"DatasetEmptyOut", "dataset --config {CFG} --scenes 1 --out ''", two_hex_rings(), "--out: is empty"},
+        BadCase{"RenderEmptyOut", "render --config {CFG} --out \"\"", two_hex_rings(), "--out: is empty"},
         BadCase{"BenchNoiseScaleInfinite", "bench --config {CFG} --noise-scale inf --out {OUT}", two_hex_rings(),
                 "--noise-scale: must be >= 0 and <= 20, got inf"},
         BadCase{"BenchShardOutOfRange", "bench --config {CFG} --shard 2/2 --out {OUT}", two_hex_rings(),

@@ -136,6 +136,17 @@ void apply_ablations(PipelineParams& p, const std::string& search, const std::st
   p.channels = chans.at(channels);
 }
 
+// `--out ''` (an unset shell variable) reached std::filesystem as an empty
+// path, which some commands took for the current folder and others for an
+// internal error. No option of binpick means anything by an empty value.
+void refuse_empty_values(const CLI::App& app) {
+  for (const CLI::Option* opt : app.get_options())
+    for (const std::string& v : opt->results())
+      if (v.empty())
+        throw make_error(opt->get_name(), "is empty", "Give a value, or leave the option out for its default");
+  for (const CLI::App* sub : app.get_subcommands()) refuse_empty_values(*sub);
+}
+
 int main(int argc, char** argv) {
   CLI::App app{"binpick: simulation and benchmark harness for robotic bin picking"};
   app.require_subcommand(1);
@@ -340,6 +351,7 @@ int main(int argc, char** argv) {
     return app.exit(e);
   }
   try {
+    refuse_empty_values(app);
     if (ring->parsed()) return model_ring(rp, mat, name, ring_out, command_line(argc, argv));
     if (sc->parsed()) return scene_cmd(scene_args.config, scene_args.seed, scene_args.out);
     if (rd->parsed()) return render_frame(render_args.config, render_args.seed, render_args.out);
