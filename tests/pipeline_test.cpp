@@ -688,6 +688,28 @@ TEST(YoloDetector, NmsOverlapComesFromTheModelFolder) {
   }
 }
 
+// A roi.txt that misses the frame was an OpenCV assertion inside resize
+// (an internal error); one that reaches past it is cut to the frame.
+TEST(YoloDetector, AWorkingAreaOutsideTheFrameIsAClearError) {
+  const fs::path d = temp_dir("yolo_roi");
+  std::ofstream(d / "tiny.cfg") << yolo_cfg(tiny_net(1, 8));
+  write_random_yolo_weights(tiny_net(1, 8), d / "tiny.weights", 7);
+  std::ofstream(d / "tiny.names") << "hex_ring\n";
+  const Experiment& e = experiment("paper_hex.yaml");
+  const cv::Mat encoded = encode_frame(e.frames[0].frame.depth_mm, e.frames[0].frame.ir, e.enc);
+  std::ofstream(d / "roi.txt") << "600 500 10 10\n";
+  try {
+    YoloDetector::from_dir(d)->detect(encoded, e.frames[0].frame);
+    ADD_FAILURE() << "no error";
+  } catch (const Error& x) {
+    EXPECT_NE(std::string(x.what()).find("working area (roi.txt: 600 500 10 10) lies outside the 512x424 frame"),
+              std::string::npos)
+        << x.what();
+  }
+  std::ofstream(d / "roi.txt") << "500 400 100 100\n";
+  EXPECT_NO_THROW(YoloDetector::from_dir(d)->detect(encoded, e.frames[0].frame));
+}
+
 TEST(YoloDetector, MissingFilesAndMismatchedWeightsAreClearErrors) {
   const fs::path d = temp_dir("yolo_bad");
   std::ofstream(d / "tiny.cfg") << yolo_cfg(tiny_net(2, 8));

@@ -185,6 +185,13 @@ std::unique_ptr<YoloDetector> YoloDetector::from_dir(const fs::path& dir, YoloPa
 std::vector<Detection> YoloDetector::detect(const cv::Mat& encoded, const Frame&) {
   const cv::Rect full(0, 0, encoded.cols, encoded.rows);
   const cv::Rect roi = p_.roi.empty() ? full : (p_.roi & full);
+  if (roi.empty()) {
+    const cv::Rect& r = p_.roi;
+    throw make_error("detector", "its working area (roi.txt: " + std::to_string(r.x) + " " + std::to_string(r.y) + " " +
+                                     std::to_string(r.width) + " " + std::to_string(r.height) + ") lies outside the " +
+                                     std::to_string(encoded.cols) + "x" + std::to_string(encoded.rows) + " frame",
+                     "Use the roi.txt of the dataset the model was trained on, with frames of that camera");
+  }
   impl_->net.setInput(cv::dnn::blobFromImage(encoded(roi), 1 / 255.0, input_, cv::Scalar(), true, false));
   std::vector<cv::Mat> outs;
   impl_->net.forward(outs, impl_->outputs);
