@@ -442,6 +442,18 @@ TEST(AtomicFile, TempNamesAreKnownAndNothingElseIs) {
   EXPECT_EQ(files_under(d), (std::map<std::string, std::string>{{"a.json", "{}\n"}}));
 }
 
+// The manifest is written this way: of two jobs racing into one new
+// folder, one wins and the other finds the winner's manifest.
+TEST(AtomicFile, AnExclusiveWriteNeverReplacesAFile) {
+  const fs::path d = temp("exclusive");
+  fs::create_directories(d);
+  EXPECT_TRUE(write_file_exclusive(d / "m.json", "first\n"));
+  EXPECT_FALSE(write_file_exclusive(d / "m.json", "second\n"));
+  EXPECT_EQ(files_under(d), (std::map<std::string, std::string>{{"m.json", "first\n"}}));  // no temp left
+  EXPECT_THROW(write_file_exclusive(d / "missing" / "m.json", "x"), Error);
+  EXPECT_EQ(files_under(d).size(), 1u);
+}
+
 TEST(Dataset, BadOptionsAreClearErrors) {
   DatasetOptions o;
   EXPECT_THROW(parse_formats("bop,png", o), Error);

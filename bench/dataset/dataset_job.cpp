@@ -522,12 +522,27 @@ DatasetReport run_dataset(const DatasetOptions& o) {
       if (interrupted_temp(*it)) stale.push_back(it->path());
     for (const fs::path& p : stale) fs::remove(p, ec);
   }
-  const auto created = create_directories_tracked(o.out);
-  try {
-    write_json(L.manifest(), manifest);
-  } catch (const Error&) {
-    remove_created_directories(created);
-    throw;
+  if (!has_manifest) {
+    // Exclusive: of two runs that start together, one puts its manifest in
+    // place and the other compares with it. Shards of one job agree; a job
+    // with other options stops here, before it writes a frame. An unsharded
+    // run starting at the same moment may take this run's temporary file for
+    // a killed run's and remove it, with its folder: then try again.
+    bool placed = false;
+    for (int attempt = 1;; ++attempt) {
+      const auto created = create_directories_tracked(L.manifest().parent_path());
+      try {
+        placed = write_file_exclusive(L.manifest(), manifest.dump(1) + "\n");
+        break;
+      } catch (const Error&) {
+        remove_created_directories(created);
+        if (attempt == 3) throw;
+      }
+    }
+    if (!placed && read_json(L.manifest()) != manifest)
+      throw make_error(L.manifest().string(),
+                       "another run with other options or config started in this folder at the same time",
+                       "Give each dataset its own --out");
   }
 
   DatasetReport rep;

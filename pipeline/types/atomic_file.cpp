@@ -25,36 +25,69 @@ std::string host_name() {
   return h;
 }
 
-}  // namespace
-
-void write_file_atomic(const fs::path& path, std::string_view bytes, bool durable) {
-  // Hidden temp name beside the target, unique to this process on this host:
-  // dataset shards on several machines (or in containers, where every pid
-  // may be the same) write the same shared files into one folder. Built
-  // with append: GCC 12 warns falsely on "." + std::string.
+// Hidden temp name beside the target, unique to this process on this host:
+// dataset shards on several machines (or in containers, where every pid
+// may be the same) write the same shared files into one folder. Built
+// with append: GCC 12 warns falsely on "." + std::string.
+fs::path temp_path(const fs::path& path) {
   std::string name = ".";
   name.append(path.filename().string()).append(".").append(host_name());
   name.append(".").append(std::to_string(::getpid())).append(".tmp");
-  const fs::path tmp = path.parent_path() / name;
-  {
-    std::FILE* f = std::fopen(tmp.c_str(), "wb");
-    if (!f)
-      throw make_error(path.string(), std::string("cannot create file: ") + std::strerror(errno),
-                       "Check that the folder exists and is writable");
-    const size_t n = std::fwrite(bytes.data(), 1, bytes.size(), f);
-    const bool ok = n == bytes.size() && std::fflush(f) == 0 && (!durable || ::fsync(::fileno(f)) == 0);
-    std::fclose(f);
-    if (!ok) {
-      std::remove(tmp.c_str());
-      throw make_error(path.string(), "write failed (disk full?)", "Free space and rerun");
-    }
+  return path.parent_path() / name;
+}
+
+// Writes `bytes` to `tmp` (fsync'd if durable); on failure removes it and throws for `path`.
+void write_temp(const fs::path& tmp, const fs::path& path, std::string_view bytes, bool durable) {
+  std::FILE* f = std::fopen(tmp.c_str(), "wb");
+  if (!f)
+    throw make_error(path.string(), std::string("cannot create file: ") + std::strerror(errno),
+                     "Check that the folder exists and is writable");
+  const size_t n = std::fwrite(bytes.data(), 1, bytes.size(), f);
+  const bool ok = n == bytes.size() && std::fflush(f) == 0 && (!durable || ::fsync(::fileno(f)) == 0);
+  std::fclose(f);
+  if (!ok) {
+    std::remove(tmp.c_str());
+    throw make_error(path.string(), "write failed (disk full?)", "Free space and rerun");
   }
+}
+
+}  // namespace
+
+void write_file_atomic(const fs::path& path, std::string_view bytes, bool durable) {
+  const fs::path tmp = temp_path(path);
+  write_temp(tmp, path, bytes, durable);
   std::error_code ec;
   fs::rename(tmp, path, ec);
   if (ec) {
     std::remove(tmp.c_str());
     throw make_error(path.string(), "cannot move temporary file into place: " + ec.message(), "");
   }
+}
+
+bool write_file_exclusive(const fs::path& path, std::string_view bytes) {
+  const fs::path tmp = temp_path(path);
+  write_temp(tmp, path, bytes, true);
+  if (::link(tmp.c_str(), path.c_str()) == 0) {
+    std::remove(tmp.c_str());
+    return true;
+  }
+  const int err = errno;
+  if (err == EEXIST) {
+    std::remove(tmp.c_str());
+    return false;
+  }
+  std::error_code ec;
+  if (err == EPERM || err == ENOTSUP || err == EOPNOTSUPP || err == ENOSYS) {  // no hard links here
+    if (fs::exists(path, ec)) {
+      std::remove(tmp.c_str());
+      return false;
+    }
+    fs::rename(tmp, path, ec);
+    if (!ec) return true;
+  }
+  std::remove(tmp.c_str());
+  throw make_error(path.string(), std::string("cannot put the file in place: ") + (ec ? ec.message() : std::strerror(err)),
+                   "Check that the folder is writable");
 }
 
 bool is_atomic_temp_name(const std::string& n) {

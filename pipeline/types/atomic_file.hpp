@@ -14,6 +14,13 @@ void write_file_atomic(const std::filesystem::path& path, std::string_view bytes
 void write_file_atomic(const std::filesystem::path& path, const std::vector<unsigned char>& bytes,
                        bool durable = true);
 
+// write_file_atomic that never replaces a file: the bytes go in place only
+// if `path` does not exist (a hard link of the durable temporary file, so
+// two processes racing for one path cannot both win). Returns false, and
+// writes nothing, if `path` exists. On a filesystem without hard links it
+// falls back to a rename after an existence check, which a race can beat.
+bool write_file_exclusive(const std::filesystem::path& path, std::string_view bytes);
+
 // Whether a file name is one of write_file_atomic's temporaries
 // (".NAME.HOST.PID.tmp"): a write in flight, or one a kill cut short.
 bool is_atomic_temp_name(const std::string& file_name);
