@@ -42,6 +42,13 @@ Eigen::Vector3f cosine_sample(const Eigen::Vector3f& n, PixelRng& rng) {
       .normalized();
 }
 
+Error no_finite_ray(int u, int v) {
+  return make_error("sensor",
+                    "the camera's distortion gives pixel (" + std::to_string(u) + ", " + std::to_string(v) +
+                        ") no finite ray",
+                    "Fix camera.k1-k3, p1, p2, cx or cy in the sensor profile");
+}
+
 }  // namespace
 
 ToFParams ToFParams::exact() {
@@ -73,10 +80,7 @@ void ToFSensor::check(const ToFParams& p) {
                      "Lower lateral_noise.sigma_px x its scale x --noise-scale (the Kinect v2's is 1.6 px)");
   // The constructor checks every ray; the border is where a diverging
   // distortion fails first, and cheap to check when a profile is read.
-  if (const auto px = p.camera.border_pixel_without_finite_ray())
-    throw make_error("sensor", "the camera's distortion gives pixel (" + std::to_string(px->x()) + ", " +
-                                   std::to_string(px->y()) + ") no finite ray",
-                     "Fix camera.k1-k3, p1, p2, cx or cy in the sensor profile");
+  if (const auto px = p.camera.border_pixel_without_finite_ray()) throw no_finite_ray(px->x(), px->y());
 }
 
 ToFSensor::ToFSensor(const ToFParams& p) : params_(p) {
@@ -95,12 +99,7 @@ ToFSensor::ToFSensor(const ToFParams& p) : params_(p) {
         }
   });
   for (size_t i = 0; i < dirs_cam_.size(); ++i)
-    if (!dirs_cam_[i].allFinite()) {
-      const size_t px = i / S;
-      throw make_error("sensor", "the camera's distortion gives pixel (" + std::to_string(px % W) + ", " +
-                                     std::to_string(px / W) + ") no finite ray",
-                       "Fix camera.k1-k3, p1, p2, cx or cy in the sensor profile");
-    }
+    if (!dirs_cam_[i].allFinite()) throw no_finite_ray(static_cast<int>(i / S % W), static_cast<int>(i / S / W));
 }
 
 SensorFrame ToFSensor::capture(const render::RayScene& scene, const Isometry3& T_world_cam, uint64_t seed) const {
