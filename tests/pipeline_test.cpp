@@ -651,14 +651,20 @@ TEST(YoloDetector, ScoresBelowOpenCvsDefaultCutComeThrough) {
   }
 }
 
+// A model folder with a tiny one-class net of seeded random weights.
+fs::path tiny_hex_model(const std::string& name) {
+  const fs::path d = temp_dir(name);
+  std::ofstream(d / "tiny.cfg") << yolo_cfg(tiny_net(1, 8));
+  write_random_yolo_weights(tiny_net(1, 8), d / "tiny.weights", 7);
+  std::ofstream(d / "tiny.names") << "hex_ring\n";
+  return d;
+}
+
 // The NMS overlap: the model folder's nms.txt (binpick train chooses it on
 // the validation split), else darknet's 0.45; YoloParams::nms_iou wins over
 // both. No two kept boxes of one class overlap by more than it.
 TEST(YoloDetector, NmsOverlapComesFromTheModelFolder) {
-  const fs::path d = temp_dir("yolo_nms");
-  std::ofstream(d / "tiny.cfg") << yolo_cfg(tiny_net(1, 8));
-  write_random_yolo_weights(tiny_net(1, 8), d / "tiny.weights", 7);
-  std::ofstream(d / "tiny.names") << "hex_ring\n";
+  const fs::path d = tiny_hex_model("yolo_nms");
   const Experiment& e = experiment("paper_hex.yaml");
   const cv::Mat encoded = encode_frame(e.frames[0].frame.depth_mm, e.frames[0].frame.ir, e.enc);
   YoloParams yp;
@@ -691,10 +697,7 @@ TEST(YoloDetector, NmsOverlapComesFromTheModelFolder) {
 // A roi.txt that misses the frame was an OpenCV assertion inside resize
 // (an internal error); one that reaches past it is cut to the frame.
 TEST(YoloDetector, AWorkingAreaOutsideTheFrameIsAClearError) {
-  const fs::path d = temp_dir("yolo_roi");
-  std::ofstream(d / "tiny.cfg") << yolo_cfg(tiny_net(1, 8));
-  write_random_yolo_weights(tiny_net(1, 8), d / "tiny.weights", 7);
-  std::ofstream(d / "tiny.names") << "hex_ring\n";
+  const fs::path d = tiny_hex_model("yolo_roi");
   const Experiment& e = experiment("paper_hex.yaml");
   const cv::Mat encoded = encode_frame(e.frames[0].frame.depth_mm, e.frames[0].frame.ir, e.enc);
   std::ofstream(d / "roi.txt") << "600 500 10 10\n";
