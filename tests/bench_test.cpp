@@ -1049,6 +1049,9 @@ TEST(Eval, BrokenDatasetFilesAreClearErrors) {
   const std::vector<Case> cases = {
       {sd / "scene_gt.json", [](nlohmann::json& j) { j["0"][1].erase("cam_t_m2c"); }, "image 0, instance 1"},
       {sd / "scene_gt.json", [](nlohmann::json& j) { j["0"] = {{"obj_id", 1}}; }, "not a list of instances"},
+      // Scored as given until 2026-12-24, as a garbled estimate's was not.
+      {sd / "scene_gt.json", [](nlohmann::json& j) { j["0"][1]["cam_R_m2c"] = {1, 1, 1, 1, 1, 1, 1, 1, 1}; },
+       "image 0, instance 1: cam_R_m2c is not a rotation"},
       {sd / "scene_gt_info.json", [](nlohmann::json& j) { j["0"].erase(0); }, "entries for the"},
       {sd / "scene_gt_info.json", [](nlohmann::json& j) { j["0"][2].erase("visib_fract"); }, "image 0, instance 2"},
       {ds / "models/models_info.json", [](nlohmann::json& j) { j["1"].erase("diameter"); }, "object \"1\""},

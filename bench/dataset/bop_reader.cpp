@@ -7,6 +7,7 @@
 #include "pipeline/sources/file_source.hpp"
 #include "pipeline/types/atomic_file.hpp"
 #include "pipeline/types/error.hpp"
+#include "pipeline/types/pose.hpp"
 
 namespace binpick {
 namespace fs = std::filesystem;
@@ -72,6 +73,14 @@ BopFrame read_bop_frame(const fs::path& dir, int im_id) {
       throw make_error((dir / "scene_gt.json").string() + ": " + where, std::string("bad entry: ") + ex.what(),
                        "Each entry needs obj_id, cam_R_m2c (9 numbers) and cam_t_m2c (3 numbers)");
     }
+    // Ground truth is held to what the estimates are (eval's CSV reader): a
+    // garbled matrix would score every estimate of the instance wrongly.
+    if (orthonormality_error(o.R_cam_obj) > 1e-3 || o.R_cam_obj.determinant() < 0)
+      throw make_error((dir / "scene_gt.json").string() + ": " + where,
+                       "cam_R_m2c is not a rotation (|R^T R - I| up to " +
+                           std::to_string(orthonormality_error(o.R_cam_obj)) + ", det " +
+                           std::to_string(o.R_cam_obj.determinant()) + ")",
+                       "cam_R_m2c is the row-major rotation from the model to the camera");
     try {
       const auto& n = info[key][g];
       o.bbox_obj = rect(n.at("bbox_obj"));

@@ -13,6 +13,7 @@
 #include "bench/metrics/pose_error.hpp"
 #include "pipeline/model/mesh.hpp"
 #include "pipeline/types/atomic_file.hpp"
+#include "pipeline/types/pose.hpp"
 #include "pipeline/types/error.hpp"
 #include "pipeline/types/parse_id.hpp"
 
@@ -59,7 +60,7 @@ std::map<int, BopModel> load_bop_models(const fs::path& dir) {
         // orthonormal); a scale, a shear or a reflection is no symmetry, and
         // would score every pose of the object wrongly.
         const Eigen::Matrix3d R = T.topLeftCorner<3, 3>();
-        if ((R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() > 1e-3 || R.determinant() < 0)
+        if (orthonormality_error(R) > 1e-3 || R.determinant() < 0)
           throw std::invalid_argument("a discrete symmetry's rotation part is not a rotation (orthonormal, det +1)");
         s.discrete.push_back(T);
       }
@@ -145,7 +146,7 @@ Estimates read_estimates(const fs::path& file) {
     // A rotation printed with 4 decimals or more is orthonormal to ~1e-4; a
     // garbled matrix (a value lost or moved) is off by far more than 0.01,
     // and a reflection has det -1.
-    const double off = (e.R.transpose() * e.R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff();
+    const double off = orthonormality_error(e.R);
     if (off > 1e-2 || e.R.determinant() < 0)
       throw make_error(file.string() + ":" + std::to_string(n),
                        "R is not a rotation (|R^T R - I| up to " + std::to_string(off) + ", det " +

@@ -28,6 +28,13 @@ inline Isometry3 from_row_major(const std::array<double, 16>& v) {
   return T;
 }
 
+// Largest |(R^T R - I)_ij|: 0 for a rotation, ~1e-5 for one printed to 6
+// decimals as BOP's files are, far more for a garbled or scaled matrix.
+// With det(R) > 0 it tells a rotation read from a file from anything else.
+inline double orthonormality_error(const Eigen::Matrix3d& R) {
+  return (R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff();
+}
+
 // Angle (rad) between the z axes of two rotations: the tilt of an object.
 inline double z_axis_angle(const Eigen::Matrix3d& R_a, const Eigen::Matrix3d& R_b) {
   const double c = R_a.col(2).normalized().dot(R_b.col(2).normalized());
