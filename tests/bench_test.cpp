@@ -846,6 +846,11 @@ TEST(Eval, TruePosesScoreOneAndShiftedPosesLess) {
     std::ofstream(est) << crlf;
     EXPECT_NEAR(run_eval(eval_options(ds, est, temp("eval_crlf"))).ar.ar, 1.0, 1e-9);
   }
+  // So does one a spreadsheet saved with a UTF-8 byte order mark (bop_toolkit skips its header line).
+  {
+    std::ofstream(est) << "\xEF\xBB\xBF" << csv(0);
+    EXPECT_NEAR(run_eval(eval_options(ds, est, temp("eval_bom"))).ar.ar, 1.0, 1e-9);
+  }
   fs::remove_all(ds);
 }
 

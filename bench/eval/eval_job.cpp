@@ -116,6 +116,8 @@ Estimates read_estimates(const fs::path& file) {
   int n = 0;
   while (std::getline(in, line)) {
     ++n;
+    // A spreadsheet's UTF-8 byte order mark; bop_toolkit skips the header line whatever it holds.
+    if (n == 1 && line.rfind("\xEF\xBB\xBF", 0) == 0) line.erase(0, 3);
     if (line.empty() || (n == 1 && line.rfind("scene_id", 0) == 0)) continue;
     std::vector<std::string> f;
     std::stringstream ss(line);
