@@ -129,6 +129,10 @@ TEST(Ring, BadDimensionsAreClearErrors) {
   EXPECT_NE(message({30, 30, 5, 6, 0}).find("must be smaller than --outer-mm"), std::string::npos);
   EXPECT_NE(message({30, 45, 5, 0, 0}).find("must be smaller than --outer-mm"), std::string::npos);
   EXPECT_NE(message({45, 30, 5, 2, 0}).find("--sides"), std::string::npos);
+  // --segments 4096, the largest it takes, rounds to the step below it, not above
+  // (a hex ring's 4104 failed this very check).
+  EXPECT_EQ(ring_segments({45, 30, 5, 6, 4096}), 4092);
+  EXPECT_EQ(message({45, 30, 5, 6, 4096}), "no error");
   // A huge size reads as one, not as 300 digits.
   EXPECT_NE(message({45, 1e308, 5, 6, 0}).find("absurdly large"), std::string::npos);
   EXPECT_NE(message({45, 30, -1e300, 6, 0}).find("got -1e+300"), std::string::npos);
@@ -265,6 +269,52 @@ TEST(ObjectModel, YamlErrorsNameFileAndKey) {
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("nope.ply"), std::string::npos);
   }
+}
+
+// Known answers: a box moved 1 mm along x is 1 mm off itself (a corner
+// vertex, 1 mm outside its face); a hex ring's own symmetries are 0 off; a
+// hex ring turned 90 deg puts a corner (22.5 / cos 30 deg from the axis)
+// over the middle of a flat (22.5 mm): 3.481 mm off.
+TEST(Mesh, SymmetryErrorKnownAnswers) {
+  const Mesh box = make_box_mesh({-1, -2, 0}, {3, 2, 5});
+  EXPECT_NEAR(symmetry_error_mm(box, Isometry3(Eigen::Translation3d(1, 0, 0))), 1.0, 1e-12);
+  EXPECT_NEAR(symmetry_error_mm(box, Isometry3::Identity()), 0.0, 1e-12);
+  const ObjectModel hex = make_ring_model("hex_ring", kHex);
+  for (const Eigen::Matrix4d& S : hex.symmetries.discrete) {
+    Isometry3 T;
+    T.matrix() = S;
+    EXPECT_LT(symmetry_error_mm(hex.mesh, T), 1e-5);
+  }
+  const Isometry3 quarter(Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ()));
+  EXPECT_NEAR(symmetry_error_mm(hex.mesh, quarter, 1 << 20), 22.5 / std::cos(M_PI / 6) - 22.5, 1e-6);
+}
+
+// A symmetry in object.yaml that is none (a wrong angle, a continuous one on
+// a hex ring) is refused with the key and how far off it is. Before, it was
+// taken as given and every symmetry-aware score of the object was wrong.
+TEST(ObjectModel, ADeclaredSymmetryThatIsNoneIsRefused) {
+  const fs::path d = temp_dir("wrong_symmetry");
+  const ObjectModel m = make_ring_model("hex_ring", kHex);
+  write(d / "hex_ring.ply", mesh_to_ply(m.mesh, ""));
+  auto message = [&](const std::string& symmetries) {
+    write(d / "object.yaml", "class_name: hex_ring\nmesh: hex_ring.ply\n" + symmetries);
+    try {
+      load_object_model(d);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  const std::string quarter =
+      message("symmetries_discrete:\n  - [0, -1, 0, 0, 1, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]\n");
+  EXPECT_NE(quarter.find("object.yaml:4:3: symmetries_discrete: entry 0 moves the mesh off itself by up to 3.48 mm"),
+            std::string::npos)
+      << quarter;
+  const std::string round = message("symmetries_continuous:\n  - {axis: [0, 0, 1], offset: [0, 0, 0]}\n");
+  EXPECT_NE(round.find("symmetries_continuous: entry 0 moves the mesh off itself"), std::string::npos) << round;
+  EXPECT_EQ(message("symmetries_discrete:\n  - [-0.5, -0.8660254038, 0, 0, 0.8660254038, -0.5, 0, 0, 0, 0, 1, 0, 0, 0, "
+                    "0, 1]\n"),
+            "no error");  // 120 deg: one of the hex ring's own
 }
 
 TEST(Mesh, BoxIsWatertightWithItsVolume) {

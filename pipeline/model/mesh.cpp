@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <map>
 #include <numeric>
 
@@ -98,6 +99,58 @@ Mesh transformed(const Mesh& mesh, const Isometry3& T_b_a) {
   Mesh out = mesh;
   for (auto& p : out.vertices) p = T_b_a * p;
   return out;
+}
+
+namespace {
+
+// Closest point to p on triangle abc (Ericson, Real-Time Collision Detection 5.1.5).
+Eigen::Vector3d closest_on_triangle(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b,
+                                    const Eigen::Vector3d& c) {
+  const Eigen::Vector3d ab = b - a, ac = c - a, ap = p - a;
+  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
+  if (d1 <= 0 && d2 <= 0) return a;
+  const Eigen::Vector3d bp = p - b;
+  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
+  if (d3 >= 0 && d4 <= d3) return b;
+  const double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) return a + d1 / (d1 - d3) * ab;
+  const Eigen::Vector3d cp = p - c;
+  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
+  if (d6 >= 0 && d5 <= d6) return c;
+  const double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) return a + d2 / (d2 - d6) * ac;
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) return b + (d4 - d3) / ((d4 - d3) + (d5 - d6)) * (c - b);
+  const double denom = 1 / (va + vb + vc);
+  return a + ab * (vb * denom) + ac * (vc * denom);
+}
+
+}  // namespace
+
+double symmetry_error_mm(const Mesh& mesh, const Isometry3& T, int samples) {
+  const size_t n = mesh.vertices.size();
+  if (n == 0 || mesh.faces.empty()) return 0;
+  std::vector<Eigen::AlignedBox3d> boxes;
+  boxes.reserve(mesh.faces.size());
+  for (const auto& f : mesh.faces) {
+    Eigen::AlignedBox3d b(mesh.vertices[f[0]]);
+    b.extend(mesh.vertices[f[1]]).extend(mesh.vertices[f[2]]);
+    boxes.push_back(b);
+  }
+  const size_t step = std::max<size_t>(1, (n + samples - 1) / std::max(1, samples));
+  double worst = 0;
+  for (size_t i = 0; i < n; i += step) {
+    const Eigen::Vector3d p = T * mesh.vertices[i];
+    double best2 = std::numeric_limits<double>::infinity();
+    for (size_t k = 0; k < mesh.faces.size(); ++k) {
+      if (boxes[k].squaredExteriorDistance(p) >= best2) continue;  // this face cannot be nearer
+      const auto& f = mesh.faces[k];
+      best2 = std::min(best2, (closest_on_triangle(p, mesh.vertices[f[0]], mesh.vertices[f[1]], mesh.vertices[f[2]]) - p)
+                                  .squaredNorm());
+    }
+    worst = std::max(worst, std::sqrt(best2));
+  }
+  return worst;
 }
 
 Mesh make_box_mesh(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi) {

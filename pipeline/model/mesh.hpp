@@ -38,6 +38,12 @@ bool is_watertight(const Mesh& mesh);
 
 Mesh transformed(const Mesh& mesh, const Isometry3& T_b_a);
 
+// How far T moves the mesh off itself: the largest distance (mm) from a
+// vertex, moved by T, to the mesh's surface, over every k-th vertex (at most
+// `samples` of them). 0 when T is a symmetry of the mesh; a declared
+// symmetry that is not one makes every symmetry-aware error wrong.
+double symmetry_error_mm(const Mesh& mesh, const Isometry3& T, int samples = 128);
+
 // Closed axis-aligned box [lo, hi] (12 triangles, outward).
 Mesh make_box_mesh(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi);
 // Appends b's vertices and faces to a.

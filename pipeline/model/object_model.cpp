@@ -158,6 +158,35 @@ namespace {
 
 Eigen::Vector3d vec3(const std::vector<double>& v) { return {v[0], v[1], v[2]}; }
 
+// A declared symmetry must map the mesh onto itself: one that does not
+// makes MSSD, MSPD and ADD-S wrong for every pose of the object. 1 % of the
+// diameter leaves room for a round mesh's chords and an export's rounding,
+// and none for a wrong angle (a hex ring turned 30 or 90 deg is 3.5 mm off).
+void check_symmetries(const ObjectModel& m, YamlMap& y) {
+  const double tol = 0.01 * m.diameter_mm;
+  auto refuse = [&](const std::string& key, size_t k, double err) {
+    char msg[200];
+    std::snprintf(msg, sizeof msg, "entry %zu moves the mesh off itself by up to %.2f mm (more than 1 %% of its "
+                  "diameter, %.2f mm): it is no symmetry of the mesh", k, err, tol);
+    throw make_error(y.where(key), msg, "Fix the entry or remove it; `binpick model ring` writes a ring's own");
+  };
+  for (size_t k = 0; k < m.symmetries.discrete.size(); ++k) {
+    Isometry3 T;
+    T.matrix() = m.symmetries.discrete[k];
+    const double err = symmetry_error_mm(m.mesh, T);
+    if (err > tol) refuse("symmetries_discrete", k, err);
+  }
+  for (size_t k = 0; k < m.symmetries.continuous.size(); ++k) {
+    const ContinuousSymmetry& c = m.symmetries.continuous[k];
+    for (const double angle : {1.0, 2.5, 4.0}) {  // rad: no multiple of any n-fold step up to 64
+      const Isometry3 T = Eigen::Translation3d(c.offset_mm) * Eigen::AngleAxisd(angle, c.axis) *
+                          Eigen::Translation3d(-c.offset_mm);
+      const double err = symmetry_error_mm(m.mesh, T);
+      if (err > tol) refuse("symmetries_continuous", k, err);
+    }
+  }
+}
+
 }  // namespace
 
 ObjectModel load_object_model(const fs::path& dir_or_yaml) {
@@ -226,6 +255,7 @@ ObjectModel load_object_model(const fs::path& dir_or_yaml) {
                        "Write row-major 4x4 matrices as bop_toolkit does");
     m.symmetries.discrete.push_back(T);
   }
+  check_symmetries(m, y);
 
   YamlMap mat = y.map("material");
   m.ir_albedo = mat.number("ir_albedo", 0.5, kAlbedoRange);

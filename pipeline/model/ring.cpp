@@ -44,7 +44,10 @@ int ring_segments(const RingParams& p) {
     const double s = std::min(0.02, 0.5 * r_max);
     m = static_cast<int>(std::ceil(M_PI / std::acos(1.0 - s / r_max)));
   }
-  return std::max(step, (m + step - 1) / step * step);
+  // Rounded up to a multiple of the step, but not past validate_ring's 4096
+  // (--segments 4096 on a hex ring gave 4104 and failed its own check).
+  const int up = (m + step - 1) / step * step;
+  return std::max(step, up > 4096 ? 4096 / step * step : up);
 }
 
 double ring_outer_radius(const RingParams& p, double theta) {
