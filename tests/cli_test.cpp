@@ -182,8 +182,16 @@ INSTANTIATE_TEST_SUITE_P(
         // dataset, render and train.
         BadCase{"DatasetEmptyOut", "dataset --config {CFG} --scenes 1 --out ''", two_hex_rings(), "--out: is empty"},
         BadCase{"RenderEmptyOut", "render --config {CFG} --out \"\"", two_hex_rings(), "--out: is empty"},
+        // CLI::Range lets nan through: eval-detector printed "AP@nan".
+        BadCase{"DetectorIouNan", "eval-detector --model {BASE}/m --dataset {BASE}/d --iou nan", "",
+                "--iou nan: is not a finite number"},
+        // 0x0 was read as auto, 192x160abc as 192x160.
+        BadCase{"TrainInputZero", "train --dataset {BASE}/d --out {OUT} --input 0x0", "",
+                "--input 0x0: not WxH with W and H from 32 to 4096"},
         BadCase{"BenchNoiseScaleInfinite", "bench --config {CFG} --noise-scale inf --out {OUT}", two_hex_rings(),
-                "--noise-scale: must be >= 0 and <= 20, got inf"},
+                "--noise-scale inf: is not a finite number"},
+        BadCase{"BenchNoiseScaleHuge", "bench --config {CFG} --noise-scale 1e6 --out {OUT}", two_hex_rings(),
+                "--noise-scale: must be >= 0 and <= 20, got 1e+06"},
         BadCase{"BenchShardOutOfRange", "bench --config {CFG} --shard 2/2 --out {OUT}", two_hex_rings(),
                 "--shard 2/2: expected i/N"},
         BadCase{"BenchMergeTakesOnlyOut", "bench --merge {BASE}/cfg --config {CFG} --out {OUT}", two_hex_rings(),

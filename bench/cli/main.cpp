@@ -139,12 +139,17 @@ void apply_ablations(PipelineParams& p, const std::string& search, const std::st
 // `--out ''` (an unset shell variable) reached std::filesystem as an empty
 // path, which some commands took for the current folder and others for an
 // internal error. No option of binpick means anything by an empty value.
-void refuse_empty_values(const CLI::App& app) {
+// Nor by nan or inf for a number, which CLI::Range lets through (nan
+// compares false): --iou nan gave "AP@nan".
+void refuse_empty_and_non_finite_values(const CLI::App& app) {
   for (const CLI::Option* opt : app.get_options())
-    for (const std::string& v : opt->results())
+    for (const std::string& v : opt->results()) {
       if (v.empty())
         throw make_error(opt->get_name(), "is empty", "Give a value, or leave the option out for its default");
-  for (const CLI::App* sub : app.get_subcommands()) refuse_empty_values(*sub);
+      if (opt->get_type_name().rfind("FLOAT", 0) == 0 && !std::isfinite(std::strtod(v.c_str(), nullptr)))
+        throw make_error(opt->get_name() + " " + v, "is not a finite number", "Give a number such as 0.5");
+    }
+  for (const CLI::App* sub : app.get_subcommands()) refuse_empty_and_non_finite_values(*sub);
 }
 
 int main(int argc, char** argv) {
@@ -351,7 +356,7 @@ int main(int argc, char** argv) {
     return app.exit(e);
   }
   try {
-    refuse_empty_values(app);
+    refuse_empty_and_non_finite_values(app);
     if (ring->parsed()) return model_ring(rp, mat, name, ring_out, command_line(argc, argv));
     if (sc->parsed()) return scene_cmd(scene_args.config, scene_args.seed, scene_args.out);
     if (rd->parsed()) return render_frame(render_args.config, render_args.seed, render_args.out);
@@ -472,9 +477,12 @@ int main(int argc, char** argv) {
     if (tr->parsed()) {
       int w = 0, h = 0;
       char x = 0;
+      std::string rest;
       std::istringstream in(input);
-      if (input != "auto" && (!(in >> w >> x >> h) || x != 'x'))
-        throw make_error("--input " + input, "not WxH", "Use e.g. 192x160, or auto");
+      // 0x0 read as auto, and 192x160abc as 192x160, before.
+      if (input != "auto" && (!(in >> w >> x >> h) || x != 'x' || (in >> rest) || w < 32 || h < 32 || w > 4096 ||
+                              h > 4096))
+        throw make_error("--input " + input, "not WxH with W and H from 32 to 4096", "Use e.g. 192x160, or auto");
       topt.net.width = w;
       topt.net.height = h;
       topt.command = command_line(argc, argv);
