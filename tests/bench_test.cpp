@@ -467,13 +467,32 @@ TEST(Run, AveragesPosesOverARecordedStillBin) {
     }
     EXPECT_FALSE(fs::exists(scratch("avg_bad")));
   }
+  // A frame of another camera (another size) among the averaged ones: an
+  // error naming it. Before, its poses were averaged in as if it were the first's.
+  const fs::path mixed = temp("avg_mixed");
+  Frame f_small = f0;
+  f_small.depth_mm = f0.depth_mm(cv::Rect(0, 0, 256, 212)).clone();
+  f_small.ir = f0.ir(cv::Rect(0, 0, 256, 212)).clone();
+  for (const auto& [name, bytes] : bop_scene_files({f0, f_small})) {
+    fs::create_directories((mixed / name).parent_path());
+    write_file_atomic(mixed / name, bytes);
+  }
+  try {
+    run(mixed, 2, "avg_bad");
+    ADD_FAILURE() << "no error for frames of two sizes";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("image 0, frame 1 of its run: is 256 x 212, not the first frame's 512 x 424"),
+              std::string::npos)
+        << e.what();
+  }
+  EXPECT_FALSE(fs::exists(scratch("avg_bad")));
   RunOptions sim;
   sim.source = "sim:" + cfg.string();
   sim.average = 2;
   sim.out = temp("avg_bad");
   EXPECT_THROW(run_pipeline_job(sim), Error);
   EXPECT_FALSE(fs::exists(scratch("avg_bad")));
-  for (const char* d : {"avg_rec", "avg_copies", "avg_run1", "avg_run3", "avg_copies3"}) temp(d);  // removes it
+  for (const char* d : {"avg_rec", "avg_copies", "avg_run1", "avg_run3", "avg_copies3", "avg_mixed"}) temp(d);  // removes it
 }
 
 TEST(PickLoop, AveragePoseKnownAnswers) {

@@ -185,6 +185,16 @@ RunReport run_pipeline_job(const RunOptions& o) {
   const size_t per_run = static_cast<size_t>(o.fuse), runs_per_image = static_cast<size_t>(o.average);
   const auto process = [&](int scene_id, int im_id, const std::vector<Frame>& still, const scene::FrameGroundTruth* gt) {
     if (oracle) oracle->set_ground_truth(gt);
+    // Averaged poses are in one camera's frame, so every frame must be that
+    // camera's (fusion checks its own frames; --average alone did not).
+    const cv::Size first = still.front().depth_mm.size();
+    for (size_t k = 1; k < still.size(); ++k)
+      if (still[k].depth_mm.size() != first)
+        throw make_error("image " + std::to_string(im_id) + ", frame " + std::to_string(k) + " of its run",
+                         "is " + std::to_string(still[k].depth_mm.cols) + " x " + std::to_string(still[k].depth_mm.rows) +
+                             ", not the first frame's " + std::to_string(first.width) + " x " +
+                             std::to_string(first.height),
+                         "Fuse or average frames of one camera looking at a still bin");
     const auto ti = std::chrono::steady_clock::now();
     PipelineResult r;
     std::vector<PipelineResult> more;  // the other fused frames'
