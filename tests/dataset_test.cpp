@@ -430,6 +430,74 @@ TEST(Dataset, AShardLeavesAnotherShardsWritesInFlight) {
   EXPECT_TRUE(files_under(shared) == files_under(single));
 }
 
+// The finish (or any unsharded run) removes temporary files, so it must
+// not run while a shard is writing, nor a shard while it runs. A FileLock
+// held here stands for the other process (flock locks of two opens
+// conflict within one process too).
+TEST(Dataset, AShardAndAnUnshardedRunNeverShareTheFolder) {
+  const fs::path single = temp("single_locked"), shared = temp("locked");
+  run_dataset(options(single, 3, 1));
+  DatasetOptions shard0 = options(shared, 3, 1);
+  shard0.shard_index = 0;
+  shard0.shard_count = 2;
+  run_dataset(shard0);
+  // Shard 1 is still running: it holds the lock and has a write in flight.
+  const fs::path scene_tmp = shared / "train_pbr/000001/.scene_gt.json.node-b.7.tmp";
+  fs::create_directories(scene_tmp.parent_path());
+  std::ofstream(scene_tmp) << "half";
+  const auto before = files_under(shared);
+  DatasetOptions finish = options(shared, 3, 1);
+  finish.resume = true;
+  {
+    FileLock shard1;
+    ASSERT_TRUE(shard1.try_lock(shared / ".binpick/lock", FileLock::Mode::shared));
+    try {
+      run_dataset(finish);
+      ADD_FAILURE() << "the finish ran beside a running shard";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("another binpick dataset run is writing into this folder"), std::string::npos)
+          << e.what();
+    }
+    EXPECT_TRUE(files_under(shared) == before);  // the shard's write in flight is still there
+    ASSERT_NO_THROW(run_dataset(shard0));         // shards share the folder
+  }
+  // The finish is running: a shard started now stops before it writes.
+  {
+    FileLock finishing;
+    ASSERT_TRUE(finishing.try_lock(shared / ".binpick/lock", FileLock::Mode::exclusive));
+    DatasetOptions shard1 = shard0;
+    shard1.shard_index = 1;
+    try {
+      run_dataset(shard1);
+      ADD_FAILURE() << "a shard ran beside an unsharded run";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("an unsharded run"), std::string::npos) << e.what();
+    }
+    EXPECT_TRUE(files_under(shared) == before);
+  }
+  // Once the shard has ended, the finish completes the dataset.
+  run_dataset(finish);
+  EXPECT_FALSE(fs::exists(scene_tmp));
+  EXPECT_TRUE(files_under(shared) == files_under(single));
+}
+
+TEST(AtomicFile, LocksOfOneFileConflictAsTheirModesSay) {
+  const fs::path d = temp("filelock");
+  fs::create_directories(d);
+  FileLock b, c, e;
+  {
+    FileLock a;
+    EXPECT_TRUE(a.try_lock(d / "lock", FileLock::Mode::shared));
+    EXPECT_TRUE(b.try_lock(d / "lock", FileLock::Mode::shared));
+    EXPECT_FALSE(c.try_lock(d / "lock", FileLock::Mode::exclusive));
+  }
+  EXPECT_FALSE(c.try_lock(d / "lock", FileLock::Mode::exclusive));  // b still holds it
+  EXPECT_TRUE(b.try_lock(d / "other", FileLock::Mode::shared));      // b lets go of "lock"
+  EXPECT_TRUE(c.try_lock(d / "lock", FileLock::Mode::exclusive));
+  EXPECT_FALSE(e.try_lock(d / "lock", FileLock::Mode::shared));
+  EXPECT_THROW(e.try_lock(d / "missing" / "lock", FileLock::Mode::shared), Error);
+}
+
 TEST(AtomicFile, TempNamesAreKnownAndNothingElseIs) {
   EXPECT_TRUE(is_atomic_temp_name(".scene_gt.json.node-7.4242.tmp"));
   EXPECT_TRUE(is_atomic_temp_name(".shard.json.other-node.7.tmp"));

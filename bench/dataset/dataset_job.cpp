@@ -58,6 +58,7 @@ struct Layout {
   fs::path scene_dir(int s) const { return root / kSplit / id6(s); }
   fs::path record(int s, int f) const { return root / ".binpick" / "frames" / (frame_key(s, f) + ".json"); }
   fs::path manifest() const { return root / ".binpick" / "dataset.json"; }
+  fs::path lock() const { return root / ".binpick" / "lock"; }
 };
 
 bool labelled(const ExperimentSpec& spec, const scene::ObjectGroundTruth& o) {
@@ -515,6 +516,23 @@ DatasetReport run_dataset(const DatasetOptions& o) {
     if (!o.resume && o.shard_count == 1)
       throw make_error(o.out.string(), "folder already holds this dataset", "Add --resume to continue it");
   }
+  // Shards of one job share the folder; an unsharded run, which removes
+  // temporary files, has it to itself, so it cannot take a running shard's
+  // writes in flight for a killed run's. Taken before anything is removed
+  // or written, and held until the run ends.
+  FileLock lock;
+  bool locked = false;
+  const auto take_lock = [&] {
+    locked = true;
+    if (lock.try_lock(L.lock(), may_remove_temps ? FileLock::Mode::exclusive : FileLock::Mode::shared)) return;
+    if (may_remove_temps)
+      throw make_error(o.out.string(), "another binpick dataset run is writing into this folder (a shard, or a run like this one)",
+                       "Wait until it has finished, then rerun: an unsharded run removes what runs in flight are writing");
+    throw make_error(o.out.string(),
+                     "an unsharded run (a plain run, --resume or a cluster job's finish) is writing into this folder",
+                     "Wait until it has finished: it writes this shard's scenes as well");
+  };
+  if (has_manifest) take_lock();
   if (has_manifest && may_remove_temps) {
     // A killed run may leave temporary files of interrupted atomic writes.
     std::vector<fs::path> stale;
@@ -544,6 +562,7 @@ DatasetReport run_dataset(const DatasetOptions& o) {
                        "another run with other options or config started in this folder at the same time",
                        "Give each dataset its own --out");
   }
+  if (!locked) take_lock();  // a new folder: before its first frame
 
   DatasetReport rep;
   std::vector<int> mine;

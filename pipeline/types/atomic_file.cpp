@@ -1,6 +1,7 @@
 #include "pipeline/types/atomic_file.hpp"
 
 #include <fcntl.h>
+#include <sys/file.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -159,6 +160,34 @@ std::string read_file(const fs::path& path) {
   std::ostringstream ss;
   ss << in.rdbuf();
   return ss.str();
+}
+
+FileLock::~FileLock() {
+  if (fd_ >= 0) ::close(fd_);  // closing the last descriptor releases the lock
+}
+
+bool FileLock::try_lock(const fs::path& path, Mode mode) {
+  if (fd_ >= 0) {
+    ::close(fd_);
+    fd_ = -1;
+  }
+  // Read-write, so that the lock also holds across machines on NFS, which
+  // emulates flock with POSIX locks (an exclusive one needs a writable file).
+  const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd < 0)
+    throw make_error(path.string(), std::string("cannot make the lock file: ") + std::strerror(errno),
+                     "Check that the folder is writable");
+  const int how = (mode == Mode::exclusive ? LOCK_EX : LOCK_SH) | LOCK_NB;
+  int rc;
+  do rc = ::flock(fd, how);
+  while (rc != 0 && errno == EINTR);
+  if (rc == 0) {
+    fd_ = fd;
+    return true;
+  }
+  const int err = errno;
+  ::close(fd);
+  return err != EWOULDBLOCK;  // EINVAL, ENOLCK, ENOSYS...: no locks on this filesystem
 }
 
 }  // namespace binpick

@@ -45,4 +45,26 @@ void check_new_output_folder(const std::filesystem::path& dir);
 
 std::string read_file(const std::filesystem::path& path);
 
+// An advisory lock on a file (flock; the file is made if missing), held
+// until the object goes or the process ends, so a killed run leaves none.
+// Runs that may share a folder take it shared; a run that removes what
+// others may be writing takes it exclusively.
+class FileLock {
+ public:
+  enum class Mode { shared, exclusive };
+  FileLock() = default;
+  ~FileLock();
+  FileLock(const FileLock&) = delete;
+  FileLock& operator=(const FileLock&) = delete;
+  // False, holding nothing, if another process (or another FileLock here)
+  // holds a lock that conflicts. Never waits. True, holding nothing, where
+  // the filesystem has no locks (some cluster filesystems without their
+  // lock option): there nothing is kept apart, as before this lock. Throws
+  // if the file cannot be made.
+  bool try_lock(const std::filesystem::path& path, Mode mode);
+
+ private:
+  int fd_ = -1;
+};
+
 }  // namespace binpick
