@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <nlohmann/json.hpp>
+#include <vector>
 
 #include "bench/experiments/scene_job.hpp"
 #include "pipeline/types/error.hpp"
@@ -216,4 +218,26 @@ TEST(Pile, SameSeedSamePileDifferentSeedDifferentPile) {
   const std::string c = scene_json(small, run_scene(small, models, 6));
   EXPECT_EQ(a, b);
   EXPECT_NE(a, c);
+  // Listening to the drop's progress changes nothing. It hears each wave
+  // (up to wave_size 10 objects), then the settling's seconds.
+  std::vector<physics::DropProgress> heard;
+  const std::string d =
+      scene_json(small, run_scene(small, models, 5, [&](const physics::DropProgress& p) { heard.push_back(p); }));
+  EXPECT_EQ(d, a);
+  ASSERT_GE(heard.size(), 2u);
+  EXPECT_FALSE(heard[0].settling);
+  EXPECT_GE(heard[0].spawned, 1);
+  EXPECT_LE(heard[0].spawned, 10);
+  for (size_t k = 0; k < heard.size(); ++k) {
+    EXPECT_EQ(heard[k].total, 12);
+    if (k == 0) continue;
+    EXPECT_GE(heard[k].sim_time_s, heard[k - 1].sim_time_s) << k;
+    EXPECT_LE(heard[k].spawned - heard[k - 1].spawned, 10) << k;
+    EXPECT_GE(heard[k].spawned, heard[k - 1].spawned) << k;
+    if (heard[k].settling) EXPECT_EQ(heard[k].spawned, 12) << k;
+    if (heard[k - 1].settling) EXPECT_TRUE(heard[k].settling) << k;
+  }
+  EXPECT_EQ(heard.back().spawned, 12);
+  const auto settle = nlohmann::json::parse(a)["settle"];
+  EXPECT_LE(heard.back().sim_time_s, settle["sim_time_s"].get<double>() + 1e-9);
 }

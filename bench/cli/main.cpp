@@ -2,7 +2,10 @@
 #include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
 
+#include <unistd.h>
+
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -83,10 +86,46 @@ int model_ring(const RingParams& p, const RingMaterial& mat, std::string name, c
   return 0;
 }
 
+// A drop's progress on stderr, for piles of hundreds of objects, which take
+// minutes: nothing in the first 2 s, then one line that a terminal updates
+// in place, or a line every 10 s into a log.
+class DropProgressLine {
+ public:
+  DropProgressLine() : tty_(::isatty(2)), t0_(std::chrono::steady_clock::now()) {}
+  ~DropProgressLine() {
+    if (printed_ && tty_) std::fputc('\n', stderr);
+  }
+  DropProgressFn fn() {
+    return [this](const physics::DropProgress& p) {
+      const double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0_).count();
+      if (el < 2 || (!tty_ && el < last_ + 10)) return;
+      last_ = el;
+      printed_ = true;
+      if (p.settling)
+        std::fprintf(stderr, "%ssettling %d objects: %.1f s simulated, %.0f s%s", tty_ ? "\r" : "", p.total,
+                     p.sim_time_s, el, tty_ ? "   " : "\n");
+      else
+        std::fprintf(stderr, "%sdropping: %d of %d objects, %.1f s simulated, %.0f s%s", tty_ ? "\r" : "",
+                     p.spawned, p.total, p.sim_time_s, el, tty_ ? "   " : "\n");
+      std::fflush(stderr);
+    };
+  }
+
+ private:
+  bool tty_, printed_ = false;
+  double last_ = -1e9;
+  std::chrono::steady_clock::time_point t0_;
+};
+
 int scene_cmd(const fs::path& config, std::optional<uint64_t> seed, const fs::path& out) {
   const ExperimentSpec spec = load_experiment(config);
   const ExperimentModels models = load_models(spec);
-  const SceneResult result = run_scene(spec, models, seed.value_or(spec.seed));
+  check_output_folder_writable(out);  // before the drop, which may take minutes
+  SceneResult result;
+  {
+    DropProgressLine progress;
+    result = run_scene(spec, models, seed.value_or(spec.seed), progress.fn());
+  }
   write_scene(out, spec, result);
   std::cout << scene_summary(spec, result);
   std::cout << "  wrote " << (out / "scene.json").string() << " and " << (out / "topview.png").string() << "\n";
@@ -96,7 +135,12 @@ int scene_cmd(const fs::path& config, std::optional<uint64_t> seed, const fs::pa
 int render_frame(const fs::path& config, std::optional<uint64_t> seed, const fs::path& out) {
   const ExperimentSpec spec = load_experiment(config);
   const ExperimentModels models = load_models(spec);
-  const RenderResult r = run_render(spec, models, seed.value_or(spec.seed));
+  check_output_folder_writable(out);
+  RenderResult r;
+  {
+    DropProgressLine progress;
+    r = run_render(spec, models, seed.value_or(spec.seed), progress.fn());
+  }
   write_render(out, spec, r);
   int topmost = 0, visible = 0, valid = 0;
   for (const auto& o : r.frame.gt.objects) {

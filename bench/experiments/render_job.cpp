@@ -19,11 +19,12 @@ Isometry3 experiment_T_world_cam(const ExperimentSpec& spec) {
                                     spec.bin.inner_y_mm + 2 * spec.bin.wall_thickness_mm, spec.bin.wall_height_mm);
 }
 
-RenderResult run_render(const ExperimentSpec& spec, const ExperimentModels& models, uint64_t seed) {
+RenderResult run_render(const ExperimentSpec& spec, const ExperimentModels& models, uint64_t seed,
+                        const DropProgressFn& on_progress) {
   RenderResult r;
   // A camera that misses the bin fails before the (slower) drop.
   scene::check_camera_sees_bin(spec.sensor.camera, experiment_T_world_cam(spec), spec.bin);
-  r.scene = run_scene(spec, models, seed);
+  r.scene = run_scene(spec, models, seed, on_progress);
   r.sensor = std::make_unique<sensor::ToFSensor>(spec.sensor);
   r.world = std::make_unique<scene::SimWorld>(*r.scene.pile, *r.sensor, experiment_T_world_cam(spec),
                                               spec.bin_ir_albedo);

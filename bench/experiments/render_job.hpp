@@ -20,7 +20,8 @@ struct RenderResult {
   double render_wall_s = 0;
 };
 
-RenderResult run_render(const ExperimentSpec& spec, const ExperimentModels& models, uint64_t seed);
+RenderResult run_render(const ExperimentSpec& spec, const ExperimentModels& models, uint64_t seed,
+                        const DropProgressFn& on_progress = {});
 
 std::string frame_gt_json(const ExperimentSpec& spec, const RenderResult& r);
 void write_render(const std::filesystem::path& out_dir, const ExperimentSpec& spec, const RenderResult& r);

@@ -34,12 +34,13 @@ ExperimentModels load_models(const ExperimentSpec& spec) {
   return out;
 }
 
-SceneResult run_scene(const ExperimentSpec& spec, const ExperimentModels& models, uint64_t seed) {
+SceneResult run_scene(const ExperimentSpec& spec, const ExperimentModels& models, uint64_t seed,
+                      const DropProgressFn& on_progress) {
   SceneResult r;
   r.seed = seed;
   const auto t0 = std::chrono::steady_clock::now();
   r.pile = std::make_unique<physics::Pile>(spec.bin, spec.physics, models.models);
-  r.report = r.pile->drop(models.drop_order, seed);
+  r.report = r.pile->drop(models.drop_order, seed, on_progress);
   r.wall_time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return r;
 }

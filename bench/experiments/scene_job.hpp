@@ -3,6 +3,7 @@
 // bin, seed, resolved config) and DIR/topview.png, atomically.
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -26,8 +27,12 @@ struct SceneResult {
   double wall_time_s = 0;  // printed, never written into scene.json (determinism)
 };
 
+using DropProgressFn = std::function<void(const physics::DropProgress&)>;
+
 // Builds the pile and drops it. Throws binpick::Error on bad input.
-SceneResult run_scene(const ExperimentSpec& spec, const ExperimentModels& models, uint64_t seed);
+// `on_progress`: see physics::Pile::drop.
+SceneResult run_scene(const ExperimentSpec& spec, const ExperimentModels& models, uint64_t seed,
+                      const DropProgressFn& on_progress = {});
 
 std::string scene_json(const ExperimentSpec& spec, const SceneResult& scene);
 std::vector<unsigned char> scene_topview_png(const SceneResult& scene);

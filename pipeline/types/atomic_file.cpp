@@ -143,6 +143,11 @@ void check_new_output_folder(const fs::path& dir) {
     if (!fs::is_empty(dir, ec))
       throw make_error(dir.string(), "output folder exists and is not empty", "Choose a new or empty --out");
   }
+  check_output_folder_writable(dir);
+}
+
+void check_output_folder_writable(const fs::path& dir) {
+  std::error_code ec;
   const auto created = create_directories_tracked(dir);
   try {
     write_file_atomic(dir / ".binpick_write_check", std::string_view(), false);

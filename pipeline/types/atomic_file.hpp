@@ -42,6 +42,9 @@ void remove_created_directories(const std::vector<std::filesystem::path>& create
 // makes `dir` and a probe file in it, then removes what it made, so a long
 // run cannot fail only at its end, and a failed check leaves nothing.
 void check_new_output_folder(const std::filesystem::path& dir);
+// The same for a command that may write into a folder it wrote before:
+// only that `dir` can be made and written.
+void check_output_folder_writable(const std::filesystem::path& dir);
 
 std::string read_file(const std::filesystem::path& path);
 

@@ -240,8 +240,10 @@ struct Pile::Impl {
     for (auto& b : bodies) b.rest_time_s = slow(b) ? b.rest_time_s + dt() : 0.0;
   }
 
-  SettleReport settle() {
+  // `on_second`, if given, hears each simulated second (drop's progress).
+  SettleReport settle(const std::function<void(double sim_time_s)>& on_second = {}) {
     SettleReport r;
+    const int64_t second = static_cast<int64_t>(std::ceil(params.substep_hz));
     const int64_t max_steps = static_cast<int64_t>(std::ceil(params.max_settle_s * params.substep_hz));
     auto all_rest = [&] {
       for (const auto& b : bodies)
@@ -251,6 +253,7 @@ struct Pile::Impl {
     while (!all_rest() && r.steps < max_steps) {
       step();
       ++r.steps;
+      if (on_second && r.steps % second == 0) on_second(r.steps * dt());
     }
     r.sim_time_s = r.steps * dt();
     r.settled = all_rest();
@@ -300,8 +303,11 @@ Pile::~Pile() {
   for (auto& b : impl_->static_bodies) impl_->world.removeRigidBody(b.get());
 }
 
-SettleReport Pile::drop(const std::vector<int>& model_indices, uint64_t seed) {
+SettleReport Pile::drop(const std::vector<int>& model_indices, uint64_t seed,
+                        const std::function<void(const DropProgress&)>& on_progress) {
   Impl& s = *impl_;
+  DropProgress progress;
+  progress.total = static_cast<int>(model_indices.size());
   Rng rng(seed);
   size_t next = 0;
   int64_t falling_steps = 0;
@@ -346,8 +352,16 @@ SettleReport Pile::drop(const std::vector<int>& model_indices, uint64_t seed) {
       for (int64_t k = 0; k < n; ++k) s.step();
       falling_steps += n;
     }
+    progress.spawned = static_cast<int>(next);
+    progress.sim_time_s = falling_steps * s.dt();
+    if (on_progress) on_progress(progress);
   }
-  SettleReport r = s.settle();
+  progress.settling = true;
+  const double fell_s = falling_steps * s.dt();
+  SettleReport r = s.settle([&](double settle_s) {
+    progress.sim_time_s = fell_s + settle_s;
+    if (on_progress) on_progress(progress);
+  });
   r.steps += falling_steps;
   r.sim_time_s = r.steps * s.dt();
   return r;

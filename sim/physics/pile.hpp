@@ -6,6 +6,7 @@
 // x along the bin's long side. Object poses are T_world_obj in mm.
 #include <Eigen/Core>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -63,6 +64,14 @@ struct SettleReport {
   std::vector<int> not_at_rest;  // ids still moving when the call gave up
 };
 
+// How far a drop() has got: objects spawned of all it drops, and the
+// simulated time so far, falling and settling.
+struct DropProgress {
+  int spawned = 0, total = 0;
+  double sim_time_s = 0;
+  bool settling = false;  // every object spawned; waiting for the pile to rest
+};
+
 class Pile {
  public:
   Pile(const BinSpec& bin, const PhysicsParams& params, std::vector<ObjectModel> models);
@@ -73,7 +82,10 @@ class Pile {
   // Spawns one object per entry (an index into the models) above the bin at
   // seeded random positions and orientations, in waves whose bounding spheres
   // do not overlap, then settles. Ids continue from earlier calls.
-  SettleReport drop(const std::vector<int>& model_indices, uint64_t seed);
+  // `on_progress`, if given, hears after each wave and each simulated second
+  // of the settling (a large pile takes minutes); it changes nothing.
+  SettleReport drop(const std::vector<int>& model_indices, uint64_t seed,
+                    const std::function<void(const DropProgress&)>& on_progress = {});
 
   // Adds one object at a given pose, without settling (tests, fixtures).
   int place(int model_index, const Isometry3& T_world_obj);
