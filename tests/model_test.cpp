@@ -168,6 +168,35 @@ TEST(Ring, MaterialOutsideTheLoadersRangesIsRefused) {
   EXPECT_DOUBLE_EQ(l.restitution, 0);
 }
 
+// `binpick model ring --name` names the mesh file and writes the name
+// unquoted into object.yaml: a name either loads back as given, or is
+// refused before anything is written.
+TEST(Ring, AClassNameThatIsNoPlainNameIsRefused) {
+  for (const std::string bad : {"a: b", "x\ny", "#c", "null", "~", ".a", "-a", "a/b", "a b", "", "\xc3\x84"})
+    EXPECT_THROW(make_ring_model(bad, kHex), Error) << bad;
+  EXPECT_NO_THROW(make_ring_model(std::string(64, 'a'), kHex));
+  EXPECT_THROW(make_ring_model(std::string(65, 'a'), kHex), Error);
+  const fs::path d = temp_dir("class_names");
+  for (const std::string good : {"my_ring", "x.y", "123", "true", "_a", "M8-nut"}) {
+    const ObjectModel m = make_ring_model(good, kHex);
+    write(d / (good + ".ply"), mesh_to_ply(m.mesh, "test"));
+    write(d / "object.yaml", object_yaml(m, good + ".ply", "test"));
+    EXPECT_EQ(load_object_model(d).class_name, good);
+  }
+  // A hand-written object.yaml may quote any name, but not one of two lines:
+  // datasets write class names one per line (obj.names, PLY headers).
+  write(d / "object.yaml", "class_name: \"hex ring: M8\"\nmesh: _a.ply\n");
+  EXPECT_EQ(load_object_model(d).class_name, "hex ring: M8");
+  write(d / "object.yaml", "class_name: \"hex\\nring\"\nmesh: _a.ply\n");
+  try {
+    load_object_model(d);
+    ADD_FAILURE() << "a class name of two lines loaded";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("object.yaml:1:13: class_name: must be one line"), std::string::npos)
+        << e.what();
+  }
+}
+
 TEST(ObjectModel, GeneratedYamlRoundTrips) {
   const fs::path d = temp_dir("roundtrip");
   const ObjectModel m = make_ring_model("hex_ring", kHex);

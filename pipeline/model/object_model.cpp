@@ -1,5 +1,6 @@
 #include "pipeline/model/object_model.hpp"
 
+#include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <sstream>
@@ -65,9 +66,23 @@ void check_material(const RingMaterial& m) {
   check(m.restitution, kRestitutionRange, "--restitution");
 }
 
+// A generated ring's class name also names its mesh file and stands
+// unquoted in its object.yaml, so it keeps to characters that are safe in
+// both, and is no word YAML reads as empty.
+void check_ring_class_name(const std::string& n) {
+  const auto safe = [](unsigned char c) { return std::isalnum(c) || c == '_' || c == '-' || c == '.'; };
+  bool ok = !n.empty() && n.size() <= 64 && (std::isalnum(static_cast<unsigned char>(n[0])) || n[0] == '_');
+  for (const char c : n) ok = ok && safe(static_cast<unsigned char>(c));
+  if (ok && n != "null" && n != "Null" && n != "NULL") return;
+  throw make_error("ring", "class name '" + n + "' is not a plain name",
+                   "Use up to 64 letters, digits, '_', '-' and '.' (a letter, digit or '_' first), e.g. --name my_ring;"
+                   " without --name the class is named after the --out folder");
+}
+
 }  // namespace
 
 ObjectModel make_ring_model(const std::string& class_name, const RingParams& p, const RingMaterial& m) {
+  check_ring_class_name(class_name);
   check_material(m);
   ObjectModel model;
   model.class_name = class_name;
@@ -200,6 +215,11 @@ ObjectModel load_object_model(const fs::path& dir_or_yaml) {
   m.yaml_path = yaml;
   m.class_name = y.string("class_name", std::nullopt);
   if (m.class_name.empty()) throw make_error(y.where("class_name"), "must not be empty", "");
+  // Datasets write it one per line (Darknet's obj.names, PLY headers).
+  for (const char c : m.class_name)
+    if (std::iscntrl(static_cast<unsigned char>(c)))
+      throw make_error(y.where("class_name"), "must be one line of text, without tabs or control characters",
+                       "Give the class a plain name, e.g. class_name: my_ring");
   const std::string mesh_file = y.string("mesh", std::nullopt);
   m.mesh_path = yaml.parent_path() / mesh_file;
   if (y.has("shape")) {
