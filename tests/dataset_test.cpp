@@ -498,6 +498,46 @@ TEST(AtomicFile, LocksOfOneFileConflictAsTheirModesSay) {
   EXPECT_THROW(e.try_lock(d / "missing" / "lock", FileLock::Mode::shared), Error);
 }
 
+// bench, run, eval, noise and capture write their output this way, at
+// their end: the folder appears whole, and two runs cannot mix files.
+TEST(AtomicFile, ANewFolderAppearsWholeOrNotAtAll) {
+  const fs::path d = temp("new_folder");
+  const std::vector<FolderFile> files = {{"report.md", "# r\n"}, {"overlays/tp_000.png", "png"}};
+  write_new_folder(d / "a", files, {"overlays", "empty"});
+  EXPECT_EQ(files_under(d), (std::map<std::string, std::string>{{"a/overlays/tp_000.png", "png"}, {"a/report.md", "# r\n"}}));
+  EXPECT_TRUE(fs::is_directory(d / "a/empty"));
+  // An empty folder made beforehand is taken, as check_new_output_folder allows.
+  fs::create_directories(d / "b");
+  write_new_folder(d / "b/", files);
+  EXPECT_EQ(read_file(d / "b/report.md"), "# r\n");
+  // So is one that a link points to.
+  fs::create_directories(d / "c");
+  fs::create_directory_symlink(d / "c", d / "latest");
+  write_new_folder(d / "latest", files);
+  EXPECT_TRUE(fs::is_symlink(d / "latest"));
+  EXPECT_EQ(read_file(d / "c/report.md"), "# r\n");
+  // Another run wrote "a" meanwhile: "a" stays as it is, and this run's
+  // output is kept in the hidden folder that the error names.
+  try {
+    write_new_folder(d / "a", {{"report.md", "# other run\n"}});
+    ADD_FAILURE() << "a filled folder was written";
+  } catch (const Error& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("is no longer a new or empty folder"), std::string::npos) << m;
+    const size_t at = m.find("This run's output is in ");
+    ASSERT_NE(at, std::string::npos) << m;
+    const fs::path kept = m.substr(at + 24, m.find(": rename it") - at - 24);
+    EXPECT_TRUE(is_atomic_temp_name(kept.filename().string())) << kept;
+    EXPECT_EQ(read_file(kept / "report.md"), "# other run\n");
+    fs::remove_all(kept);
+  }
+  EXPECT_EQ(read_file(d / "a/report.md"), "# r\n");
+  // A folder that cannot be made leaves nothing.
+  std::ofstream(d / "file") << "x";
+  EXPECT_THROW(write_new_folder(d / "file/out", files), Error);
+  EXPECT_EQ(files_under(d).size(), 7u);
+}
+
 TEST(AtomicFile, TempNamesAreKnownAndNothingElseIs) {
   EXPECT_TRUE(is_atomic_temp_name(".scene_gt.json.node-7.4242.tmp"));
   EXPECT_TRUE(is_atomic_temp_name(".shard.json.other-node.7.tmp"));

@@ -462,15 +462,8 @@ EvalResult run_eval(const EvalOptions& o) {
                          "MSPD 5-50 px x width/640); estimate_errors: each scored estimate against its "
                          "best-matching ground truth (least MSSD), nearest-rank quantiles";
   }
-  const auto created = create_directories_tracked(o.out);
-  try {
-    write_file_atomic(o.out / "scores.json", scores_out.dump(2) + "\n");
-    write_file_atomic(o.out / "errors.csv", csv);
-  } catch (...) {
-    fs::remove(o.out / "scores.json", ec);
-    remove_created_directories(created);
-    throw;
-  }
+  const std::string scores_json = scores_out.dump(2) + "\n";
+  write_new_folder(o.out, {{"scores.json", scores_json}, {"errors.csv", csv}});
   return r;
 }
 

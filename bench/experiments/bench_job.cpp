@@ -668,15 +668,9 @@ std::vector<unsigned char> bytes(const std::string& s) { return {s.begin(), s.en
 }  // namespace
 
 void write_bench_files(const fs::path& out, const std::vector<std::pair<std::string, std::vector<unsigned char>>>& files) {
-  std::error_code ec;
-  const auto created = create_directories_tracked(out / "overlays");
-  try {
-    for (const auto& [name, bytes] : files) write_file_atomic(out / name, bytes);
-  } catch (...) {
-    for (const auto& f : files) fs::remove(out / f.first, ec);
-    remove_created_directories(created);
-    throw;
-  }
+  std::vector<FolderFile> ff;
+  for (const auto& [name, bytes] : files) ff.push_back({name, bytes_of(bytes)});
+  write_new_folder(out, ff, {"overlays"});
 }
 
 PickScore score_pick(const ObjectEstimate& e, const scene::FrameGroundTruth& gt, const Frame& f,

@@ -12,24 +12,9 @@ namespace fs = std::filesystem;
 void write_recording(const fs::path& dir, const std::vector<Frame>& frames) {
   check_new_output_folder(dir);
   const auto files = bop_scene_files(frames);  // everything encoded before the first write
-  std::vector<fs::path> created = create_directories_tracked(dir);
-  std::vector<fs::path> written;
-  try {
-    for (const char* sub : {"depth", "ir"}) {
-      const auto more = create_directories_tracked(dir / sub);
-      created.insert(created.end(), more.begin(), more.end());
-    }
-    for (const auto& [name, bytes] : files) {
-      write_file_atomic(dir / name, bytes, false);
-      written.push_back(dir / name);
-    }
-    sync_filesystem(dir);
-  } catch (...) {
-    std::error_code ec;
-    for (const fs::path& p : written) fs::remove(p, ec);
-    remove_created_directories(created);
-    throw;
-  }
+  std::vector<FolderFile> ff;
+  for (const auto& [name, bytes] : files) ff.push_back({name, bytes_of(bytes)});
+  write_new_folder(dir, ff, {"depth", "ir"});
 }
 
 CaptureReport run_capture(const CaptureOptions& o) {

@@ -346,16 +346,8 @@ NoiseStats run_noise(const NoiseOptions& o, const std::string& command) {
     std::snprintf(buf, sizeof(buf), "| %.0f-%.0f | %d | %.3f |\n", b.from_mm, b.to_mm, b.pixels, b.median_std_mm);
     md += buf;
   }
-  const auto created = create_directories_tracked(o.out);
-  try {
-    write_file_atomic(o.out / "noise.json", j.dump(2) + "\n");
-    write_file_atomic(o.out / "noise.md", md);
-  } catch (...) {
-    std::error_code ec;
-    fs::remove(o.out / "noise.json", ec);
-    remove_created_directories(created);
-    throw;
-  }
+  const std::string noise_json = j.dump(2) + "\n";
+  write_new_folder(o.out, {{"noise.json", noise_json}, {"noise.md", md}});
   return s;
 }
 

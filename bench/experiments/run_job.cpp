@@ -323,24 +323,12 @@ RunReport run_pipeline_job(const RunOptions& o) {
     }
   }
 
-  const auto created = create_directories_tracked(o.out / "overlays");
-  try {
-    write_file_atomic(o.out / "estimates.csv", csv);
-    // With verification off (--no-verify) no pose passed it: no file, rather
-    // than an empty one that reads as "every pose failed".
-    if (pp.verify.enabled) write_file_atomic(o.out / "estimates_verified.csv", verified_csv);
-    write_file_atomic(o.out / "detections.jsonl", dets);
-    write_file_atomic(o.out / "frames.jsonl", frames);
-    for (const auto& [name, buf] : pngs) write_file_atomic(o.out / name, buf);
-  } catch (...) {
-    fs::remove(o.out / "estimates.csv", ec);
-    fs::remove(o.out / "estimates_verified.csv", ec);
-    fs::remove(o.out / "detections.jsonl", ec);
-    fs::remove(o.out / "frames.jsonl", ec);
-    for (const auto& p : pngs) fs::remove(o.out / p.first, ec);
-    remove_created_directories(created);
-    throw;
-  }
+  std::vector<FolderFile> out_files = {{"estimates.csv", csv}, {"detections.jsonl", dets}, {"frames.jsonl", frames}};
+  // With verification off (--no-verify) no pose passed it: no file, rather
+  // than an empty one that reads as "every pose failed".
+  if (pp.verify.enabled) out_files.push_back({"estimates_verified.csv", verified_csv});
+  for (const auto& [name, buf] : pngs) out_files.push_back({name, bytes_of(buf)});
+  write_new_folder(o.out, out_files, {"overlays"});
   rep.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return rep;
 }

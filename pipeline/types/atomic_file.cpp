@@ -159,6 +159,55 @@ void check_output_folder_writable(const fs::path& dir) {
   remove_created_directories(created);
 }
 
+void write_new_folder(const fs::path& dir_in, const std::vector<FolderFile>& files,
+                      const std::vector<std::string>& folders) {
+  // Links resolved: an --out that links to an empty folder fills that folder.
+  std::error_code ec;
+  fs::path dir = fs::weakly_canonical(fs::absolute(dir_in), ec);
+  if (ec) dir = fs::absolute(dir_in).lexically_normal();
+  if (dir.filename().empty()) dir = dir.parent_path();  // "out/" names "out"
+  const auto created = create_directories_tracked(dir.parent_path());
+  const fs::path staging = temp_path(dir);
+  fs::remove_all(staging, ec);  // this host and pid's: left by a killed process
+  try {
+    fs::create_directory(staging);
+    for (const std::string& f : folders) fs::create_directories(staging / f);
+    for (const FolderFile& f : files) {
+      fs::create_directories((staging / f.name).parent_path());
+      write_file_atomic(staging / f.name, f.bytes, false);
+    }
+  } catch (const fs::filesystem_error& e) {
+    fs::remove_all(staging, ec);
+    remove_created_directories(created);
+    throw make_error(dir_in.string(), std::string("cannot write the output: ") + e.code().message(),
+                     "Check that the folder is writable and has free space");
+  } catch (...) {
+    fs::remove_all(staging, ec);
+    remove_created_directories(created);
+    throw;
+  }
+  sync_filesystem(staging);  // the files reach the disk before the folder appears
+  if (::rename(staging.c_str(), dir.c_str()) == 0) return;  // replaces `dir` only if it is an empty folder
+  const int err = errno;
+  if (err == ENOTEMPTY || err == EEXIST || err == ENOTDIR)
+    throw make_error(dir_in.string(), "is no longer a new or empty folder: something else wrote it while this run ran",
+                     "This run's output is in " + staging.string() + ": rename it to keep it");
+  // Elsewhere (`dir` a mount point or another process's working folder):
+  // the files one by one, as atomic writes.
+  try {
+    for (const std::string& f : folders) fs::create_directories(dir / f);
+    for (const FolderFile& f : files) {
+      fs::create_directories((dir / f.name).parent_path());
+      write_file_atomic(dir / f.name, f.bytes);
+    }
+  } catch (...) {
+    for (const FolderFile& f : files) fs::remove(dir / f.name, ec);
+    fs::remove_all(staging, ec);
+    throw;
+  }
+  fs::remove_all(staging, ec);
+}
+
 std::string read_file(const fs::path& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw make_error(path.string(), "cannot open file", "Check the path");

@@ -46,6 +46,26 @@ void check_new_output_folder(const std::filesystem::path& dir);
 // only that `dir` can be made and written.
 void check_output_folder_writable(const std::filesystem::path& dir);
 
+// One file of a folder written at once: a path relative to the folder and its bytes.
+struct FolderFile {
+  std::string name;  // e.g. "report.md", "overlays/tp_000.png"
+  std::string_view bytes;
+};
+inline std::string_view bytes_of(const std::vector<unsigned char>& v) {
+  return {reinterpret_cast<const char*>(v.data()), v.size()};
+}
+
+// For a command that writes its output at its end, into a folder that
+// check_new_output_folder found new or empty: the files (and the empty
+// subfolders `folders`) go into a hidden folder beside `dir`
+// (".NAME.HOST.PID.tmp"), which is then renamed into place. So `dir` holds
+// all of the output or none of it, even if the run is killed while it
+// writes, and two runs into one `dir` cannot mix their files: if another
+// run filled `dir` meanwhile, the error names the hidden folder, which keeps
+// this run's output.
+void write_new_folder(const std::filesystem::path& dir, const std::vector<FolderFile>& files,
+                      const std::vector<std::string>& folders = {});
+
 std::string read_file(const std::filesystem::path& path);
 
 // An advisory lock on a file (flock; the file is made if missing), held
