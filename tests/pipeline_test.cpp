@@ -25,6 +25,10 @@
 #include "pipeline/types/rng.hpp"
 #include "tests/scratch_dir.hpp"
 
+#include <opencv2/core/utility.hpp>
+#include <tbb/global_control.h>
+#include <tbb/task_arena.h>
+
 using namespace binpick;
 namespace fs = std::filesystem;
 
@@ -376,6 +380,64 @@ TEST(Pipeline, OracleDetectionsGivePosesNearTheTruth) {
     std::printf("%s, oracle + pipeline: %d/%d poses within 3 mm and 3 deg (axis)\n", cfg, good, n);
     EXPECT_GE(good, 0.8 * n);
   }
+}
+
+// A seed must give the same output on a 2-core laptop and a 64-core
+// server. Embree's ray casts, the sensor's per-pixel noise, the poses
+// (posed a batch of one per core at a time, kept as if one by one) and
+// OpenCV's DNN all run on many threads: 1 and 7 of each give the same frame
+// bytes and the same detections and poses, bit for bit.
+TEST(Pipeline, TheSameFramesAndPosesWhateverTheThreadCount) {
+  const ExperimentSpec spec = load_experiment(config(kConfigs[0]));
+  const ExperimentModels models = load_models(spec);
+  const std::shared_ptr<Detector> det =
+      YoloDetector::from_dir(fs::path(BINPICK_SOURCE_DIR) / "assets/detectors/hex_ring");
+  PipelineParams pp;
+  pp.encode = encode_params_for(spec);
+  const Pipeline pipe(models.models, det, pp);
+  struct Run {
+    std::vector<Frame> frames;  // a pile's first two frames
+    std::vector<PipelineResult> results;
+  };
+  // More threads than this machine's cores are allowed, as a larger one has.
+  const tbb::global_control allow(tbb::global_control::max_allowed_parallelism, 8);
+  const int old_cv_threads = cv::getNumThreads();
+  auto run_with = [&](int threads) {
+    Run r;
+    cv::setNumThreads(threads);
+    tbb::task_arena arena(threads);
+    arena.execute([&] {
+      SimSource src(spec, models, 1, 2);
+      SimFrame f;
+      while (src.next(f.frame, f.gt)) {
+        r.frames.push_back(f.frame);
+        r.results.push_back(pipe.process(f.frame));
+      }
+    });
+    return r;
+  };
+  const Run one = run_with(1), seven = run_with(7);
+  cv::setNumThreads(old_cv_threads);
+  ASSERT_EQ(one.frames.size(), 2u);
+  ASSERT_EQ(seven.frames.size(), 2u);
+  int posed = 0;
+  for (size_t k = 0; k < 2; ++k) {
+    EXPECT_EQ(cv::norm(one.frames[k].depth_mm, seven.frames[k].depth_mm, cv::NORM_INF), 0) << k;
+    EXPECT_EQ(cv::norm(one.frames[k].ir, seven.frames[k].ir, cv::NORM_INF), 0) << k;
+    const PipelineResult &a = one.results[k], &b = seven.results[k];
+    EXPECT_EQ(a.filter.t_mm, b.filter.t_mm) << k;
+    EXPECT_TRUE(same(a.filter.detections, b.filter.detections)) << k;
+    ASSERT_EQ(a.objects.size(), b.objects.size()) << k;
+    for (size_t i = 0; i < a.objects.size(); ++i) {
+      const ObjectEstimate &x = a.objects[i], &y = b.objects[i];
+      EXPECT_EQ(x.detection.box, y.detection.box) << k << " " << i;
+      EXPECT_EQ(x.ok, y.ok) << k << " " << i;
+      EXPECT_TRUE(x.reg.T_cam_obj.matrix() == y.reg.T_cam_obj.matrix()) << k << " " << i;
+      EXPECT_EQ(x.verify.pass, y.verify.pass) << k << " " << i;
+      posed += x.ok;
+    }
+  }
+  EXPECT_GT(posed, 0);
 }
 
 // A detector's box can be off the object: then the plane fit and the
