@@ -451,13 +451,8 @@ TEST(Dataset, AShardAndAnUnshardedRunNeverShareTheFolder) {
   {
     FileLock shard1;
     ASSERT_TRUE(shard1.try_lock(shared / ".binpick/lock", FileLock::Mode::shared));
-    try {
-      run_dataset(finish);
-      ADD_FAILURE() << "the finish ran beside a running shard";
-    } catch (const Error& e) {
-      EXPECT_NE(std::string(e.what()).find("another binpick dataset run is writing into this folder"), std::string::npos)
-          << e.what();
-    }
+    const std::string m = binpick::test::error_of([&] { run_dataset(finish); });
+    EXPECT_NE(m.find("another binpick dataset run is writing into this folder"), std::string::npos) << m;
     EXPECT_TRUE(files_under(shared) == before);  // the shard's write in flight is still there
     ASSERT_NO_THROW(run_dataset(shard0));         // shards share the folder
   }
@@ -467,12 +462,8 @@ TEST(Dataset, AShardAndAnUnshardedRunNeverShareTheFolder) {
     ASSERT_TRUE(finishing.try_lock(shared / ".binpick/lock", FileLock::Mode::exclusive));
     DatasetOptions shard1 = shard0;
     shard1.shard_index = 1;
-    try {
-      run_dataset(shard1);
-      ADD_FAILURE() << "a shard ran beside an unsharded run";
-    } catch (const Error& e) {
-      EXPECT_NE(std::string(e.what()).find("an unsharded run"), std::string::npos) << e.what();
-    }
+    const std::string m = binpick::test::error_of([&] { run_dataset(shard1); });
+    EXPECT_NE(m.find("an unsharded run"), std::string::npos) << m;
     EXPECT_TRUE(files_under(shared) == before);
   }
   // Once the shard has ended, the finish completes the dataset.
@@ -518,19 +509,14 @@ TEST(AtomicFile, ANewFolderAppearsWholeOrNotAtAll) {
   EXPECT_EQ(read_file(d / "c/report.md"), "# r\n");
   // Another run wrote "a" meanwhile: "a" stays as it is, and this run's
   // output is kept in the hidden folder that the error names.
-  try {
-    write_new_folder(d / "a", {{"report.md", "# other run\n"}});
-    ADD_FAILURE() << "a filled folder was written";
-  } catch (const Error& e) {
-    const std::string m = e.what();
-    EXPECT_NE(m.find("is no longer a new or empty folder"), std::string::npos) << m;
-    const size_t at = m.find("This run's output is in ");
-    ASSERT_NE(at, std::string::npos) << m;
-    const fs::path kept = m.substr(at + 24, m.find(": rename it") - at - 24);
-    EXPECT_TRUE(is_atomic_temp_name(kept.filename().string())) << kept;
-    EXPECT_EQ(read_file(kept / "report.md"), "# other run\n");
-    fs::remove_all(kept);
-  }
+  const std::string m = binpick::test::error_of([&] { write_new_folder(d / "a", {{"report.md", "# other run\n"}}); });
+  EXPECT_NE(m.find("is no longer a new or empty folder"), std::string::npos) << m;
+  const size_t at = m.find("This run's output is in ");
+  ASSERT_NE(at, std::string::npos) << m;
+  const fs::path kept = m.substr(at + 24, m.find(": rename it") - at - 24);
+  EXPECT_TRUE(is_atomic_temp_name(kept.filename().string())) << kept;
+  EXPECT_EQ(read_file(kept / "report.md"), "# other run\n");
+  fs::remove_all(kept);
   EXPECT_EQ(read_file(d / "a/report.md"), "# r\n");
   // A folder that cannot be made leaves nothing.
   std::ofstream(d / "file") << "x";

@@ -188,13 +188,8 @@ TEST(Ring, AClassNameThatIsNoPlainNameIsRefused) {
   write(d / "object.yaml", "class_name: \"hex ring: M8\"\nmesh: _a.ply\n");
   EXPECT_EQ(load_object_model(d).class_name, "hex ring: M8");
   write(d / "object.yaml", "class_name: \"hex\\nring\"\nmesh: _a.ply\n");
-  try {
-    load_object_model(d);
-    ADD_FAILURE() << "a class name of two lines loaded";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("object.yaml:1:13: class_name: must be one line"), std::string::npos)
-        << e.what();
-  }
+  const std::string m = binpick::test::error_of([&] { load_object_model(d); });
+  EXPECT_NE(m.find("object.yaml:1:13: class_name: must be one line"), std::string::npos) << m;
 }
 
 TEST(ObjectModel, GeneratedYamlRoundTrips) {

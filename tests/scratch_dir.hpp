@@ -16,6 +16,7 @@
 #include <utility>
 
 #include "pipeline/types/atomic_file.hpp"
+#include "pipeline/types/error.hpp"
 
 namespace binpick::test {
 
@@ -44,6 +45,17 @@ inline std::map<std::string, std::string> files_under(const std::filesystem::pat
   for (const auto& e : std::filesystem::recursive_directory_iterator(dir))
     if (e.is_regular_file()) out[std::filesystem::relative(e.path(), dir).string()] = binpick::read_file(e.path());
   return out;
+}
+
+// The message of the binpick::Error that `f` throws, or "no error".
+template <class F>
+std::string error_of(F&& f) {
+  try {
+    f();
+  } catch (const binpick::Error& e) {
+    return e.what();
+  }
+  return "no error";
 }
 
 }  // namespace binpick::test
