@@ -492,7 +492,18 @@ TEST(Run, AveragesPosesOverARecordedStillBin) {
   sim.out = temp("avg_bad");
   EXPECT_THROW(run_pipeline_job(sim), Error);
   EXPECT_FALSE(fs::exists(scratch("avg_bad")));
-  for (const char* d : {"avg_rec", "avg_copies", "avg_run1", "avg_run3", "avg_copies3", "avg_mixed"}) temp(d);  // removes it
+  // A scene's id is its folder's number: 000007 is scene 7. A number past
+  // int is an error naming the folder (it was an internal error, "stoi").
+  const fs::path named = temp("avg_named");
+  fs::create_directories(named);
+  for (const char* n : {"000007", "99999999999"}) fs::copy(copies, named / n, fs::copy_options::recursive);
+  const std::string csv = read_file(run(named / "000007", 1, "avg_seven") / "estimates.csv");
+  EXPECT_EQ(csv.substr(csv.find('\n') + 1, 2), "7,") << csv;
+  const std::string m = binpick::test::error_of([&] { run(named / "99999999999", 1, "avg_bad"); });
+  EXPECT_NE(m.find("99999999999: the scene folder's number is past the largest scene id"), std::string::npos) << m;
+  EXPECT_FALSE(fs::exists(scratch("avg_bad")));
+  for (const char* d : {"avg_rec", "avg_copies", "avg_run1", "avg_run3", "avg_copies3", "avg_mixed", "avg_named", "avg_seven"})
+    temp(d);  // removes it
 }
 
 TEST(PickLoop, AveragePoseKnownAnswers) {

@@ -801,6 +801,13 @@ TEST(YoloDetector, MissingFilesAndMismatchedWeightsAreClearErrors) {
   std::ofstream(d / "x.weights") << "garbage";
   std::ofstream(d / "tiny.cfg") << "not a cfg";
   EXPECT_NE(message([&] { YoloDetector::from_dir(d); }).find("Darknet cfg"), std::string::npos);
+  // An input size past int or past 4096 (it was an internal error, "stoi").
+  for (const char* size : {"width=99999999999999\nheight=160", "width=8192\nheight=160", "width=16\nheight=16"}) {
+    std::ofstream(d / "tiny.cfg") << "[net]\n" << size << "\n";
+    const std::string m = message([&] { YoloDetector::from_dir(d); });
+    EXPECT_NE(m.find("tiny.cfg: [net] width"), std::string::npos) << m;
+    EXPECT_NE(m.find("each must be from 32 to 4096"), std::string::npos) << m;
+  }
 }
 
 

@@ -1,5 +1,6 @@
 #include "bench/experiments/run_job.hpp"
 
+#include <cctype>
 #include <chrono>
 #include <cstdio>
 #include <nlohmann/json.hpp>
@@ -18,6 +19,7 @@
 #include "pipeline/sources/temporal_fusion.hpp"
 #include "pipeline/types/atomic_file.hpp"
 #include "pipeline/types/error.hpp"
+#include "pipeline/types/parse_id.hpp"
 
 namespace binpick {
 namespace fs = std::filesystem;
@@ -43,8 +45,12 @@ std::vector<fs::path> scene_folders(const fs::path& dir) {
 
 int scene_number(const fs::path& dir, int fallback) {
   const std::string n = dir.filename().string();
-  if (!n.empty() && std::all_of(n.begin(), n.end(), ::isdigit)) return std::stoi(n);
-  return fallback;
+  if (n.empty() || !std::all_of(n.begin(), n.end(), [](unsigned char c) { return std::isdigit(c); })) return fallback;
+  const int id = parse_id(n);
+  if (id < 0)
+    throw make_error(dir.string(), "the scene folder's number is past the largest scene id, 2147483647",
+                     "Rename the folder to its scene id, e.g. 000001");
+  return id;
 }
 
 json times_json(const StageTimes& t) {

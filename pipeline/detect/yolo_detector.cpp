@@ -10,6 +10,7 @@
 #include <tuple>
 
 #include "pipeline/types/error.hpp"
+#include "pipeline/types/parse_id.hpp"
 
 namespace binpick {
 namespace fs = std::filesystem;
@@ -35,7 +36,13 @@ cv::Size cfg_input_size(const fs::path& cfg) {
   if (text.find("[net]") == std::string::npos || !std::regex_search(text, w, rw) || !std::regex_search(text, h, rh))
     throw make_error(cfg.string(), "not a Darknet cfg: no [net] section with width and height",
                      "Pass the cfg the weights were trained with");
-  return {std::stoi(w[2]), std::stoi(h[2])};
+  // The sizes binpick train makes (and far past any YOLO's): a larger one
+  // is a broken file, and would ask the net for gigabytes.
+  const int width = parse_id(w[2]), height = parse_id(h[2]);
+  if (width < 32 || height < 32 || width > 4096 || height > 4096)
+    throw make_error(cfg.string(), "[net] width " + w[2].str() + " and height " + h[2].str() + ": each must be from 32 to 4096",
+                     "Pass the cfg the weights were trained with");
+  return {width, height};
 }
 
 fs::path one_file(const fs::path& dir, const std::string& ext) {
