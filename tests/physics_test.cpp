@@ -234,8 +234,12 @@ TEST(Pile, SameSeedSamePileDifferentSeedDifferentPile) {
     EXPECT_GE(heard[k].sim_time_s, heard[k - 1].sim_time_s) << k;
     EXPECT_LE(heard[k].spawned - heard[k - 1].spawned, 10) << k;
     EXPECT_GE(heard[k].spawned, heard[k - 1].spawned) << k;
-    if (heard[k].settling) EXPECT_EQ(heard[k].spawned, 12) << k;
-    if (heard[k - 1].settling) EXPECT_TRUE(heard[k].settling) << k;
+    if (heard[k].settling) {
+      EXPECT_EQ(heard[k].spawned, 12) << k;
+    }
+    if (heard[k - 1].settling) {
+      EXPECT_TRUE(heard[k].settling) << k;
+    }
   }
   EXPECT_EQ(heard.back().spawned, 12);
   const auto settle = nlohmann::json::parse(a)["settle"];
