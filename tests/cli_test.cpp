@@ -248,6 +248,38 @@ TEST(Cli, UnknownSensorKeyNamesTheSensorFile) {
   EXPECT_FALSE(fs::exists(base / "out"));
 }
 
+// A path that cannot be read (no permission, a link loop: the one a test
+// run as root can make) is the user's to fix: a clear error naming it,
+// never an "internal error".
+TEST(Cli, APathThatCannotBeReadIsAClearError) {
+  const fs::path base = fresh("unreadable");
+  write(base / "exp.yaml", std::string("objects:\n  - model: ") + BINPICK_SOURCE_DIR +
+                               "/assets/objects/hex_ring\n    count: 2\n");
+  ASSERT_EQ(run("dataset --no-progress --config " + (base / "exp.yaml").string() +
+                " --scenes 1 --frames-per-scene 1 --format bop --out " + (base / "ds").string())
+                .exit_code,
+            0);
+  write(base / "est.csv", "scene_id,im_id,obj_id,score,R,t,time\n0,0,1,1,1 0 0 0 1 0 0 0 1,0 0 600,0.1\n");
+  const fs::path gt = base / "ds/train_pbr/000000/scene_gt.json";
+  fs::remove(gt);
+  fs::create_symlink(base / "loop", base / "loop");
+  fs::create_symlink(base / "loop", gt);
+  const CmdResult r = run("eval --dataset " + (base / "ds").string() + " --estimates " + (base / "est.csv").string() +
+                          " --out " + (base / "ev").string());
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("binpick: error: " + gt.string() + ": Too many levels of symbolic links"), std::string::npos)
+      << r.output;
+  EXPECT_FALSE(fs::exists(base / "ev"));
+  // An object model behind a loop says so, rather than "not found".
+  fs::create_directories(base / "obj");
+  fs::create_symlink(base / "loop", base / "obj/object.yaml");
+  write(base / "exp2.yaml", "objects:\n  - model: obj\n    count: 2\n");
+  const CmdResult m = run("scene --config " + (base / "exp2.yaml").string() + " --out " + (base / "s").string());
+  EXPECT_EQ(m.exit_code, 1) << m.output;
+  EXPECT_NE(m.output.find("cannot read the object model: Too many levels of symbolic links"), std::string::npos)
+      << m.output;
+}
+
 TEST(Cli, UnwritableOutputFolderIsAClearError) {
   const fs::path base = fresh("unwritable");
   write(base / "exp.yaml", std::string("objects:\n  - model: ") + BINPICK_SOURCE_DIR +

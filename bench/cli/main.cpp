@@ -554,6 +554,12 @@ int main(int argc, char** argv) {
   } catch (const Error& e) {
     std::fprintf(stderr, "binpick: error: %s\n", e.what());
     return 1;
+  } catch (const fs::filesystem_error& e) {
+    // A path this user may not read or write, or one that went away while
+    // binpick ran: the user's to fix, not a fault of binpick's.
+    std::fprintf(stderr, "binpick: error: %s: %s. Check the path and its permissions\n",
+                 e.path1().c_str(), e.code().message().c_str());
+    return 1;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "binpick: internal error: %s (please report it)\n", e.what());
     return 3;

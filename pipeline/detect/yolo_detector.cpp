@@ -50,6 +50,8 @@ fs::path one_file(const fs::path& dir, const std::string& ext) {
   std::error_code ec;
   for (const auto& e : fs::directory_iterator(dir, ec))
     if (e.path().extension() == ext) found.push_back(e.path());
+  if (ec && ec != std::errc::no_such_file_or_directory)
+    throw make_error(dir.string(), "cannot read the detector folder: " + ec.message(), "Check its permissions");
   if (found.size() != 1)
     throw make_error(dir.string(), "a detector folder needs exactly one *" + ext + " file, found " +
                                        std::to_string(found.size()),

@@ -207,7 +207,10 @@ void check_symmetries(const ObjectModel& m, YamlMap& y) {
 ObjectModel load_object_model(const fs::path& dir_or_yaml) {
   std::error_code ec;
   const fs::path yaml = fs::is_directory(dir_or_yaml, ec) ? dir_or_yaml / "object.yaml" : dir_or_yaml;
-  if (!fs::is_regular_file(yaml, ec))
+  const bool found = fs::is_regular_file(yaml, ec);
+  if (ec && ec != std::errc::no_such_file_or_directory)  // e.g. a folder this user may not read
+    throw make_error(yaml.string(), "cannot read the object model: " + ec.message(), "Check the folder's permissions");
+  if (!found)
     throw make_error(yaml.string(), "object model not found",
                      "An object is a folder with object.yaml and a mesh; make rings with `binpick model ring`");
   YamlMap y = YamlMap::load_file(yaml);
