@@ -929,6 +929,10 @@ TEST(Eval, TimeColumnIsBopToolkitsAverageTimePerImage) {
     }
     EXPECT_FALSE(fs::exists(scratch("eval_time_bad")));
   }
+  // A folder for the estimates: it opens and reads as empty, which scored 0.
+  const std::string m = binpick::test::error_of([&] { run_eval(eval_options(ds, ds, temp("eval_time_bad"))); });
+  EXPECT_NE(m.find(ds.string() + ": cannot read the estimates"), std::string::npos) << m;
+  EXPECT_FALSE(fs::exists(scratch("eval_time_bad")));
   fs::remove_all(ds);
 }
 

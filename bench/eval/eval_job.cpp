@@ -108,7 +108,10 @@ std::string fmt_seconds(double s) {
 // check_consistent_timings, except that a row may leave the time out.
 Estimates read_estimates(const fs::path& file) {
   std::ifstream in(file);
-  if (!in) throw make_error(file.string(), "cannot read the estimates", "Pass a BOP results CSV (binpick run writes one)");
+  std::error_code ec;
+  // A folder opens, and reads as an empty file: as no estimates, scored 0.
+  if (!in || fs::is_directory(file, ec))
+    throw make_error(file.string(), "cannot read the estimates", "Pass a BOP results CSV (binpick run writes one)");
   Estimates out;
   std::map<std::pair<int, int>, std::pair<double, int>> times;  // image -> (time, the line that gave it)
   bool times_available = true;

@@ -210,7 +210,9 @@ void write_new_folder(const fs::path& dir_in, const std::vector<FolderFile>& fil
 
 std::string read_file(const fs::path& path) {
   std::ifstream in(path, std::ios::binary);
+  std::error_code ec;
   if (!in) throw make_error(path.string(), "cannot open file", "Check the path");
+  if (fs::is_directory(path, ec)) throw make_error(path.string(), "is a folder, not a file", "Check the path");
   std::ostringstream ss;
   ss << in.rdbuf();
   return ss.str();
