@@ -293,6 +293,30 @@ TEST(Cli, UnwritableOutputFolderIsAClearError) {
   }
 }
 
+// scene, render and model ring write a few fixed files and may write again
+// into a folder they wrote; a folder with anything else in it (a mistyped
+// --out: a home folder, "/") is refused, and nothing is written into it.
+TEST(Cli, FixedFileCommandsWriteOnlyIntoTheirOwnFolders) {
+  const fs::path base = fresh("own_folders");
+  write(base / "exp.yaml", std::string("objects:\n  - model: ") + BINPICK_SOURCE_DIR +
+                               "/assets/objects/hex_ring\n    count: 2\n");
+  const std::string cfg = " --config " + (base / "exp.yaml").string();
+  const std::string ring = "model ring --outer-mm 45 --inner-mm 30 --height-mm 5 --sides 6 --name r";
+  for (const std::string& cmd : {"scene" + cfg, "render" + cfg, ring}) {
+    const fs::path own = base / "own", other = base / "other";
+    fs::remove_all(own);
+    ASSERT_EQ(run(cmd + " --out " + own.string()).exit_code, 0) << cmd;
+    const auto first = binpick::test::files_under(own);
+    ASSERT_EQ(run(cmd + " --out " + own.string()).exit_code, 0) << cmd;  // again, into its own folder
+    EXPECT_TRUE(binpick::test::files_under(own) == first) << cmd;
+    write(other / "notes.txt", "mine\n");
+    const CmdResult r = run(cmd + " --out " + other.string());
+    EXPECT_EQ(r.exit_code, 1) << cmd;
+    EXPECT_NE(r.output.find("output folder holds other files than this command's own"), std::string::npos) << r.output;
+    EXPECT_TRUE(binpick::test::files_under(other) == (std::map<std::string, std::string>{{"notes.txt", "mine\n"}})) << cmd;
+  }
+}
+
 TEST(Cli, DatasetKilledMidRunResumesByteIdentical) {
   const fs::path base = fresh("kill");
   write(base / "exp.yaml", std::string("objects:\n  - model: ") + BINPICK_SOURCE_DIR +

@@ -70,6 +70,7 @@ int model_ring(const RingParams& p, const RingMaterial& mat, std::string name, c
   const ObjectModel model = make_ring_model(name, p, mat);  // validates first: nothing written on bad input
   const std::string ply = mesh_to_ply(model.mesh, "binpick ring, mm; made by: " + command);
   const std::string yaml = object_yaml(model, name + ".ply", command);
+  check_output_folder_for(out, {name + ".ply", "object.yaml"});
   const auto created = create_directories_tracked(out);
   try {
     write_file_atomic(out / (name + ".ply"), ply);
@@ -120,7 +121,7 @@ class DropProgressLine {
 int scene_cmd(const fs::path& config, std::optional<uint64_t> seed, const fs::path& out) {
   const ExperimentSpec spec = load_experiment(config);
   const ExperimentModels models = load_models(spec);
-  check_output_folder_writable(out);  // before the drop, which may take minutes
+  check_output_folder_for(out, {"scene.json", "topview.png"});  // before the drop, which may take minutes
   SceneResult result;
   {
     DropProgressLine progress;
@@ -135,7 +136,7 @@ int scene_cmd(const fs::path& config, std::optional<uint64_t> seed, const fs::pa
 int render_frame(const fs::path& config, std::optional<uint64_t> seed, const fs::path& out) {
   const ExperimentSpec spec = load_experiment(config);
   const ExperimentModels models = load_models(spec);
-  check_output_folder_writable(out);
+  check_output_folder_for(out, {"depth.png", "ir.png", "mask.png", "gt.json"});
   RenderResult r;
   {
     DropProgressLine progress;

@@ -4,6 +4,7 @@
 #include <sys/file.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
@@ -50,6 +51,20 @@ void write_temp(const fs::path& tmp, const fs::path& path, std::string_view byte
     std::remove(tmp.c_str());
     throw make_error(path.string(), "write failed (disk full?)", "Free space and rerun");
   }
+}
+
+// Makes `dir` and a probe file in it, then removes what it made.
+void check_output_folder_writable(const fs::path& dir) {
+  std::error_code ec;
+  const auto created = create_directories_tracked(dir);
+  try {
+    write_file_atomic(dir / ".binpick_write_check", std::string_view(), false);
+  } catch (...) {
+    remove_created_directories(created);
+    throw;
+  }
+  fs::remove(dir / ".binpick_write_check", ec);
+  remove_created_directories(created);
 }
 
 }  // namespace
@@ -146,18 +161,20 @@ void check_new_output_folder(const fs::path& dir) {
   check_output_folder_writable(dir);
 }
 
-void check_output_folder_writable(const fs::path& dir) {
+void check_output_folder_for(const fs::path& dir, const std::vector<std::string>& own) {
   std::error_code ec;
-  const auto created = create_directories_tracked(dir);
-  try {
-    write_file_atomic(dir / ".binpick_write_check", std::string_view(), false);
-  } catch (...) {
-    remove_created_directories(created);
-    throw;
-  }
-  fs::remove(dir / ".binpick_write_check", ec);
-  remove_created_directories(created);
+  if (fs::is_directory(dir, ec))
+    for (const auto& e : fs::directory_iterator(dir)) {
+      const std::string n = e.path().filename().string();
+      if (std::find(own.begin(), own.end(), n) != own.end() || is_atomic_temp_name(n)) continue;
+      std::string list;
+      for (const std::string& o : own) list += (list.empty() ? "" : ", ") + o;
+      throw make_error(dir.string(), "output folder holds other files than this command's own (" + list + "), e.g. " + n,
+                       "Choose a new or empty --out, or one this command wrote");
+    }
+  check_output_folder_writable(dir);
 }
+
 
 void write_new_folder(const fs::path& dir_in, const std::vector<FolderFile>& files,
                       const std::vector<std::string>& folders) {

@@ -42,9 +42,11 @@ void remove_created_directories(const std::vector<std::filesystem::path>& create
 // makes `dir` and a probe file in it, then removes what it made, so a long
 // run cannot fail only at its end, and a failed check leaves nothing.
 void check_new_output_folder(const std::filesystem::path& dir);
-// The same for a command that may write into a folder it wrote before:
-// only that `dir` can be made and written.
-void check_output_folder_writable(const std::filesystem::path& dir);
+// The same for a command that writes a few fixed files and may write again
+// into a folder it wrote before: `dir` may also hold those files (`own`)
+// and temporary files of killed writes, but nothing else, so a mistyped
+// --out (a home folder, "/") gets no files mixed into it.
+void check_output_folder_for(const std::filesystem::path& dir, const std::vector<std::string>& own);
 
 // One file of a folder written at once: a path relative to the folder and its bytes.
 struct FolderFile {
