@@ -518,6 +518,12 @@ TEST(AtomicFile, ANewFolderAppearsWholeOrNotAtAll) {
   EXPECT_EQ(read_file(kept / "report.md"), "# other run\n");
   fs::remove_all(kept);
   EXPECT_EQ(read_file(d / "a/report.md"), "# r\n");
+  // A name of 250 bytes: its hidden folder's name is cut short to stay
+  // within the 255 bytes a name may have (it failed, at the end of the run).
+  const std::string long_name(250, 'n');
+  write_new_folder(d / long_name, files);
+  EXPECT_EQ(read_file(d / long_name / "report.md"), "# r\n");
+  fs::remove_all(d / long_name);
   // A folder that cannot be made leaves nothing.
   std::ofstream(d / "file") << "x";
   EXPECT_THROW(write_new_folder(d / "file/out", files), Error);

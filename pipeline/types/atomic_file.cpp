@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <sstream>
 
 #include "pipeline/types/error.hpp"
@@ -32,9 +33,20 @@ std::string host_name() {
 // may be the same) write the same shared files into one folder. Built
 // with append: GCC 12 warns falsely on "." + std::string.
 fs::path temp_path(const fs::path& path) {
+  std::string tail = ".";
+  tail.append(host_name()).append(".").append(std::to_string(::getpid())).append(".tmp");
+  // A name near NAME_MAX (255 bytes) is cut short, and a hash of it keeps
+  // two such names apart, so that its temporary is still a valid name
+  // (else an output would fail only at its end).
+  std::string base = path.filename().string();
+  const size_t room = 255 - std::min<size_t>(254 - 17, tail.size() + 1);
+  if (base.size() > room) {
+    char hash[20];
+    std::snprintf(hash, sizeof hash, "-%016zx", std::hash<std::string>{}(base));
+    base = base.substr(0, room - 17) + hash;
+  }
   std::string name = ".";
-  name.append(path.filename().string()).append(".").append(host_name());
-  name.append(".").append(std::to_string(::getpid())).append(".tmp");
+  name.append(base).append(tail);
   return path.parent_path() / name;
 }
 
