@@ -8,6 +8,7 @@
 #include <tuple>
 
 #include "bench/experiments/sim_source.hpp"
+#include "bench/experiments/source_spec.hpp"
 #include "pipeline/sources/file_source.hpp"
 #include "pipeline/sources/freenect2_source.hpp"
 #include "pipeline/types/atomic_file.hpp"
@@ -255,10 +256,8 @@ EdgeSpread straight_edge_spread(const std::vector<Frame>& frames, const PixelRec
 
 NoiseStats run_noise(const NoiseOptions& o, const std::string& command) {
   if (o.out.empty()) throw make_error("--out", "missing", "Pass an output folder");
-  const bool sim = o.source.rfind("sim:", 0) == 0, file = o.source.rfind("file:", 0) == 0;
-  const bool kinect = o.source == "kinect" || o.source.rfind("kinect:", 0) == 0;
-  if (!sim && !file && !kinect)
-    throw make_error("--source " + o.source, "unknown source", "Use sim:CONFIG.yaml, file:DIR or kinect[:SERIAL]");
+  const SourceSpec source = parse_source(o.source);
+  const bool sim = source.sim, file = source.file, kinect = source.kinect;
   if (o.frames < 0 || (!file && o.frames < 2))
     throw make_error("--frames " + std::to_string(o.frames), file ? "must be >= 0 (0: all)" : "must be >= 2", "");
   if (o.edge_roi && (o.edge_roi->empty() || o.edge_roi->u0 < 0 || o.edge_roi->v0 < 0))
@@ -266,11 +265,11 @@ NoiseStats run_noise(const NoiseOptions& o, const std::string& command) {
                      "Give U0,V0,U1,V1 with 0 <= U0 < U1 <= width and 0 <= V0 < V1 <= height");
   check_new_output_folder(o.out);  // before any work
   std::vector<Frame> frames;
-  const fs::path path = sim ? o.source.substr(4) : file ? o.source.substr(5) : "";
+  const fs::path& path = source.path;
   if (kinect) {
     // Consecutive live frames: keep the bin still while they come (30 per second).
     Freenect2Params kp;
-    if (o.source.size() > 7) kp.serial = o.source.substr(7);
+    kp.serial = source.serial;
     Freenect2Source src(kp);
     for (int k = 0; k < o.frames; ++k) frames.push_back(src.next());
   } else if (sim) {

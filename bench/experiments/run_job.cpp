@@ -11,6 +11,7 @@
 #include "bench/dataset/dataset_job.hpp"
 #include "bench/experiments/oracle_detector.hpp"
 #include "bench/experiments/pose_average.hpp"
+#include "bench/experiments/source_spec.hpp"
 #include "bench/experiments/sim_source.hpp"
 #include "pipeline/detect/geometric_detector.hpp"
 #include "pipeline/detect/yolo_detector.hpp"
@@ -128,6 +129,7 @@ std::shared_ptr<Detector> make_detector(const std::string& name, const Experimen
     return d;
   }
   if (name.rfind("yolo:", 0) == 0) {
+    if (name.size() == 5) throw make_error("--detector yolo:", "names no model folder", "Use e.g. yolo:assets/detectors/hex_ring");
     auto y = YoloDetector::from_dir(name.substr(5));
     if (y->class_names().size() != models.models.size())
       throw make_error(name, "the detector has " + std::to_string(y->class_names().size()) +
@@ -140,11 +142,9 @@ std::shared_ptr<Detector> make_detector(const std::string& name, const Experimen
 
 RunReport run_pipeline_job(const RunOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
-  const bool sim = o.source.rfind("sim:", 0) == 0, file = o.source.rfind("file:", 0) == 0;
-  const bool kinect = o.source == "kinect" || o.source.rfind("kinect:", 0) == 0;
-  if (!sim && !file && !kinect)
-    throw make_error("--source " + o.source, "unknown source", "Use file:DIR, sim:CONFIG.yaml or kinect[:SERIAL]");
-  const fs::path src_path = sim ? o.source.substr(4) : file ? o.source.substr(5) : "";
+  const SourceSpec source = parse_source(o.source);
+  const bool sim = source.sim, file = source.file, kinect = source.kinect;
+  const fs::path& src_path = source.path;
   if ((file || kinect) && o.config.empty())
     throw make_error("--source " + o.source, "a recorded or live source needs the experiment config",
                      "Pass --config CFG (its objects and working area)");
@@ -168,7 +168,7 @@ RunReport run_pipeline_job(const RunOptions& o) {
   std::unique_ptr<Freenect2Source> live;
   if (kinect) {
     Freenect2Params kp = o.kinect;
-    if (o.source.size() > 7) kp.serial = o.source.substr(7);
+    if (!source.serial.empty()) kp.serial = source.serial;
     live = std::make_unique<Freenect2Source>(kp);  // a clear error if there is none, before the detector loads
   }
 
