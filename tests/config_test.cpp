@@ -77,6 +77,10 @@ TEST(Experiment, WrongTypeAndRangeNameTheKey) {
   EXPECT_NE(error_of(std::string(kMinimal) + "pipeline:\n  plane_delta_height_frac: 2\n")
                 .find("pipeline.plane_delta_height_frac: must be"),
             std::string::npos);
+  const std::string yolo = error_of(std::string(kMinimal) + "bench:\n  detector: 'yolo:'\n");
+  EXPECT_NE(yolo.find("exp.yaml:5:13: bench.detector: 'yolo:' names no model folder"), std::string::npos) << yolo;
+  EXPECT_NE(error_of(std::string(kMinimal) + "bench:\n  detector: yolov8\n").find("unknown detector 'yolov8'"),
+            std::string::npos);
 }
 
 // Sizes and simulated times far past any bin's are refused: a spawn gap of

@@ -101,6 +101,9 @@ ExperimentSpec from_yaml(YamlMap y, const std::filesystem::path& file) {
   s.bench.detector = bn.string("detector", s.bench.detector);
   if (s.bench.detector.rfind("yolo:", 0) == 0) {
     const std::filesystem::path d = s.bench.detector.substr(5);
+    if (d.empty())
+      throw make_error(bn.where("detector"), "'yolo:' names no model folder",
+                       "Use yolo:MODEL_DIR (relative to this file), geometric or oracle");
     s.bench.detector = "yolo:" + (d.is_absolute() ? d : (file.parent_path() / d).lexically_normal()).string();
   } else if (s.bench.detector != "geometric" && s.bench.detector != "oracle") {
     throw make_error(bn.where("detector"), "unknown detector '" + s.bench.detector + "'",
