@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -193,8 +194,23 @@ void refuse_empty_and_non_finite_values(const CLI::App& app) {
     for (const std::string& v : opt->results()) {
       if (v.empty())
         throw make_error(opt->get_name(), "is empty", "Give a value, or leave the option out for its default");
-      if (opt->get_type_name().rfind("FLOAT", 0) == 0 && !std::isfinite(std::strtod(v.c_str(), nullptr)))
+      const std::string type = opt->get_type_name();
+      if (type.rfind("FLOAT", 0) == 0 && !std::isfinite(std::strtod(v.c_str(), nullptr)))
         throw make_error(opt->get_name() + " " + v, "is not a finite number", "Give a number such as 0.5");
+      // CLI11 clamps a whole number past its type's range (a --seed of
+      // 1e20 became 2^64 - 1) and wraps -1 into an unsigned one.
+      const bool is_uint = type.rfind("UINT", 0) == 0, is_int = type.rfind("INT", 0) == 0;
+      if (is_uint || is_int) {
+        errno = 0;
+        char* end = nullptr;
+        if (is_uint) std::strtoull(v.c_str(), &end, 0);
+        else std::strtoll(v.c_str(), &end, 0);
+        if (errno == ERANGE || (is_uint && v.find('-') != std::string::npos))
+          throw make_error(opt->get_name() + " " + v,
+                           is_uint ? "is not a whole number from 0 to 18446744073709551615"
+                                   : "is not a whole number from -9223372036854775808 to 9223372036854775807",
+                           "Give one in that range, e.g. 7");
+      }
     }
   for (const CLI::App* sub : app.get_subcommands()) refuse_empty_and_non_finite_values(*sub);
 }
