@@ -141,6 +141,8 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"MissingMesh", "scene --config {CFG} --out {OUT}",
                 "objects:\n  - model: ../obj\n    count: 2\n", "object model not found"},
         BadCase{"MissingConfig", "scene --config {BASE}/nope.yaml --out {OUT}", "", "config file not found"},
+        BadCase{"ConfigIsAFolder", "scene --config {BASE}/cfg --out {OUT}", two_hex_rings(),
+                "is a folder, not a config file"},
         BadCase{"RenderCameraAway", "render --config {CFG} --out {OUT}",
                 "objects:\n  - model: " + std::string(BINPICK_SOURCE_DIR) +
                     "/assets/objects/hex_ring\n    count: 2\ncamera:\n  position_mm: [0, 0, 800]\n  look_at_mm: [0, 0, 2000]\n",

@@ -71,7 +71,12 @@ YamlMap YamlMap::load_string(const std::string& text, const std::string& file) {
 
 YamlMap YamlMap::load_file(const std::filesystem::path& file) {
   std::error_code ec;
-  if (!std::filesystem::is_regular_file(file, ec))
+  const auto status = std::filesystem::status(file, ec);
+  if (std::filesystem::is_directory(status))
+    throw make_error(file.string(), "is a folder, not a config file", "Pass the YAML file itself");
+  if (ec && ec != std::errc::no_such_file_or_directory)  // a link loop, a folder this user may not read
+    throw make_error(file.string(), "cannot read config file: " + ec.message(), "Check the path and its permissions");
+  if (!std::filesystem::is_regular_file(status))
     throw make_error(file.string(), "config file not found", "Check the path");
   std::string text;
   {
