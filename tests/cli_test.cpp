@@ -73,6 +73,10 @@ TEST(Cli, SceneIsByteIdenticalForOneSeedAndDiffersForAnother) {
   EXPECT_EQ(binpick::read_file(a / "topview.png"), binpick::read_file(b / "topview.png"));
   EXPECT_NE(ja, binpick::read_file(c / "scene.json"));
   EXPECT_NE(ja.find("\"seed\": 11"), std::string::npos);
+  // A padded seed is read in decimal (CLI11 alone took 011 for octal 9).
+  const fs::path padded = fresh("det_padded");
+  ASSERT_EQ(run("scene --config " + cfg.string() + " --seed 011 --out " + padded.string()).exit_code, 0);
+  EXPECT_EQ(ja, binpick::read_file(padded / "scene.json"));
   EXPECT_NE(ja.find("\"T_world_obj\""), std::string::npos);
   EXPECT_NE(ja.find("\"config\""), std::string::npos);
   // No temporary files are left behind.

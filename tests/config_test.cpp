@@ -115,6 +115,21 @@ TEST(Experiment, PlaneDeltaReachesThePipeline) {
   EXPECT_NE(j.find("\"plane_delta_mm\":1.5"), std::string::npos) << j;
 }
 
+// Whole numbers are decimal whatever their leading zeros: yaml-cpp alone
+// read `seed: 010` as octal 8 and could not read `count: 08`.
+TEST(Experiment, PaddedWholeNumbersAreDecimal) {
+  const ExperimentSpec s =
+      parse_experiment("seed: 010\nobjects:\n  - model: x\n    count: 08\n", "/cfg/exp.yaml");
+  EXPECT_EQ(s.seed, 10u);
+  EXPECT_EQ(s.objects.at(0).count, 8);
+  EXPECT_EQ(parse_experiment(std::string(kMinimal) + "seed: 0x10\n", "/cfg/exp.yaml").seed, 16u);
+  EXPECT_EQ(parse_experiment(std::string(kMinimal) + "seed: 00\n", "/cfg/exp.yaml").seed, 0u);
+  EXPECT_NE(error_of(std::string(kMinimal) + "seed: 0a\n").find("seed: expected an integer, got '0a'"),
+            std::string::npos);
+  EXPECT_NE(error_of("objects:\n  - model: x\n    count: -05\n").find("objects[0].count: must be >= 0 and <= 10000, got -5"),
+            std::string::npos);
+}
+
 TEST(Experiment, ZeroObjectsIsAnError) {
   EXPECT_NE(error_of("objects:\n  - model: x\n    count: 0\n").find("zero objects"), std::string::npos);
   EXPECT_NE(error_of("objects: []\n").find("zero objects"), std::string::npos);

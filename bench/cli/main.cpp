@@ -29,6 +29,7 @@
 #include "pipeline/model/object_model.hpp"
 #include "pipeline/types/atomic_file.hpp"
 #include "pipeline/types/error.hpp"
+#include "pipeline/types/parse_id.hpp"
 
 namespace fs = std::filesystem;
 using namespace binpick;
@@ -213,6 +214,19 @@ void refuse_empty_and_non_finite_values(const CLI::App& app) {
       }
     }
   for (const CLI::App* sub : app.get_subcommands()) refuse_empty_and_non_finite_values(*sub);
+}
+
+// Every whole-number option is read in decimal, as the configs are:
+// CLI11 takes a leading 0 for octal (--seed 010 was seed 8, and --seed 08
+// "could not convert"). Hex (0x10) stays as CLI11 reads it.
+void read_whole_numbers_in_decimal(CLI::App& app) {
+  const CLI::Validator decimal([](std::string& v) { v = binpick::without_leading_zeros(v); return std::string(); },
+                               "", "decimal");
+  for (CLI::Option* opt : app.get_options()) {
+    const std::string type = opt->get_type_name();
+    if (type.rfind("UINT", 0) == 0 || type.rfind("INT", 0) == 0) opt->transform(decimal);
+  }
+  for (CLI::App* sub : app.get_subcommands([](CLI::App*) { return true; })) read_whole_numbers_in_decimal(*sub);
 }
 
 int main(int argc, char** argv) {
@@ -413,6 +427,7 @@ int main(int argc, char** argv) {
                "(choose it on a validation split, not a test set)")
       ->excludes(de_nms_opt);
 
+  read_whole_numbers_in_decimal(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

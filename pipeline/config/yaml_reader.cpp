@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "pipeline/types/error.hpp"
+#include "pipeline/types/parse_id.hpp"
 
 namespace binpick {
 
@@ -137,7 +138,8 @@ int64_t YamlMap::integer(const std::string& key, std::optional<int64_t> def, int
     const YAML::Node n = impl_->node[key];
     try {
       if (!n.IsScalar()) throw YAML::Exception(YAML::Mark(), "");
-      v = n.as<int64_t>();
+      // Read in decimal: yaml-cpp takes `seed: 010` for octal 8.
+      v = YAML::Node(without_leading_zeros(n.Scalar())).as<int64_t>();
     } catch (const YAML::Exception&) {
       throw make_error(where(key), "expected an integer, got " + scalar_text(n), "Write a whole number");
     }
