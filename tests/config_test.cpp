@@ -115,6 +115,25 @@ TEST(Experiment, PlaneDeltaReachesThePipeline) {
   EXPECT_NE(j.find("\"plane_delta_mm\":1.5"), std::string::npos) << j;
 }
 
+// YAML that yaml-cpp reads without a word, keeping one part of it: a key
+// twice (the first won), a second document (dropped) and a merge key.
+TEST(Experiment, DuplicateKeysSecondDocumentsAndMergeKeysAreRefused) {
+  EXPECT_NE(error_of(std::string(kMinimal) + "seed: 5\nseed: 6\n")
+                .find("exp.yaml:5:1: key 'seed' appears a second time in this map (first at line 4)"),
+            std::string::npos);
+  const std::string nested = error_of(std::string(kMinimal) + "bin:\n  wall_height_mm: 80\n  wall_height_mm: 90\n");
+  EXPECT_NE(nested.find("exp.yaml:6:3: key 'wall_height_mm' appears a second time"), std::string::npos) << nested;
+  const std::string item = error_of("objects:\n  - model: x\n    count: 1\n    count: 2\n");
+  EXPECT_NE(item.find("exp.yaml:4:5: key 'count' appears a second time"), std::string::npos) << item;
+  const std::string doc = error_of(std::string(kMinimal) + "---\nseed: 4\n");
+  EXPECT_NE(doc.find("exp.yaml:5:1: a second YAML document"), std::string::npos) << doc;
+  const std::string merge = error_of("base: &b\n  count: 3\nobjects:\n  - model: x\n    <<: *b\n");
+  EXPECT_NE(merge.find("exp.yaml:5:5: YAML merge keys (<<) are not supported"), std::string::npos) << merge;
+  // A document marker alone before or after the one document is fine.
+  EXPECT_EQ(parse_experiment("---\n" + std::string(kMinimal) + "seed: 4\n...\n", "/cfg/exp.yaml").seed, 4u);
+  EXPECT_EQ(parse_experiment(std::string(kMinimal) + "---\n", "/cfg/exp.yaml").seed, 1u);
+}
+
 // Whole numbers are decimal whatever their leading zeros: yaml-cpp alone
 // read `seed: 010` as octal 8 and could not read `count: 08`.
 TEST(Experiment, PaddedWholeNumbersAreDecimal) {

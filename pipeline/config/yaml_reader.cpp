@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <map>
 #include <set>
 #include <sstream>
 
@@ -41,6 +42,29 @@ std::string fmt(double v) {
   return s.str();
 }
 
+// What yaml-cpp reads without a word but a config cannot mean: a key twice
+// in one map (yaml-cpp keeps the first, so an appended `seed: 6` under
+// `seed: 5` did nothing) and a merge key, which it takes for a key named
+// "<<".
+void refuse_duplicate_and_merge_keys(const YAML::Node& n, const std::string& file) {
+  if (n.IsSequence())
+    for (const YAML::Node& e : n) refuse_duplicate_and_merge_keys(e, file);
+  if (!n.IsMap()) return;
+  std::map<std::string, YAML::Mark> seen;
+  for (const auto& kv : n) {
+    const std::string key = kv.first.IsScalar() ? kv.first.Scalar() : "";
+    if (key == "<<")
+      throw make_error(mark_str(file, kv.first.Mark()), "YAML merge keys (<<) are not supported",
+                       "Write the keys out in this map");
+    if (!key.empty() && !seen.emplace(key, kv.first.Mark()).second)
+      throw make_error(mark_str(file, kv.first.Mark()),
+                       "key '" + key + "' appears a second time in this map (first at line " +
+                           std::to_string(seen.at(key).line + 1) + ")",
+                       "Keep one of them");
+    refuse_duplicate_and_merge_keys(kv.second, file);
+  }
+}
+
 }  // namespace
 
 bool NumberRange::contains(double v) const {
@@ -56,10 +80,18 @@ std::string NumberRange::text() const {
 YamlMap YamlMap::load_string(const std::string& text, const std::string& file) {
   YAML::Node root;
   try {
-    root = YAML::Load(text);
+    // Every document, since YAML::Load reads the first alone and a `---`
+    // line dropped what followed it without a word.
+    const std::vector<YAML::Node> docs = YAML::LoadAll(text);
+    if (!docs.empty()) root = docs.front();
+    for (size_t i = 1; i < docs.size(); ++i)
+      if (!docs[i].IsNull())
+        throw make_error(mark_str(file, docs[i].Mark()), "a second YAML document (after a '---' line)",
+                         "A config is one document: merge the two or remove the '---'");
   } catch (const YAML::Exception& e) {
     throw make_error(mark_str(file, e.mark), "YAML syntax error: " + e.msg, "Fix the file's syntax");
   }
+  refuse_duplicate_and_merge_keys(root, file);
   if (!root.IsMap())
     throw make_error(file, "the top level must be a map of keys, got " + scalar_text(root),
                      "See assets/experiments/ for examples");
