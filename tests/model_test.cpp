@@ -241,6 +241,31 @@ TEST(ObjectModel, AnyAssimpMeshWorksWithItsOwnYaml) {
   EXPECT_EQ(m.collision, CollisionMethod::ConvexHull);
 }
 
+// A part exported in metres (the 10 x 20 x 30 mm box above, as CAD and ROS
+// tools often write it) is refused with the key that reads it, and loads
+// with `mesh_units: m` as the same box in mm.
+TEST(ObjectModel, AMeshInMetresIsRefusedAndReadWithItsUnit) {
+  const fs::path d = temp_dir("metres");
+  write(d / "box.obj",
+        "v 0 0 0\nv 0.01 0 0\nv 0.01 0.02 0\nv 0 0.02 0\nv 0 0 0.03\nv 0.01 0 0.03\nv 0.01 0.02 0.03\nv 0 0.02 0.03\n"
+        "f 1 3 2\nf 1 4 3\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\nf 2 3 7\nf 2 7 6\nf 3 4 8\nf 3 8 7\nf 4 1 5\nf 4 5 8\n");
+  const std::string yaml = "class_name: box\nmesh: box.obj\nphysics:\n  mass_g: 12\n  collision: convex_hull\n";
+  write(d / "object.yaml", yaml);
+  const std::string e = binpick::test::error_of([&] { load_object_model(d); });
+  EXPECT_NE(e.find((d / "box.obj").string() + ": mesh is only 0.030000 mm across: too small to pick"),
+            std::string::npos) << e;
+  EXPECT_NE(e.find("set `mesh_units: m` in its object.yaml"), std::string::npos) << e;
+  write(d / "object.yaml", yaml + "mesh_units: m\n");
+  const ObjectModel m = load_object_model(d);  // within assimp's float vertices (0.03 m is 29.9999993 mm)
+  EXPECT_NEAR(m.volume_mm3, 6000, 1e-3);
+  EXPECT_NEAR(m.diameter_mm, std::sqrt(100.0 + 400 + 900), 1e-5);
+  EXPECT_NEAR(mesh_bbox(m.mesh).max().z(), 30, 1e-5);
+  write(d / "object.yaml", yaml + "mesh_units: ft\n");
+  const std::string unit = binpick::test::error_of([&] { load_object_model(d); });
+  EXPECT_NE(unit.find("object.yaml:6:13: mesh_units: unknown unit 'ft'. Use mm, cm, m or inch"), std::string::npos)
+      << unit;
+}
+
 // Each bad mesh gives an Error that names the file.
 class BadMesh : public ::testing::TestWithParam<std::tuple<std::string, std::string, std::string>> {};
 
@@ -269,7 +294,9 @@ INSTANTIATE_TEST_SUITE_P(
                         "not finite"),
         std::make_tuple("flat.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\nf 2 4 3\n", "degenerate"),
         std::make_tuple("huge.obj", "v 0 0 0\nv 20000 0 0\nv 0 20000 0\nv 0 0 20000\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n",
-                        "absurdly large")),
+                        "absurdly large"),
+        std::make_tuple("metres.obj", "v 0 0 0\nv 0.05 0 0\nv 0 0.05 0\nv 0 0 0.05\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n",
+                        "too small to pick")),
     [](const auto& info) { return fs::path(std::get<0>(info.param)).stem().string(); });
 
 TEST(ObjectModel, YamlErrorsNameFileAndKey) {

@@ -166,6 +166,12 @@ void validate_mesh(const Mesh& mesh, const std::string& source) {
     throw make_error(source, "mesh is absurdly large: " + std::to_string(size.maxCoeff()) +
                                  " mm across (over 10 m)",
                      "binpick meshes are in millimetres; rescale the part");
+  // A part exported in metres reads 1000 times too small, and loaded
+  // without a word as a speck under one Kinect pixel.
+  if (size.maxCoeff() < 1.0)
+    throw make_error(source, "mesh is only " + std::to_string(size.maxCoeff()) + " mm across: too small to pick",
+                     "binpick meshes are in millimetres, as BOP's are; for a mesh exported in metres set "
+                     "`mesh_units: m` in its object.yaml");
   if (size.minCoeff() < 1e-3 || mesh_area(mesh) < 1e-6)
     throw make_error(source, "mesh is degenerate (flat or zero area, extent " +
                                  std::to_string(size.minCoeff()) + " mm)",

@@ -50,11 +50,13 @@ Mesh make_box_mesh(const Eigen::Vector3d& lo, const Eigen::Vector3d& hi);
 void append(Mesh& a, const Mesh& b);
 
 // Throws binpick::Error naming `source` if the mesh is empty, has
-// non-finite vertices or bad indices, is degenerate, or is absurdly large (> 10 m).
+// non-finite vertices or bad indices, is degenerate, is absurdly large
+// (> 10 m), or is under 1 mm across (a part exported in metres).
 void validate_mesh(const Mesh& mesh, const std::string& source);
 
-// Reads PLY / STL / OBJ (anything assimp reads) and validates it.
-Mesh load_mesh(const std::filesystem::path& file);
+// Reads PLY / STL / OBJ (anything assimp reads), scales its vertices by
+// `to_mm` (1000 for a file in metres) and validates it.
+Mesh load_mesh(const std::filesystem::path& file, double to_mm = 1.0);
 
 // ASCII PLY as BOP models use (x y z float, vertex_indices), deterministic.
 std::string mesh_to_ply(const Mesh& mesh, const std::string& comment);

@@ -10,7 +10,7 @@
 
 namespace binpick {
 
-Mesh load_mesh(const std::filesystem::path& file) {
+Mesh load_mesh(const std::filesystem::path& file, double to_mm) {
   const std::string where = file.string();
   std::error_code ec;
   if (!std::filesystem::is_regular_file(file, ec))
@@ -30,7 +30,7 @@ Mesh load_mesh(const std::filesystem::path& file) {
     if (!(am->mPrimitiveTypes & aiPrimitiveType_TRIANGLE)) continue;
     const int base = static_cast<int>(mesh.vertices.size());
     for (unsigned i = 0; i < am->mNumVertices; ++i)
-      mesh.vertices.emplace_back(am->mVertices[i].x, am->mVertices[i].y, am->mVertices[i].z);
+      mesh.vertices.emplace_back(to_mm * Eigen::Vector3d(am->mVertices[i].x, am->mVertices[i].y, am->mVertices[i].z));
     for (unsigned i = 0; i < am->mNumFaces; ++i) {
       const aiFace& f = am->mFaces[i];
       if (f.mNumIndices != 3) continue;

@@ -3,6 +3,7 @@
 #include <cctype>
 #include <cmath>
 #include <cstdio>
+#include <map>
 #include <sstream>
 
 #include "pipeline/config/yaml_reader.hpp"
@@ -225,6 +226,11 @@ ObjectModel load_object_model(const fs::path& dir_or_yaml) {
                        "Give the class a plain name, e.g. class_name: my_ring");
   const std::string mesh_file = y.string("mesh", std::nullopt);
   m.mesh_path = yaml.parent_path() / mesh_file;
+  // CAD and ROS tools often export in metres; binpick works in mm.
+  const std::map<std::string, double> units = {{"mm", 1.0}, {"cm", 10.0}, {"m", 1000.0}, {"inch", 25.4}};
+  const std::string unit = y.string("mesh_units", std::string("mm"));
+  if (!units.count(unit))
+    throw make_error(y.where("mesh_units"), "unknown unit '" + unit + "'", "Use mm, cm, m or inch");
   if (y.has("shape")) {
     YamlMap s = y.map("shape");
     const std::string type = s.string("type", std::nullopt);
@@ -242,7 +248,7 @@ ObjectModel load_object_model(const fs::path& dir_or_yaml) {
     }
     m.ring = r;
   }
-  m.mesh = load_mesh(m.mesh_path);
+  m.mesh = load_mesh(m.mesh_path, units.at(unit));
   const MassProperties mp = mass_properties(m.mesh);
   if (mp.volume_mm3 < 0)
     throw make_error(m.mesh_path.string(), "mesh faces point inwards (negative volume)",
