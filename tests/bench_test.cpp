@@ -176,6 +176,30 @@ TEST(PipelineParamsFor, FollowTheConfigAndKeepTheRest) {
   EXPECT_EQ(pipeline_params_for(circ, base).reg.silhouette_sigma_mm, 0.0);
 }
 
+// The shipped detectors look where their configs' bins lie; with a larger
+// bin the camera stands higher and the hex model sees 45 % of it (a bench
+// of one such pile left 5 of 30 rings in the bin, no error).
+TEST(DetectorArea, TheShippedDetectorsFitTheirConfigsAndAnotherBinIsSaid) {
+  const fs::path root = fs::path(BINPICK_SOURCE_DIR) / "assets";
+  for (const char* ring : {"hex_ring", "circular_ring"}) {
+    const ExperimentSpec spec =
+        load_experiment(root / "experiments" / (std::string("paper_") + (ring[0] == 'h' ? "hex" : "circular") + ".yaml"));
+    const auto det = make_detector(spec.bench.detector, load_models(spec), encode_params_for(spec), true, nullptr);
+    EXPECT_EQ(detector_area_mismatch(*det, spec.bench.detector, spec), "") << ring;
+  }
+  ExperimentSpec big = load_experiment(root / "experiments/paper_hex.yaml");
+  big.bin.inner_x_mm = 400;
+  big.bin.inner_y_mm = 300;
+  const auto det = make_detector(big.bench.detector, load_models(big), encode_params_for(big), true, nullptr);
+  const std::string w = detector_area_mismatch(*det, "yolo:hex", big);
+  EXPECT_NE(w.find("yolo:hex was trained on frames whose bin lies at 171 140 169 x 132 px (its roi.txt); "
+                   "paper_hex's bin lies at 128 109 255 x 194 px, 45 % of it inside that area"),
+            std::string::npos) << w;
+  // Other detectors look at the whole frame.
+  const auto geo = make_detector("geometric", load_models(big), encode_params_for(big), true, nullptr);
+  EXPECT_EQ(detector_area_mismatch(*geo, "geometric", big), "");
+}
+
 TEST(PickLoop, OracleOnASeededPileIsAllTruePositives) {
   const fs::path out = temp("oracle");
   const auto totals = run_bench(oracle_options(pile_config("circular_ring", 6, 4), out));

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <map>
+#include <set>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -293,6 +294,10 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
   run.detector = detector_override.empty() ? spec.bench.detector : detector_override;
   OracleDetector* oracle = nullptr;
   const auto detector = make_detector(run.detector, models, pp.encode, true, &oracle);
+  if (const std::string w = detector_area_mismatch(*detector, run.detector, spec); !w.empty()) {
+    static std::set<std::string> told;  // once, not once per --sweep variant
+    if (told.insert(w).second) std::fprintf(stderr, "binpick: warning: %s\n", w.c_str());
+  }
   const Pipeline pipe(models.models, detector, pp);
   std::vector<std::vector<metrics::SymTransform>> syms;
   for (const auto& m : models.models) syms.push_back(metrics::symmetry_transforms(m.symmetries));

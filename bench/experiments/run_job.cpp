@@ -140,6 +140,24 @@ std::shared_ptr<Detector> make_detector(const std::string& name, const Experimen
   throw make_error("--detector " + name, "unknown detector", "Use yolo:MODEL_DIR, geometric or oracle");
 }
 
+std::string detector_area_mismatch(const Detector& detector, const std::string& name, const ExperimentSpec& spec) {
+  const auto* yolo = dynamic_cast<const YoloDetector*>(&detector);
+  if (!yolo || yolo->roi().empty()) return "";
+  const cv::Rect trained = yolo->roi(), bin = bin_roi(spec);
+  if (trained == bin) return "";
+  const auto rect = [](const cv::Rect& r) {
+    return std::to_string(r.x) + " " + std::to_string(r.y) + " " + std::to_string(r.width) + " x " +
+           std::to_string(r.height) + " px";
+  };
+  const double inside = bin.area() > 0 ? 100.0 * (trained & bin).area() / bin.area() : 0;
+  char pct[16];
+  std::snprintf(pct, sizeof(pct), "%.0f %%", inside);
+  return name + " was trained on frames whose bin lies at " + rect(trained) + " (its roi.txt); " + spec.name +
+         "'s bin lies at " + rect(bin) + ", " + pct +
+         " of it inside that area. Rings outside it go undetected, and rings of another size in pixels are detected "
+         "worse. Train a detector on this config's frames (binpick dataset --config ..., then binpick train)";
+}
+
 RunReport run_pipeline_job(const RunOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   const SourceSpec source = parse_source(o.source);
@@ -175,6 +193,9 @@ RunReport run_pipeline_job(const RunOptions& o) {
   const PipelineParams pp = pipeline_params_for(spec, o.pipeline);
   OracleDetector* oracle = nullptr;
   const std::shared_ptr<Detector> detector = make_detector(o.detector, models, pp.encode, sim, &oracle);
+  if (sim)  // a recording's camera may stand anywhere over its bin
+    if (const std::string w = detector_area_mismatch(*detector, o.detector, spec); !w.empty())
+      std::fprintf(stderr, "binpick: warning: %s\n", w.c_str());
   const Pipeline pipe(models.models, detector, pp);
 
   RunReport rep;

@@ -62,6 +62,13 @@ PipelineParams pipeline_params_for(const ExperimentSpec& spec, PipelineParams ba
 std::shared_ptr<Detector> make_detector(const std::string& name, const ExperimentModels& models,
                                         const EncodeParams& encode, bool has_ground_truth, OracleDetector** oracle);
 
+// "" when the detector looks where the config's bin lies, else why not: a
+// YOLO model sees only its roi.txt (the working area of the frames it was
+// trained on), so with another bin or camera it misses the rings outside
+// that area, without an error. `binpick bench` and `run --source sim:`
+// print it as a warning.
+std::string detector_area_mismatch(const Detector& detector, const std::string& name, const ExperimentSpec& spec);
+
 // The IR image (ch2) cropped to the bin's ch3 foreground and enlarged 3x,
 // with the boxes (yellow) and the model's vertices at the estimated pose
 // (green; red label: no pose).
