@@ -718,6 +718,27 @@ TEST(PickLoop, PoolPrefersVerifiedThenSoftFailures) {
   EXPECT_TRUE(pick_pool({}).empty());
 }
 
+// A sweep's variants each change one setting of the command's own: its
+// --detector, pipeline switches, noise scale and --capture-frames. Before,
+// a sweep dropped them without a word (`--sweep all --no-plane` ran with the
+// plane stage, and with each config's detector).
+TEST(PickLoop, ASweepChangesOneSettingOfTheCommandsOwn) {
+  const fs::path cfg = pile_config("hex_ring", 6, 4);
+  BenchOptions plain = oracle_options(cfg, temp("sweep_plain"));
+  plain.pipeline.plane.enabled = false;
+  run_bench(plain);
+  BenchOptions swept = plain;
+  swept.out = temp("sweep_default"), swept.sweep = "default";
+  run_bench(swept);
+  const std::string picks = read_file(scratch("sweep_plain") / "per_pick.csv");
+  EXPECT_EQ(picks, read_file(scratch("sweep_default") / "per_pick.csv"));
+  const std::string table = read_file(scratch("sweep_default") / "sweep.md");
+  EXPECT_NE(table.find("| default | small_hex_ring | oracle |"), std::string::npos) << table;
+  // The plane stage was off in both: with it the poses differ.
+  run_bench(oracle_options(cfg, temp("sweep_with_plane")));
+  EXPECT_NE(picks, read_file(scratch("sweep_with_plane") / "per_pick.csv"));
+}
+
 TEST(PickLoop, BadInputIsAClearErrorAndWritesNothing) {
   const fs::path cfg = pile_config("hex_ring", 3, 1), out = temp("bad");
   BenchOptions o = oracle_options(cfg, out);

@@ -207,6 +207,10 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"RunNoRecordedScene", "run --source file:{BASE}/cfg --config {CFG} --out {OUT}",
                 two_hex_rings(),
                 "no BOP scene here"},
+        BadCase{"RunScenesOfALiveSource", "run --source kinect --config {CFG} --scenes 2 --out {OUT}", two_hex_rings(),
+                "--scenes 2: a live source is one scene"},
+        BadCase{"RunKinectPipelineOnSim", "run --source sim:{CFG} --kinect-pipeline cpu --out {OUT}", two_hex_rings(),
+                "--kinect-pipeline: is for --source kinect"},
         BadCase{"SceneSeedNegative", "scene --config {CFG} --seed -1 --out {OUT}", two_hex_rings(),
                 "--seed -1: is not a whole number from 0 to 18446744073709551615"},
         BadCase{"BenchSeedPastInt64", "bench --config {CFG} --seed 99999999999999999999 --out {OUT}", two_hex_rings(),
@@ -423,14 +427,23 @@ TEST(Cli, RunReplaysARecordedBopScene) {
   const fs::path base = fresh("run_file");
   const fs::path cfg = base / "small.yaml", ds = base / "ds", out = base / "out";
   write(cfg, kSmallHex);
-  ASSERT_EQ(run("dataset --config " + cfg.string() + " --scenes 1 --frames-per-scene 2 --format bop --no-progress --out " +
+  ASSERT_EQ(run("dataset --config " + cfg.string() + " --scenes 2 --frames-per-scene 2 --format bop --no-progress --out " +
                 ds.string()).exit_code, 0);
   const CmdResult r = run("run --source file:" + ds.string() + " --config " + cfg.string() +
                           " --detector geometric --overlays 0 --out " + out.string());
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const std::string frames = binpick::read_file(out / "frames.jsonl");
-  EXPECT_EQ(lines(frames), 2);
-  EXPECT_NE(frames.find("\"scene_id\":0,\"im_id\":1"), std::string::npos) << frames;
+  EXPECT_EQ(lines(frames), 4);
+  EXPECT_NE(frames.find("\"scene_id\":1,\"im_id\":1"), std::string::npos) << frames;
+  // --scenes and --frames take the first ones of a recording (they were
+  // dropped without a word: every frame ran).
+  const fs::path first = base / "first";
+  const CmdResult f = run("run --source file:" + ds.string() + " --config " + cfg.string() +
+                          " --scenes 1 --frames 1 --detector geometric --overlays 0 --out " + first.string());
+  ASSERT_EQ(f.exit_code, 0) << f.output;
+  const std::string one = binpick::read_file(first / "frames.jsonl");
+  EXPECT_EQ(lines(one), 1);
+  EXPECT_EQ(one.rfind("{\"scene_id\":0,\"im_id\":0,", 0), 0u) << one;
 }
 
 // A still bin recorded for several frames is replayed --fuse frames per

@@ -292,9 +292,10 @@ int main(int argc, char** argv) {
   run->add_option("--detector", ropt.detector, "yolo:MODEL_DIR, geometric or oracle (sim only)")->capture_default_str();
   run->add_option("--config", ropt.config, "Experiment YAML for file sources (objects, working area)");
   run->add_option("--out", ropt.out, "Output folder (new or empty)")->required();
-  run->add_option("--scenes", ropt.scenes, "sim: number of piles")->capture_default_str();
-  run->add_option("--frames", ropt.frames_per_scene, "sim: frames per pile, along a pick sequence; kinect: live frames")
-      ->capture_default_str();
+  run->add_option("--scenes", ropt.scenes, "sim: number of piles (default 1); file: the first N scene folders (default all)");
+  run->add_option("--frames", ropt.frames_per_scene,
+                  "sim: frames per pile, along a pick sequence (default 5); kinect: live frames (default 5); "
+                  "file: the first N pipeline runs of each scene (default all)");
   run->add_option("--fuse", ropt.fuse,
                   "kinect, file: consecutive frames of a still bin per pipeline run, fused by their per-pixel median")
       ->capture_default_str();
@@ -302,7 +303,7 @@ int main(int argc, char** argv) {
                   "kinect, file: (fused) frames of a still bin per pipeline run; each pose is averaged with the same "
                   "object's poses in them")
       ->capture_default_str();
-  run->add_option("--kinect-pipeline", ropt.kinect.pipeline, "kinect: libfreenect2's depth decoding, cpu | opengl | opencl | cuda")
+  auto* run_kinect_pipeline = run->add_option("--kinect-pipeline", ropt.kinect.pipeline, "kinect: libfreenect2's depth decoding, cpu | opengl | opencl | cuda")
       ->capture_default_str();
   run->add_option("--overlays", ropt.overlays, "Overlay PNGs for the first N frames")->capture_default_str();
   run->add_option("--search", search, "Depth filter search: fast or naive (the paper's loop)")->capture_default_str();
@@ -348,7 +349,8 @@ int main(int argc, char** argv) {
   bn->add_option("--seed", bopt.seed, "Seed of the piles (default: each config's seed); another one gives held-out piles");
   bn->add_option("--noise-scale", bopt.noise_scale, "x every sensor noise effect")->capture_default_str();
   bn->add_option("--sweep", bopt.sweep, "Ablations: all, or a comma list of default, depth_only, ir_only, "
-                                        "no_filter, no_plane, no_verify, geometric, oracle, noise_0, noise_0.5, noise_2, noise_4");
+                                        "no_filter, no_plane, no_verify, geometric, oracle, noise_0, noise_0.5, noise_2, noise_4, "
+                                        "capture_5; each changes one setting of this command's");
   bn->add_option("--overlays", bopt.overlays, "TP and FP overlay PNGs each")->capture_default_str();
   bn->add_option("--search", b_search, "Depth filter search: fast or naive")->capture_default_str();
   bn->add_flag("--no-filter", b_no_filter, "Ablation: no depth filter");
@@ -439,6 +441,8 @@ int main(int argc, char** argv) {
     if (sc->parsed()) return scene_cmd(scene_args.config, scene_args.seed, scene_args.out);
     if (rd->parsed()) return render_frame(render_args.config, render_args.seed, render_args.out);
     if (run->parsed()) {
+      if (run_kinect_pipeline->count() && ropt.source.rfind("kinect", 0) != 0)
+        throw make_error("--kinect-pipeline", "is for --source kinect", "Leave it out for recorded and simulated frames");
       apply_ablations(ropt.pipeline, search, method, channels, no_filter, no_plane, no_verify);
       const RunReport r = run_pipeline_job(ropt);
       const double n = std::max(1, r.frames);

@@ -7,7 +7,6 @@
 #include <cmath>
 #include <cstdio>
 #include <map>
-#include <set>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -294,10 +293,7 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
   run.detector = detector_override.empty() ? spec.bench.detector : detector_override;
   OracleDetector* oracle = nullptr;
   const auto detector = make_detector(run.detector, models, pp.encode, true, &oracle);
-  if (const std::string w = detector_area_mismatch(*detector, run.detector, spec); !w.empty()) {
-    static std::set<std::string> told;  // once, not once per --sweep variant
-    if (told.insert(w).second) std::fprintf(stderr, "binpick: warning: %s\n", w.c_str());
-  }
+  if (const std::string w = detector_area_mismatch(*detector, run.detector, spec); !w.empty()) warn_once(w);
   const Pipeline pipe(models.models, detector, pp);
   std::vector<std::vector<metrics::SymTransform>> syms;
   for (const auto& m : models.models) syms.push_back(metrics::symmetry_transforms(m.symmetries));
@@ -686,31 +682,23 @@ PickScore score_pick(const ObjectEstimate& e, const scene::FrameGroundTruth& gt,
 }
 
 std::vector<BenchVariant> bench_variants() {
+  using P = PipelineParams;
+  const auto same = [](P&) {};
   std::vector<BenchVariant> v;
-  v.push_back({"default", "", 1, {}});
-  BenchVariant b{"depth_only", "", 1, {}};
-  b.pipeline.channels = PipelineParams::Channels::DepthOnly;
-  v.push_back(b);
-  b = {"ir_only", "", 1, {}};
-  b.pipeline.channels = PipelineParams::Channels::IrOnly;
-  v.push_back(b);
-  b = {"no_filter", "", 1, {}};
-  b.pipeline.filter.enabled = false;
-  v.push_back(b);
-  b = {"no_plane", "", 1, {}};
-  b.pipeline.plane.enabled = false;
-  v.push_back(b);
-  b = {"no_verify", "", 1, {}};
-  b.pipeline.verify.enabled = false;
-  v.push_back(b);
-  v.push_back({"geometric", "geometric", 1, {}});
-  v.push_back({"oracle", "oracle", 1, {}});
+  v.push_back({"default", "", 1, same, 0});
+  v.push_back({"depth_only", "", 1, [](P& p) { p.channels = P::Channels::DepthOnly; }, 0});
+  v.push_back({"ir_only", "", 1, [](P& p) { p.channels = P::Channels::IrOnly; }, 0});
+  v.push_back({"no_filter", "", 1, [](P& p) { p.filter.enabled = false; }, 0});
+  v.push_back({"no_plane", "", 1, [](P& p) { p.plane.enabled = false; }, 0});
+  v.push_back({"no_verify", "", 1, [](P& p) { p.verify.enabled = false; }, 0});
+  v.push_back({"geometric", "geometric", 1, same, 0});
+  v.push_back({"oracle", "oracle", 1, same, 0});
   for (const double s : {0.0, 0.5, 2.0, 4.0}) {
     char name[32];
     std::snprintf(name, sizeof(name), "noise_%g", s);
-    v.push_back({name, "", s, {}});
+    v.push_back({name, "", s, same, 0});
   }
-  v.push_back({"capture_5", "", 1, {}, 5});
+  v.push_back({"capture_5", "", 1, same, 5});
   return v;
 }
 
@@ -813,7 +801,7 @@ std::vector<BenchTotals> run_bench(const BenchOptions& o) {
 
   std::vector<BenchVariant> variants;
   if (o.sweep.empty()) {
-    variants.push_back({"", o.detector, o.noise_scale, o.pipeline, o.capture_frames});
+    variants.push_back({"", "", 1, [](PipelineParams&) {}, 0});
   } else {
     const auto known = bench_variants();
     std::stringstream ss(o.sweep);
@@ -833,8 +821,11 @@ std::vector<BenchTotals> run_bench(const BenchOptions& o) {
   for (const auto& v : variants)
     for (const auto& c : o.configs) {
       const ExperimentModels models = load_models(load_experiment(c));
+      PipelineParams pipeline = o.pipeline;
+      v.change(pipeline);
       runs.push_back({v.name, models.models.front().class_name,
-                      run_config(c, o, v.detector, v.noise_scale, v.pipeline, v.capture_frames,
+                      run_config(c, o, v.detector.empty() ? o.detector : v.detector, o.noise_scale * v.noise_scale,
+                                 pipeline, v.capture_frames > 0 ? v.capture_frames : o.capture_frames,
                                  o.sweep.empty() ? o.overlays : 0)});
     }
   if (!o.shard) return write_report(o.out, o.command, o.sweep, runs);

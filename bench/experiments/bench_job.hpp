@@ -51,6 +51,7 @@
 // Written at the end, atomically per file; a failed run leaves nothing.
 #include <cmath>
 #include <filesystem>
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -141,16 +142,18 @@ struct BenchOptions {
   std::vector<std::filesystem::path> merge;
 };
 
+// One setting changed from the command's own (its --detector, noise scale,
+// pipeline options and --capture-frames, or the configs' where it gives
+// none), so `--sweep default` is the command without --sweep.
 struct BenchVariant {
   std::string name;       // e.g. "no_filter"
-  std::string detector;   // "" = the config's
-  double noise_scale = 1;
-  PipelineParams pipeline;
-  int capture_frames = 0;  // frames fused per pick; 0 = the config's (BenchOptions::capture_frames without --sweep)
+  std::string detector;   // "" = the command's
+  double noise_scale = 1;  // x the command's --noise-scale
+  std::function<void(PipelineParams&)> change = [](PipelineParams&) {};
+  int capture_frames = 0;  // frames fused per pick; 0 = the command's
 };
 // default, depth_only, ir_only, no_filter, no_plane, no_verify, geometric,
-// oracle, noise_0, noise_0.5, noise_2, noise_4, capture_5 (the yolo detector
-// is the default's).
+// oracle, noise_0, noise_0.5, noise_2, noise_4, capture_5.
 std::vector<BenchVariant> bench_variants();
 
 struct BenchTotals {

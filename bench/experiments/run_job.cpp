@@ -3,7 +3,9 @@
 #include <cctype>
 #include <chrono>
 #include <cstdio>
+#include <limits>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
@@ -115,6 +117,11 @@ PipelineParams pipeline_params_for(const ExperimentSpec& spec, PipelineParams ba
   return base;
 }
 
+void warn_once(const std::string& message) {
+  static std::set<std::string> told;
+  if (told.insert(message).second) std::fprintf(stderr, "binpick: warning: %s\n", message.c_str());
+}
+
 std::shared_ptr<Detector> make_detector(const std::string& name, const ExperimentModels& models,
                                         const EncodeParams& encode, bool has_ground_truth, OracleDetector** oracle) {
   if (name == "geometric") {
@@ -135,6 +142,13 @@ std::shared_ptr<Detector> make_detector(const std::string& name, const Experimen
       throw make_error(name, "the detector has " + std::to_string(y->class_names().size()) +
                                  " classes, the experiment " + std::to_string(models.models.size()) + " objects",
                        "Use a detector trained for these objects");
+    // Box class i is posed as object i; names that differ are most often
+    // the other ring's model (a transfer test is the exception).
+    for (size_t i = 0; i < models.models.size(); ++i)
+      if (y->class_names()[i] != models.models[i].class_name)
+        warn_once(name + ": its class " + std::to_string(i) + " is '" + y->class_names()[i] +
+                  "', the experiment's object " + std::to_string(i) + " is '" + models.models[i].class_name +
+                  "': its boxes are posed as that object. Use the detector trained for these objects");
     return y;
   }
   throw make_error("--detector " + name, "unknown detector", "Use yolo:MODEL_DIR, geometric or oracle");
@@ -171,8 +185,13 @@ RunReport run_pipeline_job(const RunOptions& o) {
   if (o.out.empty()) throw make_error("--out", "missing", "Pass an output folder");
   check_new_output_folder(o.out);  // before any work: a run must not fail only at its end
   std::error_code ec;
-  if (o.scenes < 1 || o.frames_per_scene < 1)
-    throw make_error("--scenes / --frames", "must be >= 1", "");
+  if (o.scenes < 0 || o.frames_per_scene < 0)
+    throw make_error("--scenes / --frames", "must be >= 0", "Leave them out, or 0, for the source's default");
+  if (kinect && o.scenes > 0)
+    throw make_error("--scenes " + std::to_string(o.scenes), "a live source is one scene",
+                     "Leave --scenes out; --frames sets how many live frames");
+  const int scenes_wanted = o.scenes > 0 ? o.scenes : sim ? 1 : std::numeric_limits<int>::max();
+  const int frames_wanted = o.frames_per_scene > 0 ? o.frames_per_scene : file ? std::numeric_limits<int>::max() : 5;
   if (o.overlays < 0) throw make_error("--overlays " + std::to_string(o.overlays), "must be >= 0", "Use 0 for none");
   if (o.fuse < 1) throw make_error("--fuse " + std::to_string(o.fuse), "must be >= 1", "Use 1 for one frame");
   if (o.fuse > 1 && sim)
@@ -194,8 +213,7 @@ RunReport run_pipeline_job(const RunOptions& o) {
   OracleDetector* oracle = nullptr;
   const std::shared_ptr<Detector> detector = make_detector(o.detector, models, pp.encode, sim, &oracle);
   if (sim)  // a recording's camera may stand anywhere over its bin
-    if (const std::string w = detector_area_mismatch(*detector, o.detector, spec); !w.empty())
-      std::fprintf(stderr, "binpick: warning: %s\n", w.c_str());
+    if (const std::string w = detector_area_mismatch(*detector, o.detector, spec); !w.empty()) warn_once(w);
   const Pipeline pipe(models.models, detector, pp);
 
   RunReport rep;
@@ -318,19 +336,20 @@ RunReport run_pipeline_job(const RunOptions& o) {
   };
 
   if (sim) {
-    SimSource src(spec, models, o.scenes, o.frames_per_scene);
+    SimSource src(spec, models, scenes_wanted, frames_wanted);
     Frame f;
     scene::FrameGroundTruth gt;
     while (src.next(f, gt)) process(src.scene_index(), src.frame_index(), {f}, &gt);
   } else if (live) {
     // Live frames as they come, one after another (scene 0), fuse x average per run.
-    for (int k = 0; k < o.frames_per_scene; ++k) {
+    for (int k = 0; k < frames_wanted; ++k) {
       std::vector<Frame> still;
       for (size_t j = 0; j < per_run * runs_per_image; ++j) still.push_back(live->next());
       process(0, k, still, nullptr);
     }
   } else {
-    const std::vector<fs::path> scenes = scene_folders(src_path);
+    std::vector<fs::path> scenes = scene_folders(src_path);
+    if (scenes.size() > static_cast<size_t>(scenes_wanted)) scenes.resize(static_cast<size_t>(scenes_wanted));
     for (size_t s = 0; s < scenes.size(); ++s) {
       FileSource src(scenes[s]);
       // Images in id order, fuse x average at a time (the first one's id);
@@ -342,7 +361,7 @@ RunReport run_pipeline_job(const RunOptions& o) {
                          std::to_string(ids.size()) + " frames, fewer than --fuse " + std::to_string(o.fuse) +
                              (o.average > 1 ? " x --average " + std::to_string(o.average) : ""),
                          "Record more frames of the still bin, or lower --fuse or --average");
-      for (size_t k = 0; k + n <= ids.size(); k += n) {
+      for (size_t k = 0; k + n <= ids.size() && k / n < static_cast<size_t>(frames_wanted); k += n) {
         std::vector<Frame> still;
         for (size_t j = 0; j < n; ++j) still.push_back(src.read(ids[k + j]));
         process(scene_number(scenes[s], int(s)), ids[k], still, nullptr);

@@ -26,8 +26,11 @@ struct RunOptions {
   std::string detector = "geometric";  // yolo:MODEL_DIR | geometric | oracle (sim only)
   std::filesystem::path config;        // file sources: the experiment (objects, working area)
   std::filesystem::path out;
-  int scenes = 1;            // sim: piles
-  int frames_per_scene = 5;  // sim: frames along a pick sequence; kinect: live frames
+  // 0: the source's default. sim: piles (1) and frames along each one's
+  // pick sequence (5); file: the first N scene folders and the first N
+  // pipeline runs of each (all); kinect: live frames (5), one scene.
+  int scenes = 0;
+  int frames_per_scene = 0;
   Freenect2Params kinect;    // kinect: the device (a serial in --source wins)
   // kinect, file: each pipeline run takes this many consecutive frames of a
   // still bin, fused by their per-pixel median (pipeline/sources/
@@ -57,8 +60,13 @@ class OracleDetector;
 // its `pipeline:` keys. `binpick run` and `binpick bench` both use it.
 PipelineParams pipeline_params_for(const ExperimentSpec& spec, PipelineParams base);
 
+// "binpick: warning: MESSAGE" on stderr, once per message in a process
+// (not once per --sweep variant).
+void warn_once(const std::string& message);
+
 // A detector by name: yolo:MODEL_DIR | geometric | oracle (needs ground
 // truth; *oracle is set to it so that the caller can feed it each frame).
+// A YOLO model whose class names are not the objects' is warned about.
 std::shared_ptr<Detector> make_detector(const std::string& name, const ExperimentModels& models,
                                         const EncodeParams& encode, bool has_ground_truth, OracleDetector** oracle);
 
