@@ -579,10 +579,16 @@ int main(int argc, char** argv) {
       parse_formats(formats, dopt);
       parse_shard(shard, dopt);
       const DatasetReport r = run_dataset(dopt);
+      std::string finished;  // what the last scene's run writes, of the chosen formats
+      if (r.finalized) {
+        for (const auto& [on, what] : {std::pair{dopt.coco, "COCO"}, std::pair{dopt.darknet, "Darknet lists"},
+                                       std::pair{dopt.bop, "models / BOP targets"}})
+          if (on) finished += std::string(finished.empty() ? "" : " / ") + what;
+        finished = "; all scenes done, " + finished + " written";
+      }
       std::printf("dataset %s: %d frames written, %d already done, %d scenes in shard %s, %.1f s (%.2f frames/s)%s\n",
                   dopt.out.c_str(), r.frames_written, r.frames_skipped, r.scenes_in_shard, shard.c_str(), r.wall_s,
-                  r.frames_written / std::max(r.wall_s, 1e-9),
-                  r.finalized ? "; all scenes done, COCO / Darknet lists / models / BOP targets written" : "");
+                  r.frames_written / std::max(r.wall_s, 1e-9), finished.c_str());
       std::printf("  time: physics %.1f s, render + ground truth %.1f s, writing %.1f s (%.1f frames/s)\n", r.physics_s,
                   r.render_s, r.write_s, r.frames_written / std::max(r.write_s, 1e-9));
       return 0;
