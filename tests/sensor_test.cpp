@@ -369,6 +369,126 @@ TEST(Sensor, EdgePixelSpreadOfAStraightEdge) {
   EXPECT_GT(wide, kinect + 0.2);
 }
 
+// libfreenect2's joint bilateral filter (ToFParams::bilateral_filter). A
+// plane stays exact; its noise becomes the kernel's weighted mean over 3x3:
+// sd x sqrt(sum k^2) / sum k = 0.334, and horizontal neighbours share 0.678
+// of it (the kernel products over their 6 common pixels / sum k^2).
+TEST(Sensor, BilateralFilterKeepsAPlaneAndAveragesItsNoiseOver3x3) {
+  PlaneRig rig(1000, 0, 1.0f);
+  ToFParams exact = ToFParams::exact();
+  exact.bilateral_filter.enabled = true;
+  const SensorFrame f = ToFSensor(exact).capture(rig.scene, rig.T_world_cam, 1);
+  for (int v = 0; v < f.frame.depth_mm.rows; ++v)
+    for (int u = 0; u < f.frame.depth_mm.cols; ++u) ASSERT_NEAR(f.frame.depth_mm.at<float>(v, u), 1000.0, 0.01) << u << "," << v;
+
+  const auto noise = [&](bool filtered, double& rms, double& neighbours) {
+    ToFParams p = only({&ToFParams::axial_noise});
+    p.bilateral_filter.enabled = filtered;
+    const ToFSensor sensor(p);
+    double sum2 = 0, cross = 0;
+    int n = 0;
+    for (uint64_t seed = 1; seed <= 8; ++seed) {
+      const SensorFrame g = sensor.capture(rig.scene, rig.T_world_cam, seed);
+      const auto err = [&](int u, int v) { return double(g.frame.depth_mm.at<float>(v, u)) - g.depth_exact_mm.at<float>(v, u); };
+      for (int v = 150; v < 260; ++v)
+        for (int u = 200; u < 310; ++u) {
+          sum2 += err(u, v) * err(u, v);
+          cross += err(u, v) * err(u + 1, v);
+          ++n;
+        }
+    }
+    rms = std::sqrt(sum2 / n);
+    neighbours = cross / sum2;
+  };
+  double rms_off = 0, rms_on = 0, corr_off = 0, corr_on = 0;
+  noise(false, rms_off, corr_off);
+  noise(true, rms_on, corr_on);
+  std::printf("plane at 1 m: depth sd %.3f mm -> %.3f mm filtered; neighbours' correlation %.3f -> %.3f\n", rms_off,
+              rms_on, corr_off, corr_on);
+  EXPECT_NEAR(rms_on / rms_off, 0.334, 0.02);
+  EXPECT_NEAR(corr_off, 0.0, 0.03);
+  EXPECT_NEAR(corr_on, 0.678, 0.03);
+}
+
+// At a 150 mm step the phases differ little (0.75 rad at 120 MHz), so the
+// filter blends the edge's pixels; a pixel whose 3x3 window is one surface
+// keeps its depth. A pixel 625 mm nearer than all 8 neighbours (half a
+// 120 MHz wave: the summed (1 - cos) / 2 is 8 there) fails the max-edge
+// test and is dropped with the edge-aware filter, even where the IR (the
+// near patch darker) gives that filter no edge to see.
+TEST(Sensor, BilateralFilterBlendsAStepAndDropsAPixelFarFromAllItsNeighbours) {
+  ToFParams p = ToFParams::exact();
+  p.samples_per_pixel = 1;
+  p.bilateral_filter.enabled = true;
+  const auto scene = box_on_floor();
+  const SensorFrame f = ToFSensor(p).capture(*scene, camera_above(1000), 1);
+  int blended = 0, kept = 0;
+  for (int v = 1; v + 1 < p.camera.height; ++v)
+    for (int u = 1; u + 1 < p.camera.width; ++u) {
+      const float d = f.frame.depth_mm.at<float>(v, u), e = f.depth_exact_mm.at<float>(v, u);
+      bool one_surface = true;
+      for (int dv = -1; dv <= 1; ++dv)
+        for (int du = -1; du <= 1; ++du) one_surface &= f.depth_exact_mm.at<float>(v + dv, u + du) == e;
+      if (one_surface) {
+        ASSERT_NEAR(d, e, 0.01) << u << "," << v;
+        ++kept;
+      } else {
+        EXPECT_GT(d, 850.0 - 0.01) << u << "," << v;
+        EXPECT_LT(d, 1000.0 + 0.01) << u << "," << v;
+        blended += d > 851 && d < 999;
+      }
+    }
+  EXPECT_GT(kept, 100000);
+  EXPECT_GT(blended, 500);
+
+  // One pixel on the optical axis sees a 2 mm patch at 1000 mm, the rest a
+  // floor at 1625 mm; the patch's albedo (0.5 / 1.625^2) gives it the
+  // floor's IR.
+  p.camera.k1 = p.camera.k2 = p.camera.k3 = 0;
+  p.camera.cx = 256, p.camera.cy = 212;
+  p.flying_pixel_filter.enabled = true;
+  RayScene speck{{}, {}};
+  speck.add_static_mesh(plane_slab(Isometry3::Identity()), 0.5f);
+  speck.add_static_mesh(box({-1, -1, 600}, {1, 1, 625}), float(0.5 / (1.625 * 1.625)));
+  const auto centre = [&](bool filtered) {
+    ToFParams q = p;
+    q.bilateral_filter.enabled = filtered;
+    const SensorFrame g = ToFSensor(q).capture(speck, camera_above(1625), 1);
+    EXPECT_NEAR(g.depth_exact_mm.at<float>(212, 256), 1000, 0.01);
+    EXPECT_NEAR(g.frame.depth_mm.at<float>(212, 258), 1625, 0.01);  // the speck is outside its window
+    return g.frame.depth_mm.at<float>(212, 256);
+  };
+  EXPECT_NEAR(centre(false), 1000, 0.01);  // the edge-aware filter alone keeps it
+  EXPECT_EQ(centre(true), 0.0f);
+}
+
+// assets/sensors/kinect_v2_bilateral.yaml raises the noise before the
+// filter so that its output matches kinect_v2.yaml's on a plane at 700 mm
+// (a paper pile's top), and its neighbouring pixels' noise is shared.
+TEST(Sensor, TheBilateralProfileGivesTheDefaultProfilesFlatNoise) {
+  PlaneRig rig(700, 0, 0.55f);
+  const auto flat = [&](const char* profile, double& corr) {
+    const ToFSensor sensor(load_sensor_profile(std::string(BINPICK_SOURCE_DIR) + "/assets/sensors/" + profile));
+    double sum2 = 0, cross = 0;
+    int n = 0;
+    for (uint64_t seed = 1; seed <= 6; ++seed) {
+      const SensorFrame g = sensor.capture(rig.scene, rig.T_world_cam, seed);
+      const auto err = [&](int u, int v) { return double(g.frame.depth_mm.at<float>(v, u)) - g.depth_exact_mm.at<float>(v, u); };
+      for (int v = 150; v < 260; ++v)
+        for (int u = 200; u < 310; ++u) sum2 += err(u, v) * err(u, v), cross += err(u, v) * err(u + 1, v), ++n;
+    }
+    corr = cross / sum2;
+    return std::sqrt(sum2 / n);
+  };
+  double corr_default = 0, corr_bilateral = 0;
+  const double sd_default = flat("kinect_v2.yaml", corr_default), sd_bilateral = flat("kinect_v2_bilateral.yaml", corr_bilateral);
+  std::printf("plane at 700 mm: kinect_v2 sd %.3f mm (neighbours %.3f), kinect_v2_bilateral %.3f mm (%.3f)\n", sd_default,
+              corr_default, sd_bilateral, corr_bilateral);
+  EXPECT_NEAR(sd_bilateral / sd_default, 1.0, 0.05);
+  EXPECT_NEAR(corr_default, 0.0, 0.03);
+  EXPECT_GT(corr_bilateral, 0.55);
+}
+
 TEST(Sensor, SameSeedSameFrameDifferentSeedDifferentNoise) {
   PlaneRig rig(900, 20, 0.5f);
   ToFSensor sensor{ToFParams{}};

@@ -54,6 +54,12 @@ range_limits:                  # Kinect v2 valid depth 500-4500 mm (libfreenect2
   scale: 1
   min_mm: 500
   max_mm: 4500
+bilateral_filter:              # libfreenect2 joint bilateral filter on the phasors (filterPixelStage1). On in
+  enabled: false               # libfreenect2, off here: the noise figures above are of its output already
+  scale: 1                     # x exp (0: a plain 3x3 kernel)
+  exp: 5                       # libfreenect2 joint_bilateral_exp
+  ab_threshold: 3              # joint_bilateral_ab_threshold (raw amplitude, IR / 16)
+  max_edge: 2.5                # joint_bilateral_max_edge: a pixel whose summed phase distance reaches it is dropped
 flying_pixel_filter:           # libfreenect2 edge-aware filter (filterPixelStage2), on by default as in libfreenect2
   enabled: true
   scale: 1

@@ -12,7 +12,7 @@ namespace {
 // the caller reads the effect's own parameters from it.
 YamlMap effect(YamlMap& y, const char* key, sensor::Effect& e) {
   YamlMap m = y.map(key);
-  e.enabled = m.boolean("enabled", true);
+  e.enabled = m.boolean("enabled", e.enabled);  // the effect's default when the profile is silent
   // Bounded: far past the defaults the jittered rays overflow.
   e.scale = m.number("scale", 1.0, NumberRange::closed(0, 100));
   return m;
@@ -58,6 +58,10 @@ sensor::ToFParams from_yaml(YamlMap y) {
   if (p.min_range_mm >= p.max_range_mm)
     throw make_error(m_range_limits.where("min_mm"), "must be smaller than max_mm, or no depth is valid",
                      "Kinect v2: min_mm 500, max_mm 4500");
+  YamlMap m_bilateral = effect(y, "bilateral_filter", p.bilateral_filter);
+  p.bilateral_exp = m_bilateral.number("exp", d.bilateral_exp, NumberRange::closed(0, 100));
+  p.bilateral_ab_threshold = m_bilateral.number("ab_threshold", d.bilateral_ab_threshold, NumberRange::non_negative());
+  p.bilateral_max_edge = m_bilateral.number("max_edge", d.bilateral_max_edge, NumberRange::positive());
   YamlMap m_flying_pixel_filter = effect(y, "flying_pixel_filter", p.flying_pixel_filter);
   p.edge_ab_avg_min_value = m_flying_pixel_filter.number("edge_ab_avg_min_value", d.edge_ab_avg_min_value, NumberRange::non_negative());
   p.edge_ab_std_dev_threshold = m_flying_pixel_filter.number("edge_ab_std_dev_threshold", d.edge_ab_std_dev_threshold, NumberRange::non_negative());
@@ -111,6 +115,10 @@ std::string sensor_profile_to_json(const sensor::ToFParams& p) {
   j["range_limits"] = e(p.range_limits);
   j["range_limits"]["min_mm"] = p.min_range_mm;
   j["range_limits"]["max_mm"] = p.max_range_mm;
+  j["bilateral_filter"] = e(p.bilateral_filter);
+  j["bilateral_filter"]["exp"] = p.bilateral_exp;
+  j["bilateral_filter"]["ab_threshold"] = p.bilateral_ab_threshold;
+  j["bilateral_filter"]["max_edge"] = p.bilateral_max_edge;
   j["flying_pixel_filter"] = e(p.flying_pixel_filter);
   j["quantization"] = e(p.quantization);
   j["quantization"]["step_mm"] = p.quantization_mm;

@@ -5,6 +5,7 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include <array>
 #include <cmath>
 #include <complex>
 
@@ -49,13 +50,19 @@ Error no_finite_ray(int u, int v) {
                     "Fix camera.k1-k3, p1, p2, cx or cy in the sensor profile");
 }
 
+// One pixel's measurement before the bilateral filter.
+struct PixelPhasors {
+  std::array<double, 3> dist_mm{}, amp{};  // per modulation frequency, noise included
+  double ir = 0;
+};
+
 }  // namespace
 
 ToFParams ToFParams::exact() {
   ToFParams p;
   for (Effect* e : {&p.ir_shot_noise, &p.axial_noise, &p.amplitude_noise, &p.lateral_noise, &p.mixed_pixels,
-                    &p.multipath, &p.low_amplitude, &p.range_limits, &p.flying_pixel_filter, &p.quantization,
-                    &p.depth_offset})
+                    &p.multipath, &p.low_amplitude, &p.range_limits, &p.bilateral_filter, &p.flying_pixel_filter,
+                    &p.quantization, &p.depth_offset})
     e->enabled = false;
   return p;
 }
@@ -158,6 +165,24 @@ SensorFrame ToFSensor::capture(const render::RayScene& scene, const Isometry3& T
     const int r = static_cast<int>(std::ceil(3.5 * lateral)) + 1;
     cv::dilate(edge, band, cv::getStructuringElement(cv::MORPH_RECT, cv::Size(2 * r + 1, 2 * r + 1)));
   }
+
+  // Depth from a pixel's noisy range: the Z of its centre ray, then the
+  // validity rules and the whole-mm output.
+  const auto finish = [&](double r_mm, double ir_v, const Eigen::Vector3f& d0) {
+    double z = r_mm / d0.norm() + p.depth_offset.factor() * p.depth_offset_mm;
+    if (p.low_amplitude.enabled && ir_v / 16.0 < p.ab_threshold * p.low_amplitude.scale) z = 0;
+    if (p.range_limits.enabled && (z < p.min_range_mm || z > p.max_range_mm)) z = 0;
+    if (p.quantization.enabled && z > 0) {
+      const double q = p.quantization_mm * p.quantization.scale;
+      z = std::round(z / q) * q;
+    }
+    return static_cast<float>(z);
+  };
+  // With the bilateral filter, pass 2 keeps each pixel's phasors (distance
+  // per frequency, its noise included, and amplitude) and pass 3 filters
+  // them before the depth is computed.
+  const bool bilateral = p.bilateral_filter.enabled;
+  std::vector<PixelPhasors> phasors(bilateral ? static_cast<size_t>(W) * H : 0);
 
   // Pass 2: per pixel, the measurement.
   tbb::parallel_for(tbb::blocked_range<int>(0, H), [&](const tbb::blocked_range<int>& rows) {
@@ -316,21 +341,84 @@ SensorFrame ToFSensor::capture(const render::RayScene& scene, const Isometry3& T
         const double sigma = std::max(p.axial_noise.factor() * axial_sigma_mm(z0, theta_sum / n_hit),
                                       p.amplitude_noise.factor() *
                                           std::max(p.amplitude_noise_floor_mm, p.amplitude_noise_k / std::sqrt(std::max(ir_v, 1.0))));
+        const double r_clean = r_mm;
         if (sigma > 0) r_mm += sigma * rng.normal();
         if (p.ir_shot_noise.enabled) ir_v += p.ir_shot_noise.scale * std::sqrt(p.ir_shot_gain * ir_v) * rng.normal();
         ir_v = std::clamp(ir_v, 0.0, 65535.0);
-        double z = r_mm / d0.norm() + p.depth_offset.factor() * p.depth_offset_mm;
-        if (p.low_amplitude.enabled && ir_v / 16.0 < p.ab_threshold * p.low_amplitude.scale) z = 0;
-        if (p.range_limits.enabled && (z < p.min_range_mm || z > p.max_range_mm)) z = 0;
-        if (p.quantization.enabled && z > 0) {
-          const double q = p.quantization_mm * p.quantization.scale;
-          z = std::round(z / q) * q;
-        }
-        depth.at<float>(v, u) = static_cast<float>(z);
         ir.at<float>(v, u) = static_cast<float>(ir_v);
+        if (bilateral) {
+          PixelPhasors& ph = phasors[static_cast<size_t>(v) * W + u];
+          for (int f = 0; f < 3; ++f) {
+            ph.dist_mm[f] = (single_path ? r_direct : dist[f]) + (r_mm - r_clean);
+            ph.amp[f] = amp[f];
+          }
+          ph.ir = ir_v;
+        } else {
+          depth.at<float>(v, u) = finish(r_mm, ir_v, d0);
+        }
       }
     }
   });
+
+  // Pass 3, with the bilateral filter: libfreenect2's filterPixelStage1 on
+  // each frequency's phasors, then the range they give. The 1 px border is
+  // left as it is, as there.
+  std::vector<uint8_t> max_edge_ok(static_cast<size_t>(W) * H, 1);
+  if (bilateral) {
+    static constexpr double kKernel[9] = {0.1069973, 0.1131098, 0.1069973, 0.1131098, 0.1195716,
+                                          0.1131098, 0.1069973, 0.1131098, 0.1069973};
+    tbb::parallel_for(0, H, [&](int v) {
+      for (int u = 0; u < W; ++u) {
+        const PixelPhasors& c = phasors[static_cast<size_t>(v) * W + u];
+        if (c.amp[0] <= 0) continue;  // no return: depth 0
+        const bool border = u < 1 || v < 1 || u > W - 2 || v > H - 2;
+        std::array<double, 3> dist{}, amp{};
+        bool edge_ok = true;
+        for (int f = 0; f < 3; ++f) {
+          const double k = 4 * M_PI * p.modulation_mhz[f] / kSpeedOfLightMmPerUs;  // rad per mm
+          if (border) {
+            dist[f] = c.dist_mm[f], amp[f] = c.amp[f];
+            continue;
+          }
+          // A dark pixel takes its neighbours by the kernel alone; a dark
+          // neighbour is left out of a bright pixel's mean.
+          const bool dark = c.amp[f] / 16.0 < p.bilateral_ab_threshold;
+          const double expo = dark ? 0 : p.bilateral_exp * p.bilateral_filter.scale;
+          std::complex<double> acc = kKernel[4] * std::polar(c.amp[f], k * c.dist_mm[f]);
+          double w_acc = kKernel[4], d_acc = 0;
+          for (int dv = -1, j = 0; dv <= 1; ++dv)
+            for (int du = -1; du <= 1; ++du, ++j) {
+              if (!dv && !du) continue;
+              const PixelPhasors& o = phasors[static_cast<size_t>(v + dv) * W + (u + du)];
+              if (!dark && o.amp[f] / 16.0 < p.bilateral_ab_threshold) continue;
+              const double d = (1 - std::cos(k * (o.dist_mm[f] - c.dist_mm[f]))) / 2;
+              const double w = kKernel[j] * std::exp(-1.442695 * expo * d);
+              acc += w * std::polar(o.amp[f], k * o.dist_mm[f]);
+              w_acc += w;
+              d_acc += d;
+            }
+          edge_ok = edge_ok && d_acc < p.bilateral_max_edge;
+          acc /= w_acc;
+          double phase = std::arg(acc);
+          if (phase < 0) phase += 2 * M_PI;
+          dist[f] = phase / k;
+          amp[f] = std::abs(acc);
+        }
+        // Unwrapped against the 16 MHz range and averaged by amplitude x
+        // frequency, as pass 2 does for a pixel's own paths.
+        double r_mm = 0, wsum = 0;
+        for (int f = 0; f < 3; ++f) {
+          const double unambiguous = 2 * M_PI / (4 * M_PI * p.modulation_mhz[f] / kSpeedOfLightMmPerUs);
+          dist[f] += unambiguous * std::round((dist[1] - dist[f]) / unambiguous);
+          r_mm += amp[f] * p.modulation_mhz[f] * dist[f];
+          wsum += amp[f] * p.modulation_mhz[f];
+        }
+        if (wsum <= 0) continue;
+        max_edge_ok[static_cast<size_t>(v) * W + u] = edge_ok;
+        depth.at<float>(v, u) = finish(r_mm / wsum, c.ir, dirs_cam_[(static_cast<size_t>(v) * W + u) * S]);
+      }
+    });
+  }
 
   if (p.flying_pixel_filter.enabled) {
     // libfreenect2 CpuDepthPacketProcessor::filterPixelStage2 on a 3x3 window:
@@ -350,7 +438,7 @@ SensorFrame ToFSensor::capture(const render::RayScene& scene, const Isometry3& T
             ab_sum += ab;
             ab_sq += ab * ab;
             const float o = depth.at<float>(v + dv, u + du);
-            if ((dv || du) && o > 0) {
+            if ((dv || du) && o > 0 && max_edge_ok[static_cast<size_t>(v + dv) * W + (u + du)]) {
               dmin = std::min(dmin, o);
               dmax = std::max(dmax, o);
             }
@@ -361,6 +449,8 @@ SensorFrame ToFSensor::capture(const render::RayScene& scene, const Isometry3& T
         if (rel >= p.edge_ab_std_dev_threshold * sc && dmin_abs > p.edge_close_delta_mm * sc &&
             dmax_abs > p.edge_far_delta_mm * sc && std::max(dmin_abs, dmax_abs) > p.edge_max_delta_mm * sc &&
             (dmin_abs + dmax_abs) / 2 > p.edge_avg_delta_mm * sc)
+          filtered.at<float>(v, u) = 0;
+        else if (!max_edge_ok[static_cast<size_t>(v) * W + u])  // the bilateral filter's max-edge test
           filtered.at<float>(v, u) = 0;
       }
     });

@@ -40,6 +40,17 @@ struct ToFParams {
   bool multipath_static = false;
   Effect low_amplitude;       double ab_threshold = 10;  // raw amplitude (IR / 16)
   Effect range_limits;        double min_range_mm = 500, max_range_mm = 4500;
+  // libfreenect2's joint bilateral filter (filterPixelStage1, on by default
+  // in libfreenect2): each pixel's phasor, per modulation frequency, becomes
+  // a weighted mean over its 3x3 window, weights kernel x exp(-exp * ln 2 *
+  // (1 - cos dphase) / 2), before depth is computed; a pixel whose summed
+  // (1 - cos) / 2 over its 8 neighbours reaches max_edge at any frequency is
+  // dropped with the edge-aware filter. Off by default: the noise figures
+  // of the other effects are those of libfreenect2's output, so a profile
+  // that turns it on raises them (assets/sensors/kinect_v2_bilateral.yaml).
+  // `scale` multiplies the exponent (0: a plain 3x3 kernel).
+  Effect bilateral_filter{false, 1.0};
+  double bilateral_exp = 5, bilateral_ab_threshold = 3, bilateral_max_edge = 2.5;
   Effect flying_pixel_filter;                            // libfreenect2's edge-aware filter
   double edge_ab_avg_min_value = 50, edge_ab_std_dev_threshold = 0.05, edge_close_delta_mm = 50,
          edge_far_delta_mm = 30, edge_max_delta_mm = 100, edge_avg_delta_mm = 0;
