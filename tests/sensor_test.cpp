@@ -369,6 +369,23 @@ TEST(Sensor, EdgePixelSpreadOfAStraightEdge) {
   EXPECT_GT(wide, kinect + 0.2);
 }
 
+// A plane's depth error over `seeds` frames in the image's middle: its sd
+// and the correlation of horizontal neighbours' errors.
+struct FlatNoise {
+  double sd = 0, neighbours = 0;
+};
+FlatNoise flat_noise(const ToFSensor& sensor, const PlaneRig& rig, int seeds) {
+  double sum2 = 0, cross = 0;
+  int n = 0;
+  for (int seed = 1; seed <= seeds; ++seed) {
+    const SensorFrame g = sensor.capture(rig.scene, rig.T_world_cam, static_cast<uint64_t>(seed));
+    const auto err = [&](int u, int v) { return double(g.frame.depth_mm.at<float>(v, u)) - g.depth_exact_mm.at<float>(v, u); };
+    for (int v = 150; v < 260; ++v)
+      for (int u = 200; u < 310; ++u) sum2 += err(u, v) * err(u, v), cross += err(u, v) * err(u + 1, v), ++n;
+  }
+  return {std::sqrt(sum2 / n), cross / sum2};
+}
+
 // libfreenect2's joint bilateral filter (ToFParams::bilateral_filter). A
 // plane stays exact; its noise becomes the kernel's weighted mean over 3x3:
 // sd x sqrt(sum k^2) / sum k = 0.334, and horizontal neighbours share 0.678
@@ -381,33 +398,15 @@ TEST(Sensor, BilateralFilterKeepsAPlaneAndAveragesItsNoiseOver3x3) {
   for (int v = 0; v < f.frame.depth_mm.rows; ++v)
     for (int u = 0; u < f.frame.depth_mm.cols; ++u) ASSERT_NEAR(f.frame.depth_mm.at<float>(v, u), 1000.0, 0.01) << u << "," << v;
 
-  const auto noise = [&](bool filtered, double& rms, double& neighbours) {
-    ToFParams p = only({&ToFParams::axial_noise});
-    p.bilateral_filter.enabled = filtered;
-    const ToFSensor sensor(p);
-    double sum2 = 0, cross = 0;
-    int n = 0;
-    for (uint64_t seed = 1; seed <= 8; ++seed) {
-      const SensorFrame g = sensor.capture(rig.scene, rig.T_world_cam, seed);
-      const auto err = [&](int u, int v) { return double(g.frame.depth_mm.at<float>(v, u)) - g.depth_exact_mm.at<float>(v, u); };
-      for (int v = 150; v < 260; ++v)
-        for (int u = 200; u < 310; ++u) {
-          sum2 += err(u, v) * err(u, v);
-          cross += err(u, v) * err(u + 1, v);
-          ++n;
-        }
-    }
-    rms = std::sqrt(sum2 / n);
-    neighbours = cross / sum2;
-  };
-  double rms_off = 0, rms_on = 0, corr_off = 0, corr_on = 0;
-  noise(false, rms_off, corr_off);
-  noise(true, rms_on, corr_on);
-  std::printf("plane at 1 m: depth sd %.3f mm -> %.3f mm filtered; neighbours' correlation %.3f -> %.3f\n", rms_off,
-              rms_on, corr_off, corr_on);
-  EXPECT_NEAR(rms_on / rms_off, 0.334, 0.02);
-  EXPECT_NEAR(corr_off, 0.0, 0.03);
-  EXPECT_NEAR(corr_on, 0.678, 0.03);
+  ToFParams p = only({&ToFParams::axial_noise});
+  const FlatNoise off = flat_noise(ToFSensor(p), rig, 8);
+  p.bilateral_filter.enabled = true;
+  const FlatNoise on = flat_noise(ToFSensor(p), rig, 8);
+  std::printf("plane at 1 m: depth sd %.3f mm -> %.3f mm filtered; neighbours' correlation %.3f -> %.3f\n", off.sd,
+              on.sd, off.neighbours, on.neighbours);
+  EXPECT_NEAR(on.sd / off.sd, 0.334, 0.02);
+  EXPECT_NEAR(off.neighbours, 0.0, 0.03);
+  EXPECT_NEAR(on.neighbours, 0.678, 0.03);
 }
 
 // At a 150 mm step the phases differ little (0.75 rad at 120 MHz), so the
@@ -467,26 +466,15 @@ TEST(Sensor, BilateralFilterBlendsAStepAndDropsAPixelFarFromAllItsNeighbours) {
 // (a paper pile's top), and its neighbouring pixels' noise is shared.
 TEST(Sensor, TheBilateralProfileGivesTheDefaultProfilesFlatNoise) {
   PlaneRig rig(700, 0, 0.55f);
-  const auto flat = [&](const char* profile, double& corr) {
-    const ToFSensor sensor(load_sensor_profile(std::string(BINPICK_SOURCE_DIR) + "/assets/sensors/" + profile));
-    double sum2 = 0, cross = 0;
-    int n = 0;
-    for (uint64_t seed = 1; seed <= 6; ++seed) {
-      const SensorFrame g = sensor.capture(rig.scene, rig.T_world_cam, seed);
-      const auto err = [&](int u, int v) { return double(g.frame.depth_mm.at<float>(v, u)) - g.depth_exact_mm.at<float>(v, u); };
-      for (int v = 150; v < 260; ++v)
-        for (int u = 200; u < 310; ++u) sum2 += err(u, v) * err(u, v), cross += err(u, v) * err(u + 1, v), ++n;
-    }
-    corr = cross / sum2;
-    return std::sqrt(sum2 / n);
+  const auto flat = [&](const char* profile) {
+    return flat_noise(ToFSensor(load_sensor_profile(std::string(BINPICK_SOURCE_DIR) + "/assets/sensors/" + profile)), rig, 6);
   };
-  double corr_default = 0, corr_bilateral = 0;
-  const double sd_default = flat("kinect_v2.yaml", corr_default), sd_bilateral = flat("kinect_v2_bilateral.yaml", corr_bilateral);
-  std::printf("plane at 700 mm: kinect_v2 sd %.3f mm (neighbours %.3f), kinect_v2_bilateral %.3f mm (%.3f)\n", sd_default,
-              corr_default, sd_bilateral, corr_bilateral);
-  EXPECT_NEAR(sd_bilateral / sd_default, 1.0, 0.05);
-  EXPECT_NEAR(corr_default, 0.0, 0.03);
-  EXPECT_GT(corr_bilateral, 0.55);
+  const FlatNoise plain = flat("kinect_v2.yaml"), filtered = flat("kinect_v2_bilateral.yaml");
+  std::printf("plane at 700 mm: kinect_v2 sd %.3f mm (neighbours %.3f), kinect_v2_bilateral %.3f mm (%.3f)\n", plain.sd,
+              plain.neighbours, filtered.sd, filtered.neighbours);
+  EXPECT_NEAR(filtered.sd / plain.sd, 1.0, 0.05);
+  EXPECT_NEAR(plain.neighbours, 0.0, 0.03);
+  EXPECT_GT(filtered.neighbours, 0.55);
 }
 
 TEST(Sensor, SameSeedSameFrameDifferentSeedDifferentNoise) {
