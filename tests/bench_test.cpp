@@ -739,6 +739,26 @@ TEST(PickLoop, ASweepChangesOneSettingOfTheCommandsOwn) {
   EXPECT_NE(picks, read_file(scratch("sweep_with_plane") / "per_pick.csv"));
 }
 
+// --sensor runs the same piles under another sensor profile: the config's
+// own profile given again changes no byte, another one changes the frames.
+TEST(PickLoop, ASensorProfileReplacesEachConfigs) {
+  const fs::path cfg = pile_config("hex_ring", 6, 4);
+  run_bench(oracle_options(cfg, temp("sensor_own")));
+  BenchOptions same = oracle_options(cfg, temp("sensor_again"));
+  same.sensor = kKinectV2;
+  run_bench(same);
+  const std::string picks = read_file(scratch("sensor_own") / "per_pick.csv");
+  EXPECT_EQ(picks, read_file(scratch("sensor_again") / "per_pick.csv"));
+  BenchOptions other = oracle_options(cfg, temp("sensor_bilateral"));
+  other.sensor = fs::path(BINPICK_SOURCE_DIR) / "assets/sensors/kinect_v2_bilateral.yaml";
+  run_bench(other);
+  EXPECT_NE(picks, read_file(scratch("sensor_bilateral") / "per_pick.csv"));
+  BenchOptions missing = oracle_options(cfg, temp("sensor_missing"));
+  missing.sensor = temp("none") / "nope.yaml";
+  EXPECT_NE(error_of(missing).find("nope.yaml"), std::string::npos) << error_of(missing);
+  EXPECT_FALSE(fs::exists(scratch("sensor_missing")));
+}
+
 TEST(PickLoop, BadInputIsAClearErrorAndWritesNothing) {
   const fs::path cfg = pile_config("hex_ring", 3, 1), out = temp("bad");
   BenchOptions o = oracle_options(cfg, out);

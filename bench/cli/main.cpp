@@ -348,6 +348,8 @@ int main(int argc, char** argv) {
   bn->add_option("--tests", bopt.tests, "Piles per config (default, or 0: each config's bench.tests)");
   bn->add_option("--seed", bopt.seed, "Seed of the piles (default: each config's seed); another one gives held-out piles");
   bn->add_option("--noise-scale", bopt.noise_scale, "x every sensor noise effect")->capture_default_str();
+  bn->add_option("--sensor", bopt.sensor,
+                 "Sensor profile instead of each config's, e.g. assets/sensors/kinect_v2_bilateral.yaml");
   bn->add_option("--sweep", bopt.sweep, "Ablations: all, or a comma list of default, depth_only, ir_only, "
                                         "no_filter, no_plane, no_verify, geometric, oracle, noise_0, noise_0.5, noise_2, noise_4, "
                                         "capture_5; each changes one setting of this command's");

@@ -122,6 +122,9 @@ struct BenchOptions {
   int capture_frames = 0;  // frames fused per pick; 0: each config's bench.capture_frames
   int average_frames = 1;  // frames whose poses of the picked object are averaged (1: the paper's one frame)
   double noise_scale = 1;  // x every noise effect of the sensor
+  // A sensor profile instead of each config's (--sensor), e.g.
+  // assets/sensors/kinect_v2_bilateral.yaml: the same piles under another sensor.
+  std::filesystem::path sensor;
   PipelineParams pipeline;  // ablation switches; encode comes from the config
   int overlays = 4;         // TP and FP overlay PNGs each
   std::string command;      // written at the top of report.md
