@@ -50,13 +50,49 @@ Error no_finite_ray(int u, int v) {
                     "Fix camera.k1-k3, p1, p2, cx or cy in the sensor profile");
 }
 
-// One pixel's measurement before the bilateral filter.
-struct PixelPhasors {
-  std::array<double, 3> dist_mm{}, amp{};  // per modulation frequency, noise included
-  double ir = 0;
-};
-
 }  // namespace
+
+void bilateral_filter(const std::vector<PixelPhasors>& in, int W, int H, const ToFParams& p,
+                      std::vector<PixelPhasors>& out, std::vector<uint8_t>& max_edge_ok) {
+  static constexpr double kKernel[9] = {0.1069973, 0.1131098, 0.1069973, 0.1131098, 0.1195716,
+                                        0.1131098, 0.1069973, 0.1131098, 0.1069973};
+  out = in;
+  max_edge_ok.assign(in.size(), 1);
+  tbb::parallel_for(1, H - 1, [&](int v) {  // the 1 px border is left as it is, as there
+    for (int u = 1; u < W - 1; ++u) {
+      const PixelPhasors& c = in[static_cast<size_t>(v) * W + u];
+      PixelPhasors& r = out[static_cast<size_t>(v) * W + u];
+      bool edge_ok = true;
+      for (int f = 0; f < 3; ++f) {
+        const double k = 4 * M_PI * p.modulation_mhz[f] / kSpeedOfLightMmPerUs;  // rad per mm
+        // A dark pixel takes its neighbours by the kernel alone; a dark
+        // neighbour is left out of a bright pixel's mean.
+        const bool dark = c.amp[f] / 16.0 < p.bilateral_ab_threshold;
+        const double expo = dark ? 0 : p.bilateral_exp * p.bilateral_filter.scale;
+        std::complex<double> acc = kKernel[4] * std::polar(c.amp[f], k * c.dist_mm[f]);
+        double w_acc = kKernel[4], d_acc = 0;
+        for (int dv = -1, j = 0; dv <= 1; ++dv)
+          for (int du = -1; du <= 1; ++du, ++j) {
+            if (!dv && !du) continue;
+            const PixelPhasors& o = in[static_cast<size_t>(v + dv) * W + (u + du)];
+            if (!dark && o.amp[f] / 16.0 < p.bilateral_ab_threshold) continue;
+            const double d = (1 - std::cos(k * (o.dist_mm[f] - c.dist_mm[f]))) / 2;
+            const double w = kKernel[j] * std::exp(-1.442695 * expo * d);
+            acc += w * std::polar(o.amp[f], k * o.dist_mm[f]);
+            w_acc += w;
+            d_acc += d;
+          }
+        edge_ok = edge_ok && d_acc < p.bilateral_max_edge;
+        acc /= w_acc;
+        double phase = std::arg(acc);
+        if (phase < 0) phase += 2 * M_PI;
+        r.dist_mm[f] = phase / k;
+        r.amp[f] = std::abs(acc);
+      }
+      max_edge_ok[static_cast<size_t>(v) * W + u] = edge_ok;
+    }
+  });
+}
 
 ToFParams ToFParams::exact() {
   ToFParams p;
@@ -360,62 +396,27 @@ SensorFrame ToFSensor::capture(const render::RayScene& scene, const Isometry3& T
     }
   });
 
-  // Pass 3, with the bilateral filter: libfreenect2's filterPixelStage1 on
-  // each frequency's phasors, then the range they give. The 1 px border is
-  // left as it is, as there.
+  // Pass 3, with the bilateral filter: the filtered phasors, then the range
+  // they give.
   std::vector<uint8_t> max_edge_ok(static_cast<size_t>(W) * H, 1);
   if (bilateral) {
-    static constexpr double kKernel[9] = {0.1069973, 0.1131098, 0.1069973, 0.1131098, 0.1195716,
-                                          0.1131098, 0.1069973, 0.1131098, 0.1069973};
+    std::vector<PixelPhasors> filtered;
+    bilateral_filter(phasors, W, H, p, filtered, max_edge_ok);
     tbb::parallel_for(0, H, [&](int v) {
       for (int u = 0; u < W; ++u) {
-        const PixelPhasors& c = phasors[static_cast<size_t>(v) * W + u];
-        if (c.amp[0] <= 0) continue;  // no return: depth 0
-        const bool border = u < 1 || v < 1 || u > W - 2 || v > H - 2;
-        std::array<double, 3> dist{}, amp{};
-        bool edge_ok = true;
-        for (int f = 0; f < 3; ++f) {
-          const double k = 4 * M_PI * p.modulation_mhz[f] / kSpeedOfLightMmPerUs;  // rad per mm
-          if (border) {
-            dist[f] = c.dist_mm[f], amp[f] = c.amp[f];
-            continue;
-          }
-          // A dark pixel takes its neighbours by the kernel alone; a dark
-          // neighbour is left out of a bright pixel's mean.
-          const bool dark = c.amp[f] / 16.0 < p.bilateral_ab_threshold;
-          const double expo = dark ? 0 : p.bilateral_exp * p.bilateral_filter.scale;
-          std::complex<double> acc = kKernel[4] * std::polar(c.amp[f], k * c.dist_mm[f]);
-          double w_acc = kKernel[4], d_acc = 0;
-          for (int dv = -1, j = 0; dv <= 1; ++dv)
-            for (int du = -1; du <= 1; ++du, ++j) {
-              if (!dv && !du) continue;
-              const PixelPhasors& o = phasors[static_cast<size_t>(v + dv) * W + (u + du)];
-              if (!dark && o.amp[f] / 16.0 < p.bilateral_ab_threshold) continue;
-              const double d = (1 - std::cos(k * (o.dist_mm[f] - c.dist_mm[f]))) / 2;
-              const double w = kKernel[j] * std::exp(-1.442695 * expo * d);
-              acc += w * std::polar(o.amp[f], k * o.dist_mm[f]);
-              w_acc += w;
-              d_acc += d;
-            }
-          edge_ok = edge_ok && d_acc < p.bilateral_max_edge;
-          acc /= w_acc;
-          double phase = std::arg(acc);
-          if (phase < 0) phase += 2 * M_PI;
-          dist[f] = phase / k;
-          amp[f] = std::abs(acc);
-        }
+        const size_t i = static_cast<size_t>(v) * W + u;
+        if (phasors[i].amp[0] <= 0) continue;  // no return: depth 0
         // Unwrapped against the 16 MHz range and averaged by amplitude x
         // frequency, as pass 2 does for a pixel's own paths.
+        std::array<double, 3> dist = filtered[i].dist_mm;
         double r_mm = 0, wsum = 0;
         for (int f = 0; f < 3; ++f) {
           const double unambiguous = 2 * M_PI / (4 * M_PI * p.modulation_mhz[f] / kSpeedOfLightMmPerUs);
           dist[f] += unambiguous * std::round((dist[1] - dist[f]) / unambiguous);
-          r_mm += amp[f] * p.modulation_mhz[f] * dist[f];
-          wsum += amp[f] * p.modulation_mhz[f];
+          r_mm += filtered[i].amp[f] * p.modulation_mhz[f] * dist[f];
+          wsum += filtered[i].amp[f] * p.modulation_mhz[f];
         }
-        if (wsum <= 0) continue;
-        max_edge_ok[static_cast<size_t>(v) * W + u] = edge_ok;
-        depth.at<float>(v, u) = finish(r_mm / wsum, c.ir, dirs_cam_[(static_cast<size_t>(v) * W + u) * S]);
+        if (wsum > 0) depth.at<float>(v, u) = finish(r_mm / wsum, phasors[i].ir, dirs_cam_[i * S]);
       }
     });
   }

@@ -5,6 +5,7 @@
 // Defaults and their sources: assets/sensors/kinect_v2.yaml.
 #include <array>
 #include <cstdint>
+#include <vector>
 #include <opencv2/core.hpp>
 
 #include "pipeline/types/camera.hpp"
@@ -66,6 +67,21 @@ struct SensorFrame {
   cv::Mat ids;    // CV_32S: object id hit by each pixel's noise-free centre ray (render::kStaticHit / kNoHit)
   cv::Mat depth_exact_mm;  // CV_32F: noise-free Z of the centre ray, 0 where nothing is hit
 };
+
+// One pixel's measurement per modulation frequency, as the bilateral
+// filter takes it: distance (mm, noise included; the phase is 4 pi f d / c)
+// and amplitude (IR units), and the pixel's IR.
+struct PixelPhasors {
+  std::array<double, 3> dist_mm{}, amp{};
+  double ir = 0;
+};
+
+// libfreenect2's filterPixelStage1 on a W x H image of them, row-major:
+// `out` holds the filtered phasors (distance within one wave, amplitude),
+// `max_edge_ok` whether each pixel passed the max-edge test. The 1 px
+// border is left as it is.
+void bilateral_filter(const std::vector<PixelPhasors>& in, int W, int H, const ToFParams& p,
+                      std::vector<PixelPhasors>& out, std::vector<uint8_t>& max_edge_ok);
 
 class ToFSensor {
  public:
