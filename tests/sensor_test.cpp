@@ -4,6 +4,7 @@
 
 #include <Eigen/Dense>
 #include <cmath>
+#include <complex>
 #include <cstdio>
 #include <vector>
 
@@ -407,6 +408,36 @@ TEST(Sensor, BilateralFilterKeepsAPlaneAndAveragesItsNoiseOver3x3) {
   EXPECT_NEAR(on.sd / off.sd, 0.334, 0.02);
   EXPECT_NEAR(off.neighbours, 0.0, 0.03);
   EXPECT_NEAR(on.neighbours, 0.678, 0.03);
+}
+
+// The filter's weights by hand on a 3 x 3 image: the centre at 700 mm,
+// one neighbour (an edge one, kernel 0.1131098) 100 mm farther, the rest at
+// 700 mm, all of one amplitude. At 120 MHz that neighbour's phase is
+// 0.5031 rad off, so its weight is 0.1131098 x exp(-7.213475 x (1 - cos
+// 0.5031) / 2), and the centre's phasor is the weighted mean. A dark
+// neighbour (amplitude / 16 < 3) is left out; the border is kept.
+TEST(Sensor, BilateralFilterWeightsAreLibfreenect2s) {
+  const ToFParams p;
+  std::vector<PixelPhasors> in(9);
+  for (auto& px : in) px.dist_mm = {700, 700, 700}, px.amp = {1000, 1000, 1000};
+  in[1].dist_mm = {800, 800, 800};  // the neighbour above the centre
+  std::vector<PixelPhasors> out;
+  std::vector<uint8_t> ok;
+  bilateral_filter(in, 3, 3, p, out, ok);
+  const double k = 4 * M_PI * 120 / 299792.458, dphi = k * 100;
+  const double w = 0.1131098 * std::exp(-1.442695 * 5 * (1 - std::cos(dphi)) / 2);
+  const std::complex<double> mean =
+      ((1 - 0.1131098) * std::polar(1000.0, k * 700) + w * std::polar(1000.0, k * 800)) / (1 - 0.1131098 + w);
+  EXPECT_NEAR(dphi, 0.5031, 1e-4);
+  EXPECT_NEAR(out[4].dist_mm[2], (std::arg(mean) + 2 * M_PI) / k, 1e-9);  // 3.52 rad: past pi
+  EXPECT_NEAR(out[4].amp[2], std::abs(mean), 1e-9);
+  EXPECT_GT(out[4].dist_mm[2], 700.0);
+  EXPECT_EQ(ok[4], 1);
+  for (int i : {0, 1, 2, 3, 5, 6, 7, 8}) EXPECT_EQ(out[i].dist_mm, in[i].dist_mm) << i;
+  in[1].amp = {40, 40, 40};  // dark: left out
+  bilateral_filter(in, 3, 3, p, out, ok);
+  EXPECT_NEAR(out[4].dist_mm[2], 700, 1e-9);
+  EXPECT_NEAR(out[4].amp[2], 1000, 1e-9);
 }
 
 // At a 150 mm step the phases differ little (0.75 rad at 120 MHz), so the
