@@ -83,6 +83,22 @@ TEST(Cli, SceneIsByteIdenticalForOneSeedAndDiffersForAnother) {
   for (const auto& e : fs::directory_iterator(a)) EXPECT_EQ(e.path().extension() != ".tmp", true) << e.path();
 }
 
+// --sensor renders the same pile under another sensor profile: the
+// default profile's file changes no byte, the filtered one the depth.
+TEST(Cli, RenderUnderAnotherSensorProfile) {
+  const fs::path cfg = fresh("sensor") / "small.yaml";
+  write(cfg, kSmallHex);
+  const fs::path own = fresh("sensor_own"), again = fresh("sensor_again"), other = fresh("sensor_other");
+  const std::string profiles = std::string(BINPICK_SOURCE_DIR) + "/assets/sensors/";
+  ASSERT_EQ(run("render --config " + cfg.string() + " --out " + own.string()).exit_code, 0);
+  ASSERT_EQ(run("render --config " + cfg.string() + " --sensor " + profiles + "kinect_v2.yaml --out " + again.string()).exit_code, 0);
+  ASSERT_EQ(run("render --config " + cfg.string() + " --sensor " + profiles + "kinect_v2_bilateral.yaml --out " +
+                other.string()).exit_code, 0);
+  EXPECT_EQ(binpick::read_file(own / "depth.png"), binpick::read_file(again / "depth.png"));
+  EXPECT_NE(binpick::read_file(own / "depth.png"), binpick::read_file(other / "depth.png"));
+  EXPECT_EQ(binpick::read_file(own / "gt.json"), binpick::read_file(other / "gt.json"));  // the same pile
+}
+
 TEST(Cli, ModelRingWritesMeshAndYaml) {
   const fs::path d = fresh("ring") / "my_ring";
   const CmdResult r = run("model ring --outer-mm 40 --inner-mm 20 --height-mm 4 --sides 8 --out " + d.string());
@@ -171,6 +187,10 @@ INSTANTIATE_TEST_SUITE_P(
         BadCase{"RunAverageTooMany", "run --source kinect --config {CFG} --average 101 --out {OUT}", two_hex_rings(),
                 "--average 101: must be 1-100"},
         BadCase{"CaptureZeroFrames", "capture --frames 0 --out {OUT}", "", "--frames 0: must be >= 1"},
+        BadCase{"RenderSensorMissing", "render --config {CFG} --sensor {BASE}/nope.yaml --out {OUT}", two_hex_rings(),
+                "nope.yaml: config file not found"},
+        BadCase{"NoiseSensorOnARecording", "noise --source file:{BASE} --sensor {BASE}/nope.yaml --out {OUT}", "",
+                "--sensor: is for --source sim:CFG"},
         BadCase{"RunOracleNeedsGroundTruth", "run --source file:{BASE} --config {CFG} --detector oracle --out {OUT}",
                 two_hex_rings(),
                 "needs ground truth"},

@@ -135,8 +135,8 @@ int scene_cmd(const fs::path& config, std::optional<uint64_t> seed, const fs::pa
   return 0;  // escaped objects are reported in the summary and scene.json, not an error
 }
 
-int render_frame(const fs::path& config, std::optional<uint64_t> seed, const fs::path& out) {
-  const ExperimentSpec spec = load_experiment(config);
+int render_frame(const fs::path& config, std::optional<uint64_t> seed, const fs::path& out, const fs::path& sensor) {
+  const ExperimentSpec spec = load_experiment(config, sensor);
   const ExperimentModels models = load_models(spec);
   check_output_folder_for(out, {"depth.png", "ir.png", "mask.png", "gt.json"});
   RenderResult r;
@@ -254,7 +254,7 @@ int main(int argc, char** argv) {
 
   // `scene` and `render` take the same three options.
   struct PileArgs {
-    fs::path config, out;
+    fs::path config, out, sensor;
     std::optional<uint64_t> seed;
   } scene_args, render_args;
   auto add_pile_args = [](CLI::App* sub, PileArgs& a) {
@@ -266,6 +266,8 @@ int main(int argc, char** argv) {
   add_pile_args(sc, scene_args);
   auto* rd = app.add_subcommand("render", "Drop a pile and render one Kinect v2 frame with ground truth");
   add_pile_args(rd, render_args);
+  const char* sensor_help = "Sensor profile instead of the config's, e.g. assets/sensors/kinect_v2_bilateral.yaml";
+  rd->add_option("--sensor", render_args.sensor, sensor_help);
 
   auto* ds = app.add_subcommand("dataset", "Generate a synthetic dataset (BOP, COCO, Darknet/YOLO)");
   DatasetOptions dopt;
@@ -273,6 +275,7 @@ int main(int argc, char** argv) {
   ds->add_option("--config", dopt.config, "Experiment YAML")->required();
   ds->add_option("--scenes", dopt.scenes, "Number of scenes (piles)")->required();
   ds->add_option("--out", dopt.out, "Output folder")->required();
+  ds->add_option("--sensor", dopt.sensor, sensor_help);
   ds->add_option("--format", formats, "Comma list of bop, coco, darknet")->capture_default_str();
   ds->add_option("--frames-per-scene", dopt.frames_per_scene, "Frames along a pick sequence (or of the still pile: --still)")
       ->capture_default_str();
@@ -291,6 +294,7 @@ int main(int argc, char** argv) {
       ->required();
   run->add_option("--detector", ropt.detector, "yolo:MODEL_DIR, geometric or oracle (sim only)")->capture_default_str();
   run->add_option("--config", ropt.config, "Experiment YAML for file sources (objects, working area)");
+  run->add_option("--sensor", ropt.sensor, sensor_help);
   run->add_option("--out", ropt.out, "Output folder (new or empty)")->required();
   run->add_option("--scenes", ropt.scenes, "sim: number of piles (default 1); file: the first N scene folders (default all)");
   run->add_option("--frames", ropt.frames_per_scene,
@@ -330,6 +334,7 @@ int main(int argc, char** argv) {
       ->required();
   nz->add_option("--frames", nopt.frames, "sim: renders; kinect: consecutive frames; file: the first N frames (0: all)")->capture_default_str();
   nz->add_option("--out", nopt.out, "Output folder (new or empty): noise.json, noise.md")->required();
+  nz->add_option("--sensor", nopt.sensor, "sim: a sensor profile instead of the config's");
   std::vector<int> edge_roi;
   nz->add_option("--edge-roi", edge_roi, "U0,V0,U1,V1: a pixel region across one straight depth edge; adds its "
                                          "edge pixels' spread about a fitted line (lateral noise as usually measured)")
@@ -348,8 +353,7 @@ int main(int argc, char** argv) {
   bn->add_option("--tests", bopt.tests, "Piles per config (default, or 0: each config's bench.tests)");
   bn->add_option("--seed", bopt.seed, "Seed of the piles (default: each config's seed); another one gives held-out piles");
   bn->add_option("--noise-scale", bopt.noise_scale, "x every sensor noise effect")->capture_default_str();
-  bn->add_option("--sensor", bopt.sensor,
-                 "Sensor profile instead of each config's, e.g. assets/sensors/kinect_v2_bilateral.yaml");
+  bn->add_option("--sensor", bopt.sensor, sensor_help);
   bn->add_option("--sweep", bopt.sweep, "Ablations: all, or a comma list of default, depth_only, ir_only, "
                                         "no_filter, no_plane, no_verify, geometric, oracle, noise_0, noise_0.5, noise_2, noise_4, "
                                         "capture_5; each changes one setting of this command's");
@@ -441,7 +445,7 @@ int main(int argc, char** argv) {
     refuse_empty_and_non_finite_values(app);
     if (ring->parsed()) return model_ring(rp, mat, name, ring_out, command_line(argc, argv));
     if (sc->parsed()) return scene_cmd(scene_args.config, scene_args.seed, scene_args.out);
-    if (rd->parsed()) return render_frame(render_args.config, render_args.seed, render_args.out);
+    if (rd->parsed()) return render_frame(render_args.config, render_args.seed, render_args.out, render_args.sensor);
     if (run->parsed()) {
       if (run_kinect_pipeline->count() && ropt.source.rfind("kinect", 0) != 0)
         throw make_error("--kinect-pipeline", "is for --source kinect", "Leave it out for recorded and simulated frames");

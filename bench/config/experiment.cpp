@@ -126,6 +126,12 @@ ExperimentSpec load_experiment(const std::filesystem::path& file) {
   return from_yaml(YamlMap::load_file(file), file);
 }
 
+ExperimentSpec load_experiment(const std::filesystem::path& file, const std::filesystem::path& sensor) {
+  ExperimentSpec s = load_experiment(file);
+  if (!sensor.empty()) s.sensor_file = sensor, s.sensor = load_sensor_profile(sensor);
+  return s;
+}
+
 ExperimentSpec parse_experiment(const std::string& yaml_text, const std::filesystem::path& file) {
   return from_yaml(YamlMap::load_string(yaml_text, file.string()), file);
 }

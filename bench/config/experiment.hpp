@@ -86,6 +86,10 @@ struct ExperimentSpec {
 // Strict: unknown keys, wrong types and out-of-range values throw
 // binpick::Error naming the file, line and key path.
 ExperimentSpec load_experiment(const std::filesystem::path& file);
+// The same with the sensor profile at `sensor` instead of the config's own
+// when `sensor` is not empty (a command's --sensor): the same piles under
+// another sensor.
+ExperimentSpec load_experiment(const std::filesystem::path& file, const std::filesystem::path& sensor);
 ExperimentSpec parse_experiment(const std::string& yaml_text, const std::filesystem::path& file);
 
 // The resolved config (every default filled in) as JSON text.

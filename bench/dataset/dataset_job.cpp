@@ -458,7 +458,7 @@ DatasetReport run_dataset(const DatasetOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   if (o.scenes < 1) throw make_error("--scenes", "must be >= 1", "");
   if (o.frames_per_scene < 1) throw make_error("--frames-per-scene", "must be >= 1", "");
-  const ExperimentSpec spec = load_experiment(o.config);
+  const ExperimentSpec spec = load_experiment(o.config, o.sensor);
   const ExperimentModels models = load_models(spec);
   const EncodeParams enc = encode_params_for(spec);
   const Isometry3 T_world_cam = experiment_T_world_cam(spec);

@@ -33,6 +33,7 @@ namespace binpick {
 
 struct DatasetOptions {
   std::filesystem::path config;
+  std::filesystem::path sensor;  // a sensor profile instead of the config's (--sensor)
   std::filesystem::path out;
   int scenes = 1;
   int frames_per_scene = 1;

@@ -13,7 +13,6 @@
 #include <sstream>
 #include <tbb/task_arena.h>
 
-#include "bench/config/sensor_profile.hpp"
 #include "bench/dataset/dataset_job.hpp"
 #include "bench/experiments/bench_run.hpp"
 #include "bench/experiments/oracle_detector.hpp"
@@ -276,9 +275,8 @@ Pick score_pick_with(const ObjectEstimate& e, const scene::FrameGroundTruth& gt,
 
 ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::string& detector_override,
                      double noise_scale, const PipelineParams& pipeline_params, int capture_override, int overlays) {
-  ExperimentSpec spec = load_experiment(config);
+  ExperimentSpec spec = load_experiment(config, o.sensor);
   if (o.seed >= 0) spec.seed = static_cast<uint64_t>(o.seed);
-  if (!o.sensor.empty()) spec.sensor_file = o.sensor, spec.sensor = load_sensor_profile(o.sensor);
   scale_noise(spec.sensor, noise_scale);
   const ExperimentModels models = load_models(spec);
   const int tests = o.tests > 0 ? o.tests : spec.bench.tests;
@@ -799,8 +797,7 @@ std::vector<BenchTotals> run_bench(const BenchOptions& o) {
   if (o.average_frames < 1 || o.average_frames > 100)
     throw make_error("--average-frames " + std::to_string(o.average_frames),
                      "must be 1-100 (1 = the paper's one frame)", "Use e.g. 5");
-  for (const auto& c : o.configs) load_experiment(c);  // every config checked before anything runs
-  if (!o.sensor.empty()) load_sensor_profile(o.sensor);
+  for (const auto& c : o.configs) load_experiment(c, o.sensor);  // every config checked before anything runs
 
   std::vector<BenchVariant> variants;
   if (o.sweep.empty()) {

@@ -263,6 +263,8 @@ NoiseStats run_noise(const NoiseOptions& o, const std::string& command) {
   if (o.edge_roi && (o.edge_roi->empty() || o.edge_roi->u0 < 0 || o.edge_roi->v0 < 0))
     throw make_error(edge_roi_name(*o.edge_roi), "is empty or negative",
                      "Give U0,V0,U1,V1 with 0 <= U0 < U1 <= width and 0 <= V0 < V1 <= height");
+  if (!o.sensor.empty() && !sim)
+    throw make_error("--sensor", "is for --source sim:CFG", "A recording's or a live sensor's noise is its own");
   check_new_output_folder(o.out);  // before any work
   std::vector<Frame> frames;
   const fs::path& path = source.path;
@@ -274,7 +276,7 @@ NoiseStats run_noise(const NoiseOptions& o, const std::string& command) {
     for (int k = 0; k < o.frames; ++k) frames.push_back(src.next());
   } else if (sim) {
     // One pile, still, rendered again and again: only the sensor noise changes.
-    const ExperimentSpec spec = load_experiment(path);
+    const ExperimentSpec spec = load_experiment(path, o.sensor);
     const ExperimentModels models = load_models(spec);
     SimSource src(spec, models, 1, 1);
     src.start_scene(0);

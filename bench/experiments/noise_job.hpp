@@ -86,6 +86,7 @@ struct NoiseOptions {
   std::string source;  // sim:CFG | file:DIR (one BOP scene folder of a still scene) | kinect[:SERIAL] (live)
   int frames = 10;     // sim: renders of the first pile; kinect: consecutive frames; file: the first N (0: all)
   std::filesystem::path out;
+  std::filesystem::path sensor;  // sim: a sensor profile instead of the config's (--sensor)
   NoiseParams params;
   std::optional<PixelRect> edge_roi;  // also straight_edge_spread over it (--edge-roi)
 };

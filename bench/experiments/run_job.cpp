@@ -180,7 +180,7 @@ RunReport run_pipeline_job(const RunOptions& o) {
   if ((file || kinect) && o.config.empty())
     throw make_error("--source " + o.source, "a recorded or live source needs the experiment config",
                      "Pass --config CFG (its objects and working area)");
-  const ExperimentSpec spec = load_experiment(sim ? src_path : o.config);
+  const ExperimentSpec spec = load_experiment(sim ? src_path : o.config, o.sensor);
   const ExperimentModels models = load_models(spec);
   if (o.out.empty()) throw make_error("--out", "missing", "Pass an output folder");
   check_new_output_folder(o.out);  // before any work: a run must not fail only at its end

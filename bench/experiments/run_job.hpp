@@ -25,6 +25,7 @@ struct RunOptions {
   std::string source;                  // file:DIR (a BOP scene folder or a dataset) | sim:CFG | kinect[:SERIAL]
   std::string detector = "geometric";  // yolo:MODEL_DIR | geometric | oracle (sim only)
   std::filesystem::path config;        // file sources: the experiment (objects, working area)
+  std::filesystem::path sensor;        // a sensor profile instead of the config's (--sensor)
   std::filesystem::path out;
   // 0: the source's default. sim: piles (1) and frames along each one's
   // pick sequence (5); file: the first N scene folders and the first N
