@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <utility>
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
@@ -39,7 +40,50 @@ cv::Mat detector_view(const cv::Mat& encoded, PipelineParams::Channels c) {
   return out;
 }
 
+// Half a turn about the object's x axis: the model as it lies face down.
+// Its own inverse.
+Isometry3 turn_over() {
+  Isometry3 T = Isometry3::Identity();
+  T.linear() = Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  return T;
+}
+
+// One pose of a detection with what chooses between it and another
+// (PipelineParams::pose_face_down): a pose before none, a verified pose
+// before one that fails, then the larger share of the model's pixels that
+// the depth supports less the share it occludes.
+struct Posed {
+  ObjectEstimate e;
+  VerifyResult v;
+  bool explains_better_than(const Posed& o) const {
+    if (e.ok != o.e.ok) return e.ok;
+    if (v.pass != o.v.pass) return v.pass;
+    return v.support_frac - v.occluded_frac > o.v.support_frac - o.v.occluded_frac;
+  }
+};
+
 }  // namespace
+
+bool flip_is_a_symmetry(const ObjectModel& m) {
+  for (const auto& S : m.symmetries.discrete)
+    if (S(2, 2) < -1 + 1e-6) return true;  // takes z to -z
+  for (const auto& c : m.symmetries.continuous)
+    if (std::abs(c.axis.normalized().z()) < 1e-6) return true;  // half a turn about an axis across z
+  return false;
+}
+
+ObjectModel turned_over(const ObjectModel& m) {
+  ObjectModel f = m;
+  const Isometry3 R = turn_over();
+  for (auto& v : f.mesh.vertices) v = R * v;
+  // A symmetry S of the object is R S R^-1 of the turned one.
+  for (auto& S : f.symmetries.discrete) S = R.matrix() * S * R.matrix();
+  for (auto& c : f.symmetries.continuous) {
+    c.axis = R.linear() * c.axis;
+    c.offset_mm = R * c.offset_mm;
+  }
+  return f;
+}
 
 void fill_filter_guess(FilterParams& p, const std::vector<const ModelCloud*>& models) {
   double smallest = std::numeric_limits<double>::infinity(), narrowest = smallest, largest = 0;
@@ -62,6 +106,9 @@ Pipeline::Pipeline(std::vector<ObjectModel> models, std::shared_ptr<Detector> de
     throw make_error("pipeline", "encode depth_max_mm must be greater than depth_min_mm", "Fix the encode parameters");
   for (const ObjectModel& m : models_) {
     registrars_.push_back(std::make_unique<Registrar>(make_model_cloud(m, p_.model_points)));
+    flipped_.push_back(p_.pose_face_down && !flip_is_a_symmetry(m)
+                           ? std::make_unique<Registrar>(make_model_cloud(turned_over(m), p_.model_points))
+                           : nullptr);
     plane_.push_back(p_.plane);
     if (p_.delta_height_frac > 0) plane_.back().delta_mm = p_.delta_height_frac * mesh_bbox(m.mesh).sizes().z();
   }
@@ -170,8 +217,48 @@ SilhouetteEvidence Pipeline::silhouette_evidence(const Frame& frame, const cv::R
 }
 
 ObjectEstimate Pipeline::estimate(const Frame& frame, const Detection& det, StageTimes* add_to) const {
+  const bool both = flipped_[det.class_id] != nullptr;
+  const auto posed = [&](bool face_down) {
+    Posed c{pose(frame, det, face_down), {}};
+    // Verify the pose against the depth image and the detector's box.
+    if (c.e.ok && (p_.verify.enabled || both)) {
+      const auto t = std::chrono::steady_clock::now();
+      const cv::Rect mb = model_box(models_[det.class_id], frame.camera, c.e.reg.T_cam_obj, 0);
+      c.v = verify_pose(frame.depth_mm, frame.camera, registrars_[det.class_id]->model(), c.e.reg.T_cam_obj, det.box,
+                        mb, p_.verify, c.e.reg.in_plane_spread_deg);
+      c.e.times.verify += ms_since(t);
+    }
+    return c;
+  };
+  Posed best = posed(false);
+  if (both) {
+    // The same detection posed face down; the pose that explains the depth
+    // better is kept (PipelineParams::pose_face_down).
+    Posed down = posed(true);
+    const StageTimes spent{0, 0, best.e.times.back_project + down.e.times.back_project,
+                           best.e.times.plane + down.e.times.plane, best.e.times.reg + down.e.times.reg,
+                           best.e.times.verify + down.e.times.verify};
+    if (down.explains_better_than(best)) best = std::move(down);
+    best.e.times = spent;
+  }
+  ObjectEstimate e = std::move(best.e);
+  if (e.ok && p_.verify.enabled) e.verify = best.v;
+  e.times.total = e.times.back_project + e.times.plane + e.times.reg + e.times.verify;
+  if (add_to) {
+    add_stage_times(*add_to, e.times);
+    add_to->total += e.times.total;
+  }
+  return e;
+}
+
+ObjectEstimate Pipeline::pose(const Frame& frame, const Detection& det, bool face_down) const {
+  // Face down: the turned-over model's registrar, whose poses T_cam_turned
+  // are T_cam_obj * turn_over() (its own inverse).
+  const Registrar& registrar = face_down ? *flipped_[det.class_id] : *registrars_[det.class_id];
+  const Isometry3 turn = turn_over();
   ObjectEstimate e;
   e.detection = det;
+  e.face_down = face_down;
   cv::Rect box = det.box;
   ObjectEstimate last_ok;  // a rebox pass that fails falls back to the pass before
   for (int pass = 0; pass <= std::max(0, p_.rebox_passes); ++pass) {
@@ -200,9 +287,10 @@ ObjectEstimate Pipeline::estimate(const Frame& frame, const Detection& det, Stag
     SilhouetteEvidence evidence;
     const bool ring = pass > 0 && p_.silhouette_margin_px > 0 && e.plane.ok;
     if (ring) evidence = silhouette_evidence(frame, box, region, det.class_id, e.plane, last_ok.reg.T_cam_obj);
-    e.reg = registrars_[det.class_id]->register_points(e.plane.selected, e.plane, p_.reg,
-                                                       pass > 0 ? &last_ok.reg.T_cam_obj : nullptr,
-                                                       ring ? &evidence : nullptr);
+    const Isometry3 near = face_down ? last_ok.reg.T_cam_obj * turn : last_ok.reg.T_cam_obj;
+    e.reg = registrar.register_points(e.plane.selected, e.plane, p_.reg, pass > 0 ? &near : nullptr,
+                                      ring ? &evidence : nullptr);
+    if (face_down) e.reg.T_cam_obj = e.reg.T_cam_obj * turn;
     e.times.reg += ms_since(t);
     e.ok = e.plane.ok && e.reg.converged;
     if (pass > 0 && !e.ok) {
@@ -211,19 +299,6 @@ ObjectEstimate Pipeline::estimate(const Frame& frame, const Detection& det, Stag
       e.times = spent;
       break;
     }
-  }
-  // Verify the pose against the depth image and the detector's box.
-  if (e.ok && p_.verify.enabled) {
-    const auto t = std::chrono::steady_clock::now();
-    const cv::Rect mb = model_box(models_[det.class_id], frame.camera, e.reg.T_cam_obj, 0);
-    e.verify = verify_pose(frame.depth_mm, frame.camera, registrars_[det.class_id]->model(), e.reg.T_cam_obj, det.box,
-                           mb, p_.verify, e.reg.in_plane_spread_deg);
-    e.times.verify += ms_since(t);
-  }
-  e.times.total = e.times.back_project + e.times.plane + e.times.reg + e.times.verify;
-  if (add_to) {
-    add_stage_times(*add_to, e.times);
-    add_to->total += e.times.total;
   }
   return e;
 }

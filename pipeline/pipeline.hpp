@@ -79,6 +79,19 @@ struct PipelineParams {
   // 2761 / 2983 (bench/experiments/NOTES.md, "The IR background"). Off, or a frame without IR:
   // depth alone.
   bool silhouette_ir_background = true;
+  // Objects whose model has no symmetry that turns it over (z to -z; the
+  // paper's rings have one) are posed twice from each detection: from the
+  // top plane with the model's +z towards the camera, as the paper does,
+  // and face down, with its -z there. The pose that explains the depth
+  // better is kept: verified first, then the larger share of the model's
+  // pixels the depth supports (less the share it occludes). Without it a
+  // flat part lying face down is posed half a turn off. Pick loop, oracle
+  // boxes, 6 held-out piles of 15 (seed 3), TP: an L-shaped plate 31 -> 61
+  // of 90, a plate with an off-centre hole 31 -> 54 of 89
+  // (bench/experiments/NOTES.md, "Parts lying face down"). A part lying on
+  // a side is posed wrong either way. Nothing changes for a model with
+  // such a symmetry.
+  bool pose_face_down = true;
   // After 3.2: check each pose against the depth image (pipeline/verify).
   // A pick loop picks among verified objects first.
   VerifyParams verify;
@@ -94,6 +107,7 @@ struct ObjectEstimate {
   PlaneFitResult plane;
   RegisterResult reg;
   bool ok = false;         // a pose was found (plane fit and registration converged)
+  bool face_down = false;  // posed with the model's -z towards the camera (PipelineParams::pose_face_down)
   VerifyResult verify;     // checked when ok and verification is on
   StageTimes times;        // back_project, plane, reg of this object
 };
@@ -116,6 +130,12 @@ struct PipelineResult {
 // 21.6x / 32.4x / 30.7x fewer runs for the hex ring and 11.3x / 14.1x /
 // 12.9x for the round one).
 void fill_filter_guess(FilterParams& p, const std::vector<const ModelCloud*>& models);
+
+// Whether one of the model's symmetries turns it over (takes its z axis
+// to -z): then a face-down pose is a face-up one (PipelineParams::pose_face_down).
+bool flip_is_a_symmetry(const ObjectModel& m);
+// The model turned half a turn about its x axis (mesh and symmetries).
+ObjectModel turned_over(const ObjectModel& m);
 
 class Pipeline {
  public:
@@ -146,6 +166,8 @@ class Pipeline {
   // When no pose of the filter's level verifies, deeper levels; then the
   // relook (VerifyParams). New poses are appended to r.objects.
   void look_past_the_level(const Frame& frame, PipelineResult& r) const;
+  // 3.1-3.2 with reboxing, face up or face down (its pose in the object's frame); not verified.
+  ObjectEstimate pose(const Frame& frame, const Detection& detection, bool face_down) const;
   // A rebox pass's silhouette evidence (PipelineParams::silhouette_margin_px);
   // `region` is back_project(frame.depth_mm, frame.camera, box).
   SilhouetteEvidence silhouette_evidence(const Frame& frame, const cv::Rect& box, const PointCloud& region,
@@ -154,6 +176,7 @@ class Pipeline {
   std::shared_ptr<Detector> detector_;
   PipelineParams p_;
   std::vector<std::unique_ptr<Registrar>> registrars_;
+  std::vector<std::unique_ptr<Registrar>> flipped_;  // per model: the turned-over model's, or null (pose_face_down)
   std::vector<PlaneFitParams> plane_;  // per model (delta_height_frac)
 };
 

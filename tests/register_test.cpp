@@ -40,9 +40,11 @@ struct View {
 // One ring alone at a known pose, seen by the default camera.
 class RingRig {
  public:
-  explicit RingRig(const RingParams& p, sensor::ToFParams sp)
-      : models_{make_ring_model("ring", p)}, pile_(physics::BinSpec{}, physics::PhysicsParams{}, models_),
-        sensor_(sp), T_world_cam_(scene::default_T_world_cam(sp.camera, 280, 220, 100)) {}
+  explicit RingRig(const RingParams& p, sensor::ToFParams sp) : RingRig(make_ring_model("ring", p), sp) {}
+  // Any object, alone at known poses.
+  RingRig(ObjectModel m, sensor::ToFParams sp)
+      : models_{std::move(m)}, pile_(physics::BinSpec{}, physics::PhysicsParams{}, models_), sensor_(sp),
+        T_world_cam_(scene::default_T_world_cam(sp.camera, 280, 220, 100)) {}
 
   const ObjectModel& model() const { return models_[0]; }
 
@@ -837,4 +839,108 @@ TEST(Verify, PipelineGoesDeeperWhenNothingVerifies) {
   EXPECT_EQ(r_off.objects.size(), 1u);
   EXPECT_FALSE(r_off.objects[0].verify.checked);
   EXPECT_EQ(r_off.deeper_runs, 0);
+}
+
+namespace {
+// A flat part with no symmetry at all: an L-shaped plate, legs 60 and 40 mm
+// long and 14 mm wide, 6 mm thick, centred near its centroid.
+ObjectModel l_plate() {
+  const std::vector<Eigen::Vector2d> L = {{0, 0}, {60, 0}, {60, 14}, {14, 14}, {14, 40}, {0, 40}};
+  ObjectModel m;
+  m.class_name = "l_plate";
+  const int n = static_cast<int>(L.size());
+  for (const double z : {-3.0, 3.0})
+    for (const auto& p : L) m.mesh.vertices.emplace_back(p.x() - 22, p.y() - 14, z);
+  for (const auto& t : std::vector<Eigen::Vector3i>{{0, 1, 2}, {0, 2, 3}, {0, 3, 4}, {0, 4, 5}}) {
+    m.mesh.faces.emplace_back(t[0], t[2], t[1]);          // bottom, seen from below
+    m.mesh.faces.emplace_back(t[0] + n, t[1] + n, t[2] + n);  // top
+  }
+  for (int i = 0; i < n; ++i) {
+    const int j = (i + 1) % n;
+    m.mesh.faces.emplace_back(i, j, j + n);
+    m.mesh.faces.emplace_back(i, j + n, i + n);
+  }
+  m.diameter_mm = mesh_diameter(m.mesh);
+  m.volume_mm3 = mass_properties(m.mesh).volume_mm3;
+  m.mass_g = m.volume_mm3 * m.density_g_cm3 / 1000;
+  return m;
+}
+
+double rotation_error_deg(const Eigen::Matrix3d& R_est, const Eigen::Matrix3d& R_gt) {
+  return deg(Eigen::AngleAxisd(R_gt.transpose() * R_est).angle());
+}
+}  // namespace
+
+TEST(Pipeline, TurningAModelOverIsHalfATurnAboutX) {
+  EXPECT_TRUE(flip_is_a_symmetry(make_ring_model("hex", kHex)));
+  EXPECT_TRUE(flip_is_a_symmetry(make_ring_model("round", kCircular)));
+  ObjectModel m = l_plate();
+  EXPECT_FALSE(flip_is_a_symmetry(m));
+  // A half turn about z is a symmetry of a rectangle, not a flip; one about x is.
+  Eigen::Matrix4d S = Eigen::Matrix4d::Identity();
+  S(0, 0) = S(1, 1) = -1;
+  m.symmetries.discrete = {S};
+  EXPECT_FALSE(flip_is_a_symmetry(m));
+  const ObjectModel t = turned_over(m);
+  ASSERT_EQ(t.mesh.vertices.size(), m.mesh.vertices.size());
+  for (size_t i = 0; i < m.mesh.vertices.size(); ++i) {
+    const Eigen::Vector3d& a = m.mesh.vertices[i];
+    EXPECT_LT((t.mesh.vertices[i] - Eigen::Vector3d(a.x(), -a.y(), -a.z())).norm(), 1e-12);
+  }
+  EXPECT_LT((t.symmetries.discrete.at(0) - S).norm(), 1e-12);  // about z either way up
+  const ObjectModel back = turned_over(t);
+  for (size_t i = 0; i < m.mesh.vertices.size(); ++i)
+    EXPECT_LT((back.mesh.vertices[i] - m.mesh.vertices[i]).norm(), 1e-12);
+  m.symmetries.continuous = {{Eigen::Vector3d::UnitX(), Eigen::Vector3d::Zero()}};
+  EXPECT_TRUE(flip_is_a_symmetry(m));
+}
+
+// The paper's method poses a part from its top plane with the model's +z
+// towards the camera. A part with no symmetry that turns it over, lying
+// face down, then comes out half a turn off. PipelineParams::pose_face_down
+// poses it both ways up and keeps the pose that explains the depth.
+// 20 seeded views of the L-shaped plate on the bin floor at random angles,
+// every other one face down, every sensor effect on, posed by the whole
+// pipeline from the visible box.
+TEST(Pipeline, AFlatPartLyingFaceDownIsPosedFaceDown) {
+  RingRig rig(l_plate(), sensor::ToFParams{});
+  PipelineParams pp;
+  pp.encode.ir_threshold = 14000;  // the paper configs'
+  const Pipeline both({rig.model()}, std::make_shared<NoDetector>(), pp);
+  pp.pose_face_down = false;
+  const Pipeline up_only({rig.model()}, std::make_shared<NoDetector>(), pp);
+  Rng rng(5);
+  int right[2][2] = {{0, 0}, {0, 0}};  // [face down][pipeline: up only, both]
+  int chose_down = 0;
+  for (int i = 0; i < 20; ++i) {
+    const bool down = i % 2 == 1;
+    Isometry3 T = ring_pose(rng.uniform(-40, 40), rng.uniform(-30, 30), down ? 180 : 0, rng.uniform(0, 360));
+    T.translation().z() = 3;  // resting on the floor
+    const scene::RenderedFrame f = rig.render({T}, mix_seed(17, static_cast<uint64_t>(i)));
+    const scene::ObjectGroundTruth& g = f.gt.objects.at(0);
+    const Detection d{g.bbox_visib, 0, 1.0f};
+    const Pipeline* pipes[2] = {&up_only, &both};
+    for (int k = 0; k < 2; ++k) {
+      const ObjectEstimate e = pipes[k]->estimate(f.sensor.frame, d);
+      ASSERT_TRUE(e.ok);
+      const double er = rotation_error_deg(e.reg.T_cam_obj.linear(), g.T_cam_obj.linear());
+      const double te = (e.reg.T_cam_obj.translation() - g.T_cam_obj.translation()).norm();
+      right[down][k] += er < 10 && te < 3;
+      if (k == 0) {
+        EXPECT_FALSE(e.face_down);
+      } else {
+        chose_down += e.face_down == down;
+      }
+    }
+  }
+  std::printf("L-shaped plate on the floor, 10 views face up / 10 face down: within 10 deg and 3 mm, up only %d / %d, "
+              "both ways up %d / %d; the right way up chosen in %d of 20\n",
+              right[0][0], right[1][0], right[0][1], right[1][1], chose_down);
+  // At this commit: up only 8 / 0, both ways up 8 / 6, chosen right in 18.
+  // The face-down views that stay wrong are posed off their angle about
+  // the axis either way up (a narrow L's starts 60 degrees apart).
+  EXPECT_EQ(right[1][0], 0);             // face down, posed face up: half a turn off, every time
+  EXPECT_EQ(right[0][1], right[0][0]);   // face up: the same poses
+  EXPECT_GE(right[1][1], 5);             // face down: now mostly right
+  EXPECT_GE(chose_down, 16);
 }
