@@ -458,6 +458,7 @@ TEST(Run, AveragesPosesOverARecordedStillBin) {
   for (std::string line; std::getline(dets, line);) {
     const auto j = nlohmann::json::parse(line);
     if (j["ok"]) averaged.push_back(j["averaged_poses"]);
+    EXPECT_EQ(j["register"]["face_down"], false);  // the ring's flip is a symmetry: never posed face down
   }
   std::vector<Row> own;
   for (const Row& r : one)
@@ -574,6 +575,23 @@ TEST(PickLoop, AveragePoseKnownAnswers) {
   m = average_pose(a, {frame({a})}, syms, 4, &used);
   EXPECT_EQ(used, 2);
   EXPECT_TRUE(m.reg.T_cam_obj.isApprox(a.reg.T_cam_obj, 0));
+  // A part with no symmetry: the pose half a turn about x (face down, where
+  // a is face up) is another answer, left out; one 40 deg on about the axis
+  // is within the 45 deg bound and averaged in. The hex ring's flip makes
+  // the face-down pose the same one.
+  const auto no_syms = metrics::symmetry_transforms(Symmetries{});
+  ASSERT_EQ(no_syms.size(), 1u);
+  ObjectEstimate down = a;
+  down.reg.T_cam_obj.linear() = a.reg.T_cam_obj.linear() * Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  m = average_pose(a, {frame({down})}, no_syms, 4, &used);
+  EXPECT_EQ(used, 1);
+  EXPECT_TRUE(m.reg.T_cam_obj.isApprox(a.reg.T_cam_obj, 0));
+  m = average_pose(a, {frame({down}), frame({estimate(46, t0)})}, no_syms, 4, &used);
+  EXPECT_EQ(used, 2);
+  EXPECT_NEAR(metrics::re(m.reg.T_cam_obj.linear(), estimate(26, t0).reg.T_cam_obj.linear()) * 180 / M_PI, 0, 1e-6);
+  m = average_pose(a, {frame({down})}, syms, 4, &used);
+  EXPECT_EQ(used, 2);
+  EXPECT_TRUE(m.reg.T_cam_obj.isApprox(a.reg.T_cam_obj, 1e-12));
 }
 
 TEST(PickScore, WrongPoseIsFalsePositiveButASymmetricTurnIsNot) {

@@ -6,7 +6,8 @@
 namespace binpick {
 
 ObjectEstimate average_pose(const ObjectEstimate& a, const std::vector<PipelineResult>& others,
-                           const std::vector<metrics::SymTransform>& syms, double max_shift_mm, int* used) {
+                           const std::vector<metrics::SymTransform>& syms, double max_shift_mm, int* used,
+                           double max_turn_deg) {
   const Eigen::Matrix3d R_a = a.reg.T_cam_obj.linear();
   const Eigen::Vector3d t_a = a.reg.T_cam_obj.translation();
   Eigen::Vector3d w_sum = Eigen::Vector3d::Zero(), dt_sum = Eigen::Vector3d::Zero();
@@ -28,7 +29,7 @@ ObjectEstimate average_pose(const ObjectEstimate& a, const std::vector<PipelineR
         dt_best = R_b * sym.t + t_b - t_a;
       }
     }
-    if (!std::isfinite(best)) continue;
+    if (!(best <= max_turn_deg * M_PI / 180)) continue;  // none near, or another answer
     w_sum += w_best;
     dt_sum += dt_best;
     ++n;
