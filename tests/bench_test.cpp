@@ -1120,7 +1120,8 @@ TEST(Eval, TargetsFileScoresItsImagesAsBopToolkit) {
   // Bad targets name the file; nothing is written.
   for (const std::string bad : {"{\"scene_id\": 0}", "[{\"scene_id\": 0, \"im_id\": 0}]", "not json",
                                 "[{\"scene_id\": 0, \"im_id\": 0, \"obj_id\": 1, \"inst_count\": 2.5}]",
-                                "[{\"scene_id\": 0, \"im_id\": 0, \"obj_id\": 1, \"inst_count\": 0}]"}) {
+                                "[{\"scene_id\": 0, \"im_id\": 0, \"obj_id\": 1, \"inst_count\": 0}]",
+                                "[{\"scene_id\": 0, \"im_id\": 0, \"obj_id\": 7, \"inst_count\": 1}]"}) {
     try {
       run(bad, "", "eval_t4");
       ADD_FAILURE() << "no error for " << bad;

@@ -325,6 +325,17 @@ EvalResult run_eval(const EvalOptions& o) {
   const Estimates read = read_estimates(o.estimates);
   const auto& estimates = read.per_image;
   const Targets targets = o.targets.empty() ? Targets{} : read_targets(o.targets);
+  // A target of an object the models do not have matches no instance
+  // (bop_toolkit counts no target for it), so the file is most likely
+  // another dataset's: refused rather than scored quietly on fewer targets.
+  for (const auto& [image, objects] : targets)
+    for (const auto& [obj_id, count] : objects)
+      if (!models.count(obj_id))
+        throw make_error(o.targets.string(),
+                         "scene " + std::to_string(image.first) + ", image " + std::to_string(image.second) +
+                             ": a target of obj_id " + std::to_string(obj_id) + ", which " + models_dir.string() +
+                             " has no model of",
+                         "Pass the targets file of this dataset (--targets), or its models folder (--models)");
   // The scored images: the targets file's, else those with estimates.
   std::vector<std::pair<int, int>> scored;
   if (o.targets.empty())
