@@ -1148,6 +1148,66 @@ TEST(Eval, TargetsFileScoresItsImagesAsBopToolkit) {
   fs::remove_all(ds);
 }
 
+// A declared symmetry that does not map the mesh onto itself is scored as
+// declared, as bop_toolkit does (BOP calls objects symmetric up to small
+// features), with a warning naming the entry and how far it moves the mesh:
+// a hex ring turned a quarter turn is 22.5 / cos 30 - 22.5 = 3.48 mm off at
+// the corners, 6.7 % of its 52.2 mm diameter.
+TEST(Eval, ASymmetryTheMeshLacksIsScoredAsDeclaredWithAWarning) {
+  const fs::path ds = eval_dataset("eval_sym_ds");
+  const fs::path info = ds / "models/models_info.json";
+  // Every target's true pose turned a quarter turn about the ring's axis.
+  std::string turned = "scene_id,im_id,obj_id,score,R,t,time\n";
+  const Eigen::Matrix3d quarter = Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  for (int im = 0; im < 2; ++im)
+    for (const auto& g : read_bop_frame(ds / "train_pbr/000000", im).objects) {
+      if (g.visib_fract < 0.1) continue;
+      std::ostringstream row;
+      row.precision(12);
+      row << "0," << im << ",1,1.0,";
+      const Eigen::Matrix3d R = g.R_cam_obj * quarter;
+      for (int k = 0; k < 9; ++k) row << (k ? " " : "") << R(k / 3, k % 3);
+      row << ",";
+      for (int k = 0; k < 3; ++k) row << (k ? " " : "") << g.t_cam_obj_mm(k);
+      turned += row.str() + ",0.1\n";
+    }
+  const fs::path est = temp("eval_sym_est.csv");
+  std::ofstream(est) << turned;
+  const fs::path out_true = temp("eval_sym_true");
+  const EvalResult declared = run_eval(eval_options(ds, est, out_true));
+  EXPECT_TRUE(declared.warnings.empty());  // the hex ring's own twelve
+  EXPECT_FALSE(nlohmann::json::parse(read_file(out_true / "scores.json")).contains("warnings"));
+  // A quarter turn is no symmetry of it: the nearest of its own turns is 30
+  // deg away, which moves its corners 2 x 26.0 x sin 15 = 13.4 mm, 0.26 of
+  // the diameter, so 5 of MSSD's 10 thresholds (0.05-0.5) pass.
+  EXPECT_NEAR(declared.ar.ar_mssd, 0.5, 1e-9);
+
+  nlohmann::json j = nlohmann::json::parse(read_file(info));
+  j["1"]["symmetries_discrete"][0] = {0, -1, 0, 0, 1, 0, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};  // a quarter turn about z
+  std::ofstream(info) << j.dump();
+  const fs::path out_wrong = temp("eval_sym_wrong");
+  const EvalResult wrong = run_eval(eval_options(ds, est, out_wrong));
+  ASSERT_EQ(wrong.warnings.size(), 1u);
+  EXPECT_NE(wrong.warnings[0].find("models_info.json: symmetries_discrete entry 0 moves obj 1's mesh off itself by up "
+                                   "to 3.48 mm (6.7 % of its diameter): scored as declared"),
+            std::string::npos)
+      << wrong.warnings[0];
+  EXPECT_NEAR(wrong.ar.ar_mssd, 1.0, 1e-9);  // as declared: the turned poses are right
+  const nlohmann::json scores = nlohmann::json::parse(read_file(out_wrong / "scores.json"));
+  ASSERT_EQ(scores["warnings"].size(), 1u);
+  EXPECT_EQ(scores["warnings"][0], wrong.warnings[0]);
+
+  // A continuous symmetry about the axis: the hex ring has only six turns.
+  j["1"]["symmetries_discrete"] = nlohmann::json::array();
+  j["1"]["symmetries_continuous"] = {{{"axis", {0, 0, 1}}, {"offset", {0, 0, 0}}}};
+  std::ofstream(info) << j.dump();
+  const EvalResult round = run_eval(eval_options(ds, est, temp("eval_sym_round")));
+  ASSERT_EQ(round.warnings.size(), 1u);
+  EXPECT_NE(round.warnings[0].find("symmetries_continuous entry 0 moves obj 1's mesh off itself"), std::string::npos)
+      << round.warnings[0];
+  fs::remove_all(ds);
+}
+
 // A broken dataset file is a clear error naming the file and the entry, and
 // eval writes nothing: an instance without its pose, an image whose
 // instances are not a list, a scene_gt_info.json

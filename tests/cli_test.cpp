@@ -188,7 +188,9 @@ INSTANTIATE_TEST_SUITE_P(
                 "--average 101: must be 1-100"},
         BadCase{"CaptureZeroFrames", "capture --frames 0 --out {OUT}", "", "--frames 0: must be >= 1"},
         BadCase{"RenderSensorMissing", "render --config {CFG} --sensor {BASE}/nope.yaml --out {OUT}", two_hex_rings(),
-                "nope.yaml: config file not found"},
+                "--sensor: sensor profile "},  // and "nope.yaml not found", with the profiles to pass
+        BadCase{"ConfigSensorMissing", "render --config {CFG} --out {OUT}", two_hex_rings() + "sensor: nope.yaml\n",
+                "exp.yaml:4:9: sensor: sensor profile "},
         BadCase{"NoiseSensorOnARecording", "noise --source file:{BASE} --sensor {BASE}/nope.yaml --out {OUT}", "",
                 "--sensor: is for --source sim:CFG"},
         BadCase{"RunOracleNeedsGroundTruth", "run --source file:{BASE} --config {CFG} --detector oracle --out {OUT}",

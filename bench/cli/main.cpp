@@ -486,6 +486,7 @@ int main(int argc, char** argv) {
     }
     if (ev->parsed()) {
       const EvalResult r = run_eval(eopt);
+      for (const std::string& w : r.warnings) std::fprintf(stderr, "binpick: warning: %s\n", w.c_str());
       const metrics::ArScores& s = r.ar;
       const EstimateErrors& e = r.errors;
       std::printf("eval %s: AR %.3f (VSD %.3f, MSSD %.3f, MSPD %.3f), %d estimates, %d targets; VSD delta %g mm\n",

@@ -13,6 +13,19 @@ namespace {
 // a value is not millimetres, and far past it the geometry overflows.
 const NumberRange kBinSizeMm = {0, 10000, true};
 
+// A sensor profile that is not there is named as one, with what named it
+// (the config's key or --sensor): "config file not found" sent users to
+// look at the experiment config, which was fine.
+sensor::ToFParams load_named_sensor(const std::filesystem::path& file, const std::string& named_by) {
+  std::error_code ec;
+  const auto status = std::filesystem::status(file, ec);
+  if (status.type() == std::filesystem::file_type::not_found)
+    throw make_error(named_by, "sensor profile " + file.string() + " not found",
+                     "Pass a sensor profile YAML, e.g. assets/sensors/kinect_v2.yaml (the default Kinect v2) or "
+                     "assets/sensors/kinect_v2_bilateral.yaml");
+  return load_sensor_profile(file);
+}
+
 ExperimentSpec from_yaml(YamlMap y, const std::filesystem::path& file) {
   ExperimentSpec s;
   s.config_file = file;
@@ -61,7 +74,7 @@ ExperimentSpec from_yaml(YamlMap y, const std::filesystem::path& file) {
   }
   if (y.has("sensor")) {
     s.sensor_file = (file.parent_path() / y.string("sensor", std::nullopt)).lexically_normal();
-    s.sensor = load_sensor_profile(s.sensor_file);
+    s.sensor = load_named_sensor(s.sensor_file, y.where("sensor"));
   } else {
     y.string("sensor", "");
   }
@@ -128,7 +141,7 @@ ExperimentSpec load_experiment(const std::filesystem::path& file) {
 
 ExperimentSpec load_experiment(const std::filesystem::path& file, const std::filesystem::path& sensor) {
   ExperimentSpec s = load_experiment(file);
-  if (!sensor.empty()) s.sensor_file = sensor, s.sensor = load_sensor_profile(sensor);
+  if (!sensor.empty()) s.sensor_file = sensor, s.sensor = load_named_sensor(sensor, "--sensor");
   return s;
 }
 

@@ -12,6 +12,7 @@
 #include "bench/dataset/bop_reader.hpp"
 #include "bench/metrics/pose_error.hpp"
 #include "pipeline/model/mesh.hpp"
+#include "pipeline/model/object_model.hpp"
 #include "pipeline/types/atomic_file.hpp"
 #include "pipeline/types/pose.hpp"
 #include "pipeline/types/error.hpp"
@@ -29,7 +30,13 @@ struct BopModel {
   std::vector<metrics::SymTransform> syms;
 };
 
-std::map<int, BopModel> load_bop_models(const fs::path& dir) {
+// `warnings` gets one line per declared symmetry that does not map its mesh
+// onto itself within 1 % of the diameter (the bound object.yaml is held
+// to). bop_toolkit scores such an entry as declared and so does eval: BOP's
+// own files call objects symmetric up to small features. But an entry that
+// is wrong (a mistyped angle) scores every pose of that object wrongly,
+// so the user is told.
+std::map<int, BopModel> load_bop_models(const fs::path& dir, std::vector<std::string>& warnings) {
   const fs::path info_file = dir / "models_info.json";
   json info;
   try {
@@ -77,6 +84,16 @@ std::map<int, BopModel> load_bop_models(const fs::path& dir) {
     }
     if (!(m.diameter_mm > 0) || !std::isfinite(m.diameter_mm))
       throw make_error(where, "diameter must be a positive number of mm", "Fix the object's diameter");
+    for (const SymmetryMismatch& bad : symmetries_off_mesh(m.mesh, s, 0.01 * m.diameter_mm)) {
+      char msg[400];
+      std::snprintf(msg, sizeof msg,
+                    "%s: %s entry %zu moves obj %d's mesh off itself by up to %.2f mm (%.1f %% of its diameter): "
+                    "scored as declared, as bop_toolkit does; check the entry if the object is not symmetric up to "
+                    "a small feature",
+                    info_file.string().c_str(), bad.continuous ? "symmetries_continuous" : "symmetries_discrete",
+                    bad.index, id, bad.error_mm, 100 * bad.error_mm / m.diameter_mm);
+      warnings.push_back(msg);
+    }
     m.syms = metrics::symmetry_transforms(s);
     out[id] = std::move(m);
   }
@@ -321,7 +338,8 @@ EvalResult run_eval(const EvalOptions& o) {
   if (o.vsd_delta_mm < 0 || !std::isfinite(o.vsd_delta_mm))
     throw make_error("--vsd-delta", "must be a positive number of mm", "bop_toolkit uses 15 (5 for ITODD)");
   const double vsd_delta_mm = o.vsd_delta_mm > 0 ? o.vsd_delta_mm : bop_toolkit_vsd_delta_mm(o.estimates);
-  const auto models = load_bop_models(models_dir);
+  std::vector<std::string> warnings;
+  const auto models = load_bop_models(models_dir, warnings);
   const Estimates read = read_estimates(o.estimates);
   const auto& estimates = read.per_image;
   const Targets targets = o.targets.empty() ? Targets{} : read_targets(o.targets);
@@ -431,6 +449,7 @@ EvalResult run_eval(const EvalOptions& o) {
     r.per_object[obj_id] = metrics::bop_ar(mine, th);
   }
   r.average_time_per_image_s = read.average_time_per_image_s;
+  r.warnings = warnings;
   r.vsd_delta_mm = vsd_delta_mm;
   const metrics::ArScores& s = r.ar;
   EstimateErrors& er = r.errors;
@@ -464,6 +483,7 @@ EvalResult run_eval(const EvalOptions& o) {
   // file, with a targets file too): the estimator's time, not eval's.
   scores_out["average_time_per_image_s"] = r.average_time_per_image_s;
   scores_out["vsd_delta_mm"] = vsd_delta_mm;
+  if (!warnings.empty()) scores_out["warnings"] = warnings;  // absent when none: that output is unchanged
   scores_out["vsd_pixel_centres"] = o.vsd_integer_pixel_centres
                                         ? "integer: VSD renders sample pixel i at x = i of K (OpenCV)"
                                         : "bop_toolkit: VSD renders sample pixel i at x = i + 0.5 of K (its OpenGL renderers)";

@@ -25,6 +25,7 @@
 #include <filesystem>
 #include <map>
 #include <string>
+#include <vector>
 
 #include "bench/metrics/scores.hpp"
 
@@ -78,6 +79,10 @@ struct EvalResult {
   // targets and estimates alone (bop_toolkit's obj_recalls, averaged over
   // the thresholds as AR is); 0 for an object without targets, as there.
   std::map<int, metrics::ArScores> per_object;
+  // What the user should know but that does not stop the scoring: a
+  // declared symmetry that does not map its mesh onto itself (within 1 %
+  // of the diameter). Also in scores.json ("warnings"), when there are any.
+  std::vector<std::string> warnings;
 };
 
 // Throws binpick::Error naming the file (and line) for bad input.

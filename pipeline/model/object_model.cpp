@@ -180,30 +180,37 @@ Eigen::Vector3d vec3(const std::vector<double>& v) { return {v[0], v[1], v[2]}; 
 // and none for a wrong angle (a hex ring turned 30 or 90 deg is 3.5 mm off).
 void check_symmetries(const ObjectModel& m, YamlMap& y) {
   const double tol = 0.01 * m.diameter_mm;
-  auto refuse = [&](const std::string& key, size_t k, double err) {
-    char msg[200];
-    std::snprintf(msg, sizeof msg, "entry %zu moves the mesh off itself by up to %.2f mm (more than 1 %% of its "
-                  "diameter, %.2f mm): it is no symmetry of the mesh", k, err, tol);
-    throw make_error(y.where(key), msg, "Fix the entry or remove it; `binpick model ring` writes a ring's own");
-  };
-  for (size_t k = 0; k < m.symmetries.discrete.size(); ++k) {
-    Isometry3 T;
-    T.matrix() = m.symmetries.discrete[k];
-    const double err = symmetry_error_mm(m.mesh, T);
-    if (err > tol) refuse("symmetries_discrete", k, err);
-  }
-  for (size_t k = 0; k < m.symmetries.continuous.size(); ++k) {
-    const ContinuousSymmetry& c = m.symmetries.continuous[k];
-    for (const double angle : {1.0, 2.5, 4.0}) {  // rad: no multiple of any n-fold step up to 64
-      const Isometry3 T = Eigen::Translation3d(c.offset_mm) * Eigen::AngleAxisd(angle, c.axis) *
-                          Eigen::Translation3d(-c.offset_mm);
-      const double err = symmetry_error_mm(m.mesh, T);
-      if (err > tol) refuse("symmetries_continuous", k, err);
-    }
-  }
+  const std::vector<SymmetryMismatch> off = symmetries_off_mesh(m.mesh, m.symmetries, tol);
+  if (off.empty()) return;
+  char msg[200];
+  std::snprintf(msg, sizeof msg, "entry %zu moves the mesh off itself by up to %.2f mm (more than 1 %% of its "
+                "diameter, %.2f mm): it is no symmetry of the mesh", off[0].index, off[0].error_mm, tol);
+  throw make_error(y.where(off[0].continuous ? "symmetries_continuous" : "symmetries_discrete"), msg,
+                   "Fix the entry or remove it; `binpick model ring` writes a ring's own");
 }
 
 }  // namespace
+
+std::vector<SymmetryMismatch> symmetries_off_mesh(const Mesh& mesh, const Symmetries& s, double tol_mm) {
+  std::vector<SymmetryMismatch> out;
+  for (size_t k = 0; k < s.discrete.size(); ++k) {
+    Isometry3 T;
+    T.matrix() = s.discrete[k];
+    const double err = symmetry_error_mm(mesh, T);
+    if (err > tol_mm) out.push_back({false, k, err});
+  }
+  for (size_t k = 0; k < s.continuous.size(); ++k) {
+    const ContinuousSymmetry& c = s.continuous[k];
+    double worst = 0;
+    for (const double angle : {1.0, 2.5, 4.0}) {
+      const Isometry3 T = Eigen::Translation3d(c.offset_mm) * Eigen::AngleAxisd(angle, c.axis.normalized()) *
+                          Eigen::Translation3d(-c.offset_mm);
+      worst = std::max(worst, symmetry_error_mm(mesh, T));
+    }
+    if (worst > tol_mm) out.push_back({true, k, worst});
+  }
+  return out;
+}
 
 ObjectModel load_object_model(const fs::path& dir_or_yaml) {
   std::error_code ec;

@@ -23,6 +23,18 @@ struct Symmetries {
   std::vector<ContinuousSymmetry> continuous;
 };
 
+// A declared symmetry that does not map a mesh onto itself: which list and
+// entry, and how far it moves the mesh (symmetry_error_mm).
+struct SymmetryMismatch {
+  bool continuous = false;  // symmetries_continuous, else symmetries_discrete
+  size_t index = 0;
+  double error_mm = 0;
+};
+// The entries of `s` that move `mesh` off itself by more than tol_mm. A
+// continuous one is tried at 1, 2.5 and 4 rad (no multiple of any n-fold
+// step up to 64) and reports the worst.
+std::vector<SymmetryMismatch> symmetries_off_mesh(const Mesh& mesh, const Symmetries& s, double tol_mm);
+
 // How the physics builds the collision shape. A plain convex hull fills a
 // ring's hole, so it is only allowed for meshes that are convex.
 enum class CollisionMethod { RingSectors, Hacd, ConvexHull };
