@@ -200,6 +200,35 @@ TEST(DetectorArea, TheShippedDetectorsFitTheirConfigsAndAnotherBinIsSaid) {
   EXPECT_EQ(detector_area_mismatch(*geo, "geometric", big), "");
 }
 
+// A part that rests on a side is one the pipeline poses late or wrong (it
+// fits the model's z face, up or down): bench says so. A tube 60 mm long and
+// 16 mm across (its axis z) always falls on its side. The rings lie flat:
+// one of this 6-ring pile leans on a wall past 60 deg, which is no sign.
+TEST(PickLoop, WarnsOfPartsThatRestOnASide) {
+  const fs::path dir = temp("tube_model");
+  fs::create_directories(dir);
+  RingParams tube;
+  tube.outer_mm = 16, tube.inner_mm = 6, tube.height_mm = 60, tube.sides = 6;
+  const ObjectModel m = make_ring_model("tube", tube);
+  std::ofstream(dir / "tube.ply") << mesh_to_ply(m.mesh, "bench_test tube");
+  std::ofstream(dir / "object.yaml") << object_yaml(m, "tube.ply", "bench_test");
+  const fs::path cfg = temp("tube_cfg") / "pile.yaml";
+  fs::create_directories(cfg.parent_path());
+  std::ofstream(cfg) << "name: tubes\nseed: 2\nobjects:\n  - model: " << dir.string() << "\n    count: 4\nsensor: "
+                     << kKinectV2.string() << "\nbench:\n  max_picks: 1\n";
+  testing::internal::CaptureStderr();
+  run_bench(oracle_options(cfg, temp("tube_bench")));
+  const std::string said = testing::internal::GetCapturedStderr();
+  EXPECT_NE(said.find("tube: 4 of its 4 parts in the piles rest on a side (z axis more than 60 deg from the "
+                      "camera's)"),
+            std::string::npos)
+      << said;
+  testing::internal::CaptureStderr();
+  run_bench(oracle_options(pile_config("hex_ring", 6, 4, "bench:\n  max_picks: 1\n"), temp("flat_bench")));
+  const std::string flat = testing::internal::GetCapturedStderr();
+  EXPECT_EQ(flat.find("rest on a side"), std::string::npos) << flat;
+}
+
 TEST(PickLoop, OracleOnASeededPileIsAllTruePositives) {
   const fs::path out = temp("oracle");
   const auto totals = run_bench(oracle_options(pile_config("circular_ring", 6, 4), out));
