@@ -180,6 +180,19 @@ TEST(Geometry, FastInlierCountGivesPclsPlaneFitExactly) {
     ++compared;
   }
   EXPECT_EQ(compared, 80);
+  // A small face of few distinct points (quantised depth): most samples are
+  // degenerate and are redrawn, as PCL redraws them, but without PCL's
+  // "Sample points too similar or collinear!" on stderr.
+  PointCloud few;
+  for (int k = 0; k < 30; ++k) few.emplace_back(0, 0, 600), few.emplace_back(5, 0, 600);
+  few.emplace_back(0, 5, 600), few.emplace_back(5, 5, 600);
+  testing::internal::CaptureStderr();
+  const PlaneFitResult quiet = fit_plane_and_select(few, PlaneFitParams{});
+  EXPECT_EQ(testing::internal::GetCapturedStderr(), "");
+  EXPECT_TRUE(quiet.ok);
+  testing::internal::CaptureStderr();
+  EXPECT_TRUE(same_fit(quiet, fit_plane_and_select(few, pcl_ref)));
+  EXPECT_NE(testing::internal::GetCapturedStderr().find("too similar or collinear"), std::string::npos);
 }
 
 // The count itself, where it is most fragile: points whose distance lies

@@ -81,6 +81,17 @@ class PlaneModel : public pcl::SampleConsensusModelPlane<pcl::PointXYZ> {
     return n;
   }
 
+  // PCL's own check, without its PCL_ERROR: a degenerate sample (three
+  // points of a few quantised depths, common on a small part's face) is
+  // RANSAC's to redraw, not the user's to read ("Sample points too similar
+  // or collinear!" on stderr of `binpick bench`).
+  bool isSampleGood(const pcl::Indices& samples) const override {
+    if (samples.size() != sample_size_) return false;
+    const Eigen::Vector3f p0 = (*input_)[samples[0]].getVector3fMap(), p1 = (*input_)[samples[1]].getVector3fMap(),
+                          p2 = (*input_)[samples[2]].getVector3fMap();
+    return (p1 - p0).cross(p2 - p0).stableNorm() >= Eigen::NumTraits<float>::dummy_precision();
+  }
+
  private:
   std::vector<float> x_, y_, z_;
 };
