@@ -200,6 +200,36 @@ TEST(DetectorArea, TheShippedDetectorsFitTheirConfigsAndAnotherBinIsSaid) {
   EXPECT_EQ(detector_area_mismatch(*geo, "geometric", big), "");
 }
 
+// A part smaller in the image than the pipeline was measured to pose is
+// said before the run: the paper's rings are not (27 and 37 px across at
+// the floor); hex rings of 30 mm across flats (18 px) and round rings of 20
+// mm (11 px) are, round rings of 30 mm (16 px) not.
+TEST(PartSize, APartTooSmallInTheImageIsSaid) {
+  const fs::path root = fs::path(BINPICK_SOURCE_DIR) / "assets";
+  const ExperimentSpec hex = load_experiment(root / "experiments/paper_hex.yaml");
+  const ExperimentSpec circular = load_experiment(root / "experiments/paper_circular.yaml");
+  EXPECT_EQ(part_too_small(load_object_model(root / "objects/hex_ring"), hex), "");
+  EXPECT_EQ(part_too_small(load_object_model(root / "objects/circular_ring"), circular), "");
+  const auto ring = [](double outer, int sides) {
+    RingParams p;
+    p.outer_mm = outer, p.inner_mm = outer * 2 / 3, p.height_mm = 5, p.sides = sides;
+    char name[32];
+    std::snprintf(name, sizeof name, "r%d_%d", int(outer), sides);
+    return make_ring_model(name, p);
+  };
+  const std::string small_hex = part_too_small(ring(30, 6), hex);
+  EXPECT_NE(small_hex.find("r30_6 is 18 px across at the bin floor (diameter 35.0 mm, 700 mm from the camera). Below "
+                           "24 px a part with an angle about its axis to find"),
+            std::string::npos)
+      << small_hex;
+  EXPECT_NE(small_hex.find("MSSD bound, 0.1 x the diameter, is 3.5 mm, and the sensor's edge jitter there 3.1 mm"),
+            std::string::npos)
+      << small_hex;
+  EXPECT_EQ(part_too_small(ring(30, 0), circular), "");
+  EXPECT_NE(part_too_small(ring(20, 0), circular).find("r20_0 is 11 px across"), std::string::npos);
+  EXPECT_NE(part_too_small(ring(20, 0), circular).find("Below 15 px a part round about its axis"), std::string::npos);
+}
+
 // A part that rests on a side is one the pipeline poses late or wrong (it
 // fits the model's z face, up or down): bench says so. A tube 60 mm long and
 // 16 mm across (its axis z) always falls on its side. The rings lie flat:

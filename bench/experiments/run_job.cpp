@@ -172,6 +172,26 @@ std::string detector_area_mismatch(const Detector& detector, const std::string& 
          "worse. Train a detector on this config's frames (binpick dataset --config ..., then binpick train)";
 }
 
+std::string part_too_small(const ObjectModel& model, const ExperimentSpec& spec) {
+  bool round = false;  // continuous about its own z axis: no angle to find
+  for (const ContinuousSymmetry& c : model.symmetries.continuous) round |= std::abs(c.axis.normalized().z()) > 0.999;
+  const double min_px = round ? 15 : 24;
+  const double floor_mm = experiment_T_world_cam(spec).translation().norm();  // to the floor's centre, the origin
+  const double px = spec.sensor.camera.fx * model.diameter_mm / floor_mm;
+  if (px >= min_px) return "";
+  const double jitter_mm = spec.sensor.lateral_noise.factor() * spec.sensor.lateral_sigma_px * floor_mm / spec.sensor.camera.fx;
+  char msg[700];
+  std::snprintf(msg, sizeof msg,
+                "%s is %.0f px across at the bin floor (diameter %.1f mm, %.0f mm from the camera). Below %.0f px a "
+                "part %s loses precision even with oracle boxes (README, \"How small a part can be\"): the TP rule's "
+                "MSSD bound, 0.1 x the diameter, is %.1f mm, and the sensor's edge jitter there %.1f mm (1 sigma). "
+                "A camera nearer the bin (camera: position_mm) or a larger part gives more pixels",
+                model.class_name.c_str(), px, model.diameter_mm, floor_mm, min_px,
+                round ? "round about its axis" : "with an angle about its axis to find", 0.1 * model.diameter_mm,
+                jitter_mm);
+  return msg;
+}
+
 RunReport run_pipeline_job(const RunOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   const SourceSpec source = parse_source(o.source);

@@ -78,6 +78,15 @@ std::shared_ptr<Detector> make_detector(const std::string& name, const Experimen
 // print it as a warning.
 std::string detector_area_mismatch(const Detector& detector, const std::string& name, const ExperimentSpec& spec);
 
+// "" unless `model` looks smaller from the config's camera than the parts
+// the pipeline was measured to pose: its diameter in pixels at the bin
+// floor's centre under 24 px for a part with an angle about its axis to
+// find (a hex ring, an L-plate), under 15 px for one round about it. Below
+// those, oracle boxes gave under 90 % precision (README, "How small a part
+// can be"): the TP rule's MSSD bound (0.1 x diameter) shrinks with the part,
+// the sensor's edge noise does not. `binpick bench` prints it as a warning.
+std::string part_too_small(const ObjectModel& model, const ExperimentSpec& spec);
+
 // The IR image (ch2) cropped to the bin's ch3 foreground and enlarged 3x,
 // with the boxes (yellow) and the model's vertices at the estimated pose
 // (green; red label: no pose).
