@@ -200,8 +200,8 @@ TEST(DetectorArea, TheShippedDetectorsFitTheirConfigsAndAnotherBinIsSaid) {
   EXPECT_EQ(detector_area_mismatch(*geo, "geometric", big), "");
 }
 
-// A part smaller in the image than the pipeline was measured to pose is
-// said before the run: the paper's rings are not (27 and 37 px across at
+// A part smaller in the image than the pipeline was measured to pose, or
+// thinner than Eq. 5's delta allows, is said before the run: the paper's rings are not (27 and 37 px across at
 // the floor); hex rings of 30 mm across flats (18 px) and round rings of 20
 // mm (11 px) are, round rings of 30 mm (16 px) not.
 TEST(PartSize, APartTooSmallInTheImageIsSaid) {
@@ -228,6 +228,18 @@ TEST(PartSize, APartTooSmallInTheImageIsSaid) {
   EXPECT_EQ(part_too_small(ring(30, 0), circular), "");
   EXPECT_NE(part_too_small(ring(20, 0), circular).find("r20_0 is 11 px across"), std::string::npos);
   EXPECT_NE(part_too_small(ring(20, 0), circular).find("Below 15 px a part round about its axis"), std::string::npos);
+  // Eq. 5's delta within 1.5 mm of the part's height: the floor through
+  // its hole may count as its top face.
+  const PipelineParams pp = pipeline_params_for(hex, PipelineParams{});
+  EXPECT_EQ(plane_delta_near_height(load_object_model(root / "objects/hex_ring"), pp), "");  // 5 mm, delta 3
+  RingParams thin;
+  thin.outer_mm = 36, thin.inner_mm = 24, thin.height_mm = 4;
+  const ObjectModel thin_ring = make_ring_model("thin", thin);
+  EXPECT_NE(plane_delta_near_height(thin_ring, pp).find("thin is 4.0 mm high and Eq. 5's delta is 3.0 mm"),
+            std::string::npos);
+  PipelineParams by_height = pp;
+  by_height.delta_height_frac = 0.5;  // 2 mm for it
+  EXPECT_EQ(plane_delta_near_height(thin_ring, by_height), "");
 }
 
 // A part that rests on a side is one the pipeline poses late or wrong (it

@@ -295,7 +295,8 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
   const auto detector = make_detector(run.detector, models, pp.encode, true, &oracle);
   if (const std::string w = detector_area_mismatch(*detector, run.detector, spec); !w.empty()) warn_once(w);
   for (const ObjectModel& m : models.models)
-    if (const std::string w = part_too_small(m, spec); !w.empty()) warn_once(w);
+    for (const std::string& w : {part_too_small(m, spec), plane_delta_near_height(m, pp)})
+      if (!w.empty()) warn_once(w);
   const Pipeline pipe(models.models, detector, pp);
   std::vector<std::vector<metrics::SymTransform>> syms;
   for (const auto& m : models.models) syms.push_back(metrics::symmetry_transforms(m.symmetries));

@@ -192,6 +192,20 @@ std::string part_too_small(const ObjectModel& model, const ExperimentSpec& spec)
   return msg;
 }
 
+std::string plane_delta_near_height(const ObjectModel& model, const PipelineParams& params) {
+  const double height = mesh_bbox(model.mesh).sizes().z();
+  const double delta = params.delta_height_frac > 0 ? params.delta_height_frac * height : params.plane.delta_mm;
+  if (height - delta >= 1.5) return "";
+  char msg[600];
+  std::snprintf(msg, sizeof msg,
+                "%s is %.1f mm high and Eq. 5's delta is %.1f mm: points down to that depth below its top face count "
+                "as the face, so the floor or the part below, seen beside it or through a hole, may too. Set "
+                "pipeline: plane_delta_mm at least 1.5 mm under the thinnest part's height, or "
+                "plane_delta_height_frac (e.g. 0.5)",
+                model.class_name.c_str(), height, delta);
+  return msg;
+}
+
 RunReport run_pipeline_job(const RunOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   const SourceSpec source = parse_source(o.source);
@@ -232,6 +246,8 @@ RunReport run_pipeline_job(const RunOptions& o) {
   const PipelineParams pp = pipeline_params_for(spec, o.pipeline);
   OracleDetector* oracle = nullptr;
   const std::shared_ptr<Detector> detector = make_detector(o.detector, models, pp.encode, sim, &oracle);
+  for (const ObjectModel& m : models.models)
+    if (const std::string w = plane_delta_near_height(m, pp); !w.empty()) warn_once(w);
   if (sim)  // a recording's camera may stand anywhere over its bin
     if (const std::string w = detector_area_mismatch(*detector, o.detector, spec); !w.empty()) warn_once(w);
   const Pipeline pipe(models.models, detector, pp);

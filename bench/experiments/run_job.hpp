@@ -87,6 +87,13 @@ std::string detector_area_mismatch(const Detector& detector, const std::string& 
 // the sensor's edge noise does not. `binpick bench` prints it as a warning.
 std::string part_too_small(const ObjectModel& model, const ExperimentSpec& spec);
 
+// "" unless Eq. 5's delta (the config's plane_delta_mm, or its
+// plane_delta_height_frac x the height) comes within 1.5 mm (about one
+// frame's axial noise) of `model`'s height: the floor, or the ring below,
+// seen beside the part or through its hole then counts as its top face.
+// `binpick bench` and `binpick run` print it as a warning.
+std::string plane_delta_near_height(const ObjectModel& model, const PipelineParams& params);
+
 // The IR image (ch2) cropped to the bin's ch3 foreground and enlarged 3x,
 // with the boxes (yellow) and the model's vertices at the estimated pose
 // (green; red label: no pose).
