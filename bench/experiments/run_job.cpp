@@ -248,8 +248,11 @@ RunReport run_pipeline_job(const RunOptions& o) {
   const std::shared_ptr<Detector> detector = make_detector(o.detector, models, pp.encode, sim, &oracle);
   for (const ObjectModel& m : models.models)
     if (const std::string w = plane_delta_near_height(m, pp); !w.empty()) warn_once(w);
-  if (sim)  // a recording's camera may stand anywhere over its bin
+  if (sim) {  // a recording's camera may stand anywhere over its bin
     if (const std::string w = detector_area_mismatch(*detector, o.detector, spec); !w.empty()) warn_once(w);
+    for (const ObjectModel& m : models.models)
+      if (const std::string w = part_too_small(m, spec); !w.empty()) warn_once(w);
+  }
   const Pipeline pipe(models.models, detector, pp);
 
   RunReport rep;

@@ -84,7 +84,8 @@ std::string detector_area_mismatch(const Detector& detector, const std::string& 
 // find (a hex ring, an L-plate), under 15 px for one round about it. Below
 // those, oracle boxes gave under 90 % precision (README, "How small a part
 // can be"): the TP rule's MSSD bound (0.1 x diameter) shrinks with the part,
-// the sensor's edge noise does not. `binpick bench` prints it as a warning.
+// the sensor's edge noise does not. `binpick bench` and `run --source sim:`
+// print it as a warning.
 std::string part_too_small(const ObjectModel& model, const ExperimentSpec& spec);
 
 // "" unless Eq. 5's delta (the config's plane_delta_mm, or its
