@@ -14,8 +14,8 @@ namespace {
 const NumberRange kBinSizeMm = {0, 10000, true};
 
 // A sensor profile that is not there is named as one, with what named it
-// (the config's key or --sensor): "config file not found" sent users to
-// look at the experiment config, which was fine.
+// (the config's key or --sensor). It said "config file not found" before,
+// which sent users to the experiment config, the file that was there.
 sensor::ToFParams load_named_sensor(const std::filesystem::path& file, const std::string& named_by) {
   std::error_code ec;
   const auto status = std::filesystem::status(file, ec);

@@ -429,9 +429,9 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
     run.tests.push_back(std::move(tr));
   }
   // The rings: hex 2 of 600, circular 15 of 400 (leaning on a wall or a
-  // ring). A thick L bracket: 23 of 48. 1 in 10 is where the picks' FPs
-  // come to be more about how the part lies than about the pipeline; 3 or
-  // more, so that one ring leaning on a wall of a small pile is no sign.
+  // ring); a thick L bracket 23 of 48. 1 in 10 is well above the rings'
+  // share; 3 or more, so that one ring leaning on a wall of a small pile
+  // is no sign.
   for (size_t m = 0; m < dropped.size(); ++m)
     if (on_a_side[m] >= 3 && 10 * on_a_side[m] >= dropped[m]) {
       char msg[600];

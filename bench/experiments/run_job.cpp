@@ -179,7 +179,8 @@ std::string part_too_small(const ObjectModel& model, const ExperimentSpec& spec)
   const double floor_mm = experiment_T_world_cam(spec).translation().norm();  // to the floor's centre, the origin
   const double px = spec.sensor.camera.fx * model.diameter_mm / floor_mm;
   if (px >= min_px) return "";
-  const double jitter_mm = spec.sensor.lateral_noise.factor() * spec.sensor.lateral_sigma_px * floor_mm / spec.sensor.camera.fx;
+  const double jitter_mm =
+      spec.sensor.lateral_noise.factor() * spec.sensor.lateral_sigma_px * floor_mm / spec.sensor.camera.fx;
   char msg[700];
   std::snprintf(msg, sizeof msg,
                 "%s is %.0f px across at the bin floor (diameter %.1f mm, %.0f mm from the camera). Below %.0f px a "
