@@ -258,6 +258,19 @@ TEST(PickLoop, WarnsOfPartsThatRestOnASide) {
   fs::create_directories(cfg.parent_path());
   std::ofstream(cfg) << "name: tubes\nseed: 2\nobjects:\n  - model: " << dir.string() << "\n    count: 4\nsensor: "
                      << kKinectV2.string() << "\nbench:\n  max_picks: 1\n";
+  // binpick run on simulated piles counts them the same way (two piles
+  // here, so that its text is not bench's: a warning is said once per
+  // process).
+  RunOptions r;
+  r.source = "sim:" + cfg.string();
+  r.detector = "oracle";
+  r.scenes = 2;
+  r.frames_per_scene = 1;
+  r.out = temp("tube_run");
+  testing::internal::CaptureStderr();
+  run_pipeline_job(r);
+  const std::string ran = testing::internal::GetCapturedStderr();
+  EXPECT_NE(ran.find("tube: 8 of its 8 parts in the piles rest on a side"), std::string::npos) << ran;
   testing::internal::CaptureStderr();
   run_bench(oracle_options(cfg, temp("tube_bench")));
   const std::string said = testing::internal::GetCapturedStderr();

@@ -306,22 +306,14 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
   scene::check_camera_sees_bin(spec.sensor.camera, T_world_cam, spec.bin);
   int tp_overlays = 0, fp_overlays = 0;
   std::vector<metrics::ImageErrors> bop_images;  // every frame's
-  // Parts that rest on a side, counted in each pile as dropped: their z
-  // axis (the face the plane stage fits, up or down) more than 60 deg from
-  // the camera's axis.
-  const Eigen::Vector3d cam_z_world = T_world_cam.rotation().col(2);
-  std::vector<int> dropped(models.models.size(), 0), on_a_side(models.models.size(), 0);
+  PartsOnASide sides;
   for (int test = 0; test < tests; ++test) {
     if (o.shard && test % o.shard_count != o.shard_index) continue;  // another shard's pile
     const uint64_t seed = mix_seed(spec.seed, static_cast<uint64_t>(test));
     physics::Pile pile(spec.bin, spec.physics, models.models);
     pile.drop(models.drop_order, seed);
     scene::SimWorld world(pile, sensor, T_world_cam, spec.bin_ir_albedo);
-    for (const auto& s : pile.objects()) {
-      if (!s.in_bin) continue;
-      ++dropped[s.model_index];
-      on_a_side[s.model_index] += std::abs(s.T_world_obj.rotation().col(2).dot(cam_z_world)) < 0.5;
-    }
+    sides.count(pile, T_world_cam);
     TestResult tr;
     tr.test = test;
     tr.objects = static_cast<int>(pile.objects().size());
@@ -428,20 +420,7 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
     for (const auto& s : pile.objects()) tr.left_in_bin += s.in_bin;
     run.tests.push_back(std::move(tr));
   }
-  // The rings: hex 2 of 600, circular 15 of 400 (leaning on a wall or a
-  // ring); a thick L bracket 23 of 48. 1 in 10 is well above the rings'
-  // share; 3 or more, so that one ring leaning on a wall of a small pile
-  // is no sign.
-  for (size_t m = 0; m < dropped.size(); ++m)
-    if (on_a_side[m] >= 3 && 10 * on_a_side[m] >= dropped[m]) {
-      char msg[600];
-      std::snprintf(msg, sizeof msg,
-                    "%s: %d of its %d parts in the piles rest on a side (z axis more than 60 deg from the camera's). "
-                    "The pipeline poses a part by its top face, the model's z face up or down, so those are posed "
-                    "late or wrong (FP wrong_pose). It is made for flat parts that lie face up or face down",
-                    models.models[m].class_name.c_str(), on_a_side[m], dropped[m]);
-      warn_once(msg);
-    }
+  for (const std::string& w : sides.warnings(models.models)) warn_once(w);
   run.ar_counts = metrics::bop_ar_counts(bop_images, th);
   run.ar = metrics::bop_ar_from_counts(run.ar_counts, th);
   return run;

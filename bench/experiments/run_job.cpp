@@ -193,6 +193,36 @@ std::string part_too_small(const ObjectModel& model, const ExperimentSpec& spec)
   return msg;
 }
 
+void PartsOnASide::count(const physics::Pile& pile, const Isometry3& T_world_cam) {
+  const Eigen::Vector3d cam_z = T_world_cam.rotation().col(2);
+  for (const auto& s : pile.objects()) {
+    if (!s.in_bin || s.model_index < 0) continue;
+    const size_t m = static_cast<size_t>(s.model_index);
+    if (dropped.size() <= m) dropped.resize(m + 1, 0), on_a_side.resize(m + 1, 0);
+    ++dropped[m];
+    on_a_side[m] += std::abs(s.T_world_obj.rotation().col(2).dot(cam_z)) < 0.5;
+  }
+}
+
+// The rings: hex 2 of 600, circular 15 of 400 (leaning on a wall or a
+// ring); a thick L bracket 23 of 48. 1 in 10 is well above the rings'
+// share; 3 or more, so that one ring leaning on a wall of a small pile is
+// no sign.
+std::vector<std::string> PartsOnASide::warnings(const std::vector<ObjectModel>& models) const {
+  std::vector<std::string> out;
+  for (size_t m = 0; m < dropped.size() && m < models.size(); ++m)
+    if (on_a_side[m] >= 3 && 10 * on_a_side[m] >= dropped[m]) {
+      char msg[600];
+      std::snprintf(msg, sizeof msg,
+                    "%s: %d of its %d parts in the piles rest on a side (z axis more than 60 deg from the camera's). "
+                    "The pipeline poses a part by its top face, the model's z face up or down, so those are posed "
+                    "late or wrong (FP wrong_pose). It is made for flat parts that lie face up or face down",
+                    models[m].class_name.c_str(), on_a_side[m], dropped[m]);
+      out.push_back(msg);
+    }
+  return out;
+}
+
 std::string plane_delta_near_height(const ObjectModel& model, const PipelineParams& params) {
   const double height = mesh_bbox(model.mesh).sizes().z();
   const double delta = params.delta_height_frac > 0 ? params.delta_height_frac * height : params.plane.delta_mm;
@@ -380,7 +410,13 @@ RunReport run_pipeline_job(const RunOptions& o) {
     SimSource src(spec, models, scenes_wanted, frames_wanted);
     Frame f;
     scene::FrameGroundTruth gt;
-    while (src.next(f, gt)) process(src.scene_index(), src.frame_index(), {f}, &gt);
+    PartsOnASide sides;
+    const Isometry3 T_world_cam = experiment_T_world_cam(spec);
+    while (src.next(f, gt)) {
+      if (src.frame_index() == 0) sides.count(src.pile(), T_world_cam);  // the pile as dropped
+      process(src.scene_index(), src.frame_index(), {f}, &gt);
+    }
+    for (const std::string& w : sides.warnings(models.models)) warn_once(w);
   } else if (live) {
     // Live frames as they come, one after another (scene 0), fuse x average per run.
     for (int k = 0; k < frames_wanted; ++k) {

@@ -14,6 +14,7 @@
 // Everything is written at the end, atomically: a failed run leaves nothing.
 #include <filesystem>
 #include <string>
+#include <vector>
 
 #include "bench/experiments/render_job.hpp"
 #include "pipeline/pipeline.hpp"
@@ -87,6 +88,18 @@ std::string detector_area_mismatch(const Detector& detector, const std::string& 
 // the sensor's edge noise does not. `binpick bench` and `run --source sim:`
 // print it as a warning.
 std::string part_too_small(const ObjectModel& model, const ExperimentSpec& spec);
+
+// Parts that rest on a side, counted in each pile as dropped: their z axis
+// (the face the plane stage fits, up or down) more than 60 deg from the
+// camera's. The pipeline poses a part by that face, so these are posed late
+// or wrong. `binpick bench` and `run --source sim:` print warnings() at the
+// end.
+struct PartsOnASide {
+  std::vector<int> dropped, on_a_side;  // per model index
+  void count(const physics::Pile& pile, const Isometry3& T_world_cam);
+  // One per class where 3 or more and at least 1 in 10 lie so.
+  std::vector<std::string> warnings(const std::vector<ObjectModel>& models) const;
+};
 
 // "" unless Eq. 5's delta (the config's plane_delta_mm, or its
 // plane_delta_height_frac x the height) comes within 1.5 mm (about one
