@@ -3,9 +3,11 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 #include <complex>
 #include <cstdio>
+#include <random>
 #include <vector>
 
 #include "bench/config/sensor_profile.hpp"
@@ -681,9 +683,59 @@ TEST(TemporalFusion, PerPixelMedianOfKnownFrames) {
   }
 }
 
+// One pixel's depths over the frames (0: invalid), fused alone.
+float fuse_pixel(const std::vector<float>& samples, float surface_tol_mm = 3.5f) {
+  std::vector<Frame> frames(samples.size());
+  for (size_t i = 0; i < samples.size(); ++i) frames[i].depth_mm = cv::Mat(1, 1, CV_32F, cv::Scalar(samples[i]));
+  return fuse_frames(frames, surface_tol_mm).depth_mm.at<float>(0, 0);
+}
+
+TEST(TemporalFusion, AnEdgePixelTakesTheSurfaceMostFramesSee) {
+  // A face at 700 mm seen in 3 frames, the floor 5 mm below in 2: the face's
+  // median (the plain median, 700.8, is its deepest sample).
+  EXPECT_FLOAT_EQ(fuse_pixel({705.0f, 700.0f, 705.2f, 700.8f, 700.4f}), 700.4f);
+  // The floor in 3 frames: the floor's.
+  EXPECT_FLOAT_EQ(fuse_pixel({700.0f, 704.6f, 700.4f, 705.2f, 705.0f}), 705.0f);
+  // A spike in one frame (multipath) is left out: the mean of the middle two of the other four.
+  EXPECT_FLOAT_EQ(fuse_pixel({700.0f, 700.2f, 708.0f, 700.4f, 700.6f}), 700.3f);
+  // One surface, noise within the tolerance: the median of all, as before.
+  EXPECT_FLOAT_EQ(fuse_pixel({701.0f, 699.0f, 700.0f, 702.0f, 698.5f}), 700.0f);
+  // Scattered samples, none a majority's surface: the median of all.
+  EXPECT_FLOAT_EQ(fuse_pixel({990.0f, 1010.0f, 1000.0f}), 1000.0f);
+  // Valid in 3 of 5 frames: the surface of those 3.
+  EXPECT_FLOAT_EQ(fuse_pixel({0.0f, 700.0f, 0.0f, 700.6f, 700.2f}), 700.2f);
+  EXPECT_THROW(fuse_pixel({700.0f, 701.0f}, -1.0f), Error);
+
+  // Seeded statistics: 4000 edge pixels, each frame sees the face (700 mm)
+  // with probability 0.6 or the floor 5 mm below, under the Kinect v2's
+  // axial noise at 700 mm (1.2 mm). Of the pixels fused onto the face, the
+  // plain median lies deep on average; the fused depth does not.
+  std::mt19937_64 rng(7);
+  std::bernoulli_distribution sees_face(0.6);
+  std::normal_distribution<float> noise(0.0f, 1.2f);
+  double fused_sum = 0, median_sum = 0;
+  int fused_n = 0, median_n = 0;
+  for (int k = 0; k < 4000; ++k) {
+    std::vector<float> z(5);
+    for (float& x : z) x = (sees_face(rng) ? 700.0f : 705.0f) + noise(rng);
+    const float fused = fuse_pixel(z);
+    std::vector<float> sorted = z;
+    std::sort(sorted.begin(), sorted.end());
+    if (fused < 702.5f) fused_sum += fused - 700.0, ++fused_n;
+    if (sorted[2] < 702.5f) median_sum += sorted[2] - 700.0, ++median_n;
+  }
+  const double fused_bias = fused_sum / fused_n, median_bias = median_sum / median_n;
+  std::printf("face pixels: fused %d, bias %+.3f mm; plain median %d, bias %+.3f mm\n", fused_n, fused_bias,
+              median_n, median_bias);
+  EXPECT_GT(fused_n, 2000);
+  EXPECT_LT(std::abs(fused_bias), 0.15);
+  EXPECT_GT(median_bias, 0.3);
+}
+
 TEST(TemporalFusion, MedianOfFiveFramesCutsDepthNoiseAndEdgeJitter) {
-  // Depth noise on a plane at 1 m: the median of 5 frames has about
-  // sqrt(pi / 10) = 0.56 of one frame's spread.
+  // Depth noise on a plane at 1 m: the plain median of 5 frames has about
+  // sqrt(pi / 10) = 0.56 of one frame's spread (0.531 here); the fused
+  // depth, which leaves out samples past 3.5 mm of the surface, 0.566.
   PlaneRig rig(1000, 0, 1.0f);
   const ToFSensor noisy(only({&ToFParams::axial_noise, &ToFParams::amplitude_noise}));
   std::vector<Frame> frames;

@@ -301,7 +301,8 @@ int main(int argc, char** argv) {
                   "sim: frames per pile, along a pick sequence (default 5); kinect: live frames (default 5); "
                   "file: the first N pipeline runs of each scene (default all)");
   run->add_option("--fuse", ropt.fuse,
-                  "kinect, file: consecutive frames of a still bin per pipeline run, fused by their per-pixel median")
+                  "kinect, file: consecutive frames of a still bin per pipeline run, fused per pixel (the median of the "
+                  "surface most of them see)")
       ->capture_default_str();
   run->add_option("--average", ropt.average,
                   "kinect, file: (fused) frames of a still bin per pipeline run; each pose is averaged with the same "
@@ -365,7 +366,8 @@ int main(int argc, char** argv) {
   bn->add_option("--register", b_method, "fast, pcl or pcl-normals")->capture_default_str();
   bn->add_option("--channels", b_channels, "Ablation of the encoding: all, depth or ir")->capture_default_str();
   bn->add_option("--capture-frames", bopt.capture_frames,
-                 "Frames of the static bin per pick, fused by their per-pixel median (0: the config's, 1 = the paper's)");
+                 "Frames of the static bin per pick, fused per pixel (the median of the surface most of them see; 0: "
+                 "the config's, 1 = the paper's)");
   bn->add_option("--average-frames", bopt.average_frames,
                  "Frames of the static bin per pick whose poses of the picked object are averaged (1 = the paper's)")
       ->capture_default_str();

@@ -8,8 +8,8 @@
 //   corresponds to and re-settle;  5. repeat until nothing is detected, the
 //   bin is empty, or max_picks.
 // With capture_frames N > 1 (binpick's extension), step 1 renders N frames
-// of the unchanged bin with their own noise and the pipeline sees their
-// per-pixel median (pipeline/sources/temporal_fusion.hpp). With
+// of the unchanged bin with their own noise and the pipeline sees them fused
+// per pixel (fuse_frames, pipeline/sources/temporal_fusion.hpp). With
 // average_frames K > 1 (binpick's extension too), the pipeline also runs on
 // K - 1 more frames of the unchanged bin, and the picked pose is the mean of
 // its own and of the poses found for the same object in them (average_pose).

@@ -35,9 +35,9 @@ struct RunOptions {
   int frames_per_scene = 0;
   Freenect2Params kinect;    // kinect: the device (a serial in --source wins)
   // kinect, file: each pipeline run takes this many consecutive frames of a
-  // still bin, fused by their per-pixel median (pipeline/sources/
-  // temporal_fusion.hpp), as `binpick bench --capture-frames` does. 1: one
-  // frame, the paper's.
+  // still bin, fused per pixel (fuse_frames: the median of the surface most
+  // of them see, pipeline/sources/temporal_fusion.hpp), as `binpick bench
+  // --capture-frames` does. 1: one frame, the paper's.
   int fuse = 1;
   // kinect, file: each pipeline run also runs on average - 1 more (fused)
   // frames of the still bin, and each pose it finds is the mean of its own

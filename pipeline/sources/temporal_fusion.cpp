@@ -7,16 +7,33 @@
 namespace binpick {
 namespace {
 
-// Median of v[0, n) (n > 0): the mean of the two middle values when n is even.
-float median(float* v, int n) {
+// Median of the sorted v[b, e) (e > b): the mean of the two middle values when even.
+float sorted_median(const float* v, int b, int e) {
+  const int k = e - b;
+  return k % 2 ? v[b + k / 2] : 0.5f * (v[b + k / 2 - 1] + v[b + k / 2]);
+}
+
+// The depth of the surface that most of v[0, n) (n > 0) see; see the header.
+float surface_median(float* v, int n, float surface_tol_mm) {
   std::sort(v, v + n);
-  return n % 2 ? v[n / 2] : 0.5f * (v[n / 2 - 1] + v[n / 2]);
+  const int h = n / 2 + 1;  // a majority
+  int best = 0;             // the shortest window of h consecutive samples
+  for (int b = 1; b + h <= n; ++b)
+    if (v[b + h - 1] - v[b] < v[best + h - 1] - v[best]) best = b;
+  const float m0 = sorted_median(v, best, best + h);
+  int b = 0, e = n;
+  while (v[b] < m0 - surface_tol_mm) ++b;
+  while (e > b && v[e - 1] > m0 + surface_tol_mm) --e;
+  return e - b >= h ? sorted_median(v, b, e) : sorted_median(v, 0, n);
 }
 
 }  // namespace
 
-Frame fuse_frames(const std::vector<Frame>& frames) {
+Frame fuse_frames(const std::vector<Frame>& frames, float surface_tol_mm) {
   if (frames.empty()) throw make_error("temporal fusion", "no frames", "Pass at least one frame");
+  if (!(surface_tol_mm >= 0))
+    throw make_error("temporal fusion", "surface tolerance " + std::to_string(surface_tol_mm) + " mm is negative",
+                     "Pass a tolerance of 0 mm or more (3.5 mm: 3 sigma of the Kinect v2's axial noise)");
   const Frame& f0 = frames[0];
   for (size_t i = 0; i < frames.size(); ++i) {
     const Frame& f = frames[i];
@@ -41,8 +58,11 @@ Frame fuse_frames(const std::vector<Frame>& frames) {
         if (x > 0) d[valid++] = x;
         if (!f0.ir.empty()) a[i] = frames[i].ir.at<float>(v, u);
       }
-      out.depth_mm.at<float>(v, u) = 2 * valid >= n ? median(d.data(), valid) : 0.0f;
-      if (!f0.ir.empty()) out.ir.at<float>(v, u) = median(a.data(), n);
+      out.depth_mm.at<float>(v, u) = 2 * valid >= n ? surface_median(d.data(), valid, surface_tol_mm) : 0.0f;
+      if (!f0.ir.empty()) {
+        std::sort(a.begin(), a.end());
+        out.ir.at<float>(v, u) = sorted_median(a.data(), 0, n);
+      }
     }
   return out;
 }
