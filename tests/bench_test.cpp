@@ -820,6 +820,38 @@ TEST(PickLoop, PoolPrefersVerifiedThenSoftFailures) {
   EXPECT_TRUE(pick_pool({}).empty());
 }
 
+// Known answers for the regression gates (bench --min-precision,
+// --min-recall): a config under a gate is named with its numbers, one at it
+// passes, and no gate passes everything.
+TEST(PickLoop, RegressionGatesNameEachConfigUnderThem) {
+  BenchTotals hex, circ, empty;
+  hex.config = "paper_hex", hex.picks = 2983, hex.tp = 2770, hex.precision = 100.0 * 2770 / 2983,
+  hex.recall_topmost = 92.4;
+  circ.config = "paper_circular", circ.picks = 1986, circ.tp = 1915, circ.precision = 95.0, circ.recall_topmost = 96.4;
+  empty.config = "nothing";  // no pick: precision 0
+  BenchOptions o;
+  EXPECT_TRUE(bench_gate_failures({hex, circ, empty}, o).empty());
+  o.min_precision = 95;
+  std::vector<std::string> f = bench_gate_failures({hex, circ}, o);
+  ASSERT_EQ(f.size(), 1u);  // 95.0 is at the gate, and passes
+  EXPECT_EQ(f[0], "paper_hex: precision 92.86 % (TP 2770 of 2983 picks) is under --min-precision 95");
+  o.min_precision = 92.9;  // 92.86 prints as 92.9 in the report, and fails
+  EXPECT_EQ(bench_gate_failures({hex}, o).size(), 1u);
+  o.min_precision = 0;
+  EXPECT_TRUE(bench_gate_failures({hex, circ, empty}, o).empty());
+  o.min_precision = 1;
+  f = bench_gate_failures({empty}, o);
+  ASSERT_EQ(f.size(), 1u);
+  EXPECT_EQ(f[0], "nothing: no pick at all (nothing was detected), under --min-precision 1");
+  o.min_precision.reset();
+  o.min_recall = 93;
+  f = bench_gate_failures({hex, circ}, o);
+  ASSERT_EQ(f.size(), 1u);
+  EXPECT_EQ(f[0], "paper_hex: recall of topmost objects 92.40 % is under --min-recall 93");
+  o.min_precision = 95;
+  EXPECT_EQ(bench_gate_failures({hex, circ}, o).size(), 2u);
+}
+
 // A sweep's variants each change one setting of the command's own: its
 // --detector, pipeline switches, noise scale and --capture-frames. Before,
 // a sweep dropped them without a word (`--sweep all --no-plane` ran with the
@@ -874,6 +906,20 @@ TEST(PickLoop, BadInputIsAClearErrorAndWritesNothing) {
   o = oracle_options(cfg, out);
   o.capture_frames = -2;
   EXPECT_NE(error_of(o).find("--capture-frames -2"), std::string::npos);
+  EXPECT_FALSE(fs::exists(out));
+  o = oracle_options(cfg, out);
+  o.min_precision = 100.5;
+  EXPECT_NE(error_of(o).find("--min-precision 100.5: must be a percentage from 0 to 100"), std::string::npos);
+  EXPECT_FALSE(fs::exists(out));
+  o = oracle_options(cfg, out);
+  o.min_recall = 90;
+  o.sweep = "default";
+  EXPECT_NE(error_of(o).find("--min-recall: gates a plain run, not a sweep"), std::string::npos);
+  EXPECT_FALSE(fs::exists(out));
+  o = oracle_options(cfg, out);
+  o.min_precision = 90;
+  o.shard = true, o.shard_count = 2;
+  EXPECT_NE(error_of(o).find("a shard holds part of its piles"), std::string::npos);
   EXPECT_FALSE(fs::exists(out));
   o = oracle_options(cfg, out);
   o.average_frames = 0;

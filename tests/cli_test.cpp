@@ -206,6 +206,12 @@ INSTANTIATE_TEST_SUITE_P(
                 two_hex_rings(),
                 "--tests -2: must be >= 1"},
         BadCase{"BenchNoConfig", "bench --out {OUT}", "", "--config: missing"},
+        BadCase{"BenchGateNotAPercentage", "bench --config {CFG} --min-recall 150 --out {OUT}", two_hex_rings(),
+                "--min-recall 150: must be a percentage from 0 to 100"},
+        BadCase{"BenchGateOnASweep", "bench --config {CFG} --sweep all --min-precision 95 --out {OUT}", two_hex_rings(),
+                "--min-precision: gates a plain run, not a sweep"},
+        BadCase{"EvalGateNotAnAr", "eval --dataset {BASE} --estimates {CFG} --min-ar 2 --out {OUT}", two_hex_rings(),
+                "--min-ar 2: must be from 0 to 1"},
         // An empty value (an unset shell variable) was an internal error in
         // dataset, render and train.
         BadCase{"DatasetEmptyOut", "dataset --config {CFG} --scenes 1 --out ''", two_hex_rings(), "--out: is empty"},
@@ -555,6 +561,50 @@ TEST(Cli, BenchShardsMergeUnderTheUnshardedCommand) {
   EXPECT_NE(report.find("| TEST 2 |"), std::string::npos);
 }
 
+// The regression gates: a finished run under one exits 4 with all its
+// output written and the gate named on stderr; one that meets it exits 0.
+TEST(Cli, RegressionGatesExitFourWithTheOutputWritten) {
+  const fs::path base = fresh("gates");
+  const fs::path two = base / "two.yaml", small = base / "small.yaml";
+  write(two, two_hex_rings());
+  write(small, kSmallHex);
+  // The oracle's boxes on two rings: every pick TP, every topmost ring picked.
+  const CmdResult met = run("bench --config " + two.string() + " --detector oracle --tests 2 --overlays 0 "
+                            "--min-precision 100 --min-recall 100 --no-progress --out " + (base / "met").string());
+  EXPECT_EQ(met.exit_code, 0) << met.output;
+  // At 3 x the sensor's noise (4.8 px of edge jitter) a hex ring's angle is
+  // lost, so 8 rings do not all pick right.
+  const fs::path under = base / "under";
+  const CmdResult u = run("bench --config " + small.string() + " --detector oracle --tests 1 --overlays 0 "
+                          "--noise-scale 3 --min-precision 100 --no-progress --out " + under.string());
+  EXPECT_EQ(u.exit_code, 4) << u.output;
+  EXPECT_NE(u.output.find("binpick: gate failed: small: precision "), std::string::npos) << u.output;
+  EXPECT_NE(u.output.find("is under --min-precision 100. " + (under / "report.md").string() + " has the FP reasons"),
+            std::string::npos) << u.output;
+  for (const char* f : {"report.md", "per_pick.csv", "summary.json"}) EXPECT_TRUE(fs::is_regular_file(under / f)) << f;
+  // A merge is gated as the unsharded run would be.
+  const std::string common = "bench --config " + two.string() + " --detector oracle --tests 2 --overlays 0";
+  ASSERT_EQ(run(common + " --shard 0/2 --out " + (base / "s0").string()).exit_code, 0);
+  ASSERT_EQ(run(common + " --shard 1/2 --out " + (base / "s1").string()).exit_code, 0);
+  const CmdResult m = run("bench --merge " + (base / "s0").string() + " " + (base / "s1").string() +
+                          " --min-precision 100 --out " + (base / "merged").string());
+  EXPECT_EQ(m.exit_code, 0) << m.output;
+  // eval --min-ar: the scores are written either way.
+  const fs::path ds = base / "ds", est = base / "run";
+  ASSERT_EQ(run("dataset --config " + small.string() + " --scenes 1 --format bop --no-progress --out " + ds.string())
+                .exit_code, 0);
+  ASSERT_EQ(run("run --source file:" + ds.string() + " --config " + small.string() +
+                " --detector geometric --overlays 0 --out " + est.string()).exit_code, 0);
+  const std::string eval = "eval --dataset " + ds.string() + " --estimates " + (est / "estimates.csv").string();
+  const CmdResult e0 = run(eval + " --min-ar 0 --out " + (base / "e0").string());
+  EXPECT_EQ(e0.exit_code, 0) << e0.output;
+  const CmdResult e1 = run(eval + " --min-ar 1 --out " + (base / "e1").string());
+  EXPECT_EQ(e1.exit_code, 4) << e1.output;
+  EXPECT_NE(e1.output.find("binpick: gate failed: AR "), std::string::npos) << e1.output;
+  EXPECT_TRUE(fs::is_regular_file(base / "e1" / "scores.json"));
+  EXPECT_TRUE(fs::is_regular_file(base / "e1" / "errors.csv"));
+}
+
 // A cluster task may run again (a retry, the job submitted again): with
 // --resume a shard that finished is done at once, one whose write was cut
 // short runs again, and another command's shard is refused untouched.
@@ -666,7 +716,9 @@ TEST(Cli, ClusterScriptsShardAJobAndFinishIt) {
   // is done at once, the other runs, and the finish follows.
   const fs::path b_three = base / "b_three";
   write(base / "b_three.shards" / "1", "a file where shard 1's folder goes");
-  const std::string job3 = bench + " --out " + b_three.string();
+  // The job's gate goes to the merge (finish.sh), not to the shards, which
+  // refuse any gate.
+  const std::string job3 = bench + " --min-precision 0 --out " + b_three.string();
   const CmdResult failed = run_shell(clean + "scripts/cluster/local.sh 2 " + job3);
   EXPECT_EQ(failed.exit_code, 1) << failed.output;
   EXPECT_TRUE(fs::exists(base / "b_three.shards" / "0" / "shard.json"));

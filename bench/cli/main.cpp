@@ -36,6 +36,12 @@ using namespace binpick;
 
 namespace {
 
+// Exit codes: 0 done; 1 bad input (binpick::Error); 3 a fault of binpick's
+// own; CLI11's 101-115 usage errors; 4 a run that finished and wrote all its
+// output, with a score under a regression gate (bench --min-precision /
+// --min-recall, eval --min-ar).
+constexpr int kExitGateFailed = 4;
+
 std::string command_line(int argc, char** argv) {
   std::string s = "binpick";
   for (int i = 1; i < argc; ++i) s += std::string(" ") + argv[i];
@@ -379,7 +385,12 @@ int main(int argc, char** argv) {
               "is run again");
   bn->add_option("--merge", b_merge,
                  "Shard folders (--out of every --shard i/N run of one command): write OUT as one run would; "
-                 "takes no other option but --out");
+                 "takes no other option but --out (and the gates)");
+  bn->add_option("--min-precision", bopt.min_precision,
+                 "Regression gate (%): exit 4, the report written, when a config's precision is under it");
+  bn->add_option("--min-recall", bopt.min_recall,
+                 "Regression gate (%): exit 4, the report written, when a config's recall of topmost objects is "
+                 "under it");
 
   auto* ev = app.add_subcommand("eval", "BOP scores (AR_VSD, AR_MSSD, AR_MSPD) of a BOP results CSV on a BOP dataset");
   EvalOptions eopt;
@@ -399,6 +410,7 @@ int main(int argc, char** argv) {
                  "VSD's misalignment tolerance in mm (default: bop_toolkit's, 5 where the results file's BOP name "
                  "METHOD_DATASET-SPLIT.csv names itodd, else 15)")
       ->check(CLI::PositiveNumber);
+  ev->add_option("--min-ar", eopt.min_ar, "Regression gate: exit 4, the scores written, when AR is under it (0-1)");
 
   auto* tr = app.add_subcommand("train", "Train the YOLO detector with darknet on a binpick Darknet dataset");
   TrainOptions topt;
@@ -504,13 +516,19 @@ int main(int argc, char** argv) {
         std::printf("  average time per image (the estimates' time column): %.3f s\n", r.average_time_per_image_s);
       else
         std::printf("  average time per image: -1 (a row has no time, or -1)\n");
+      if (eopt.min_ar && !(s.ar >= *eopt.min_ar)) {
+        std::fprintf(stderr, "binpick: gate failed: AR %.4f is under --min-ar %g. %s has the scores\n", s.ar,
+                     *eopt.min_ar, (eopt.out / "scores.json").c_str());
+        return kExitGateFailed;
+      }
       return 0;
     }
     if (bn->parsed()) {
       if (!b_merge.empty()) {  // the shards hold the configs and options
         for (const CLI::Option* opt : bn->get_options())
           if (opt->count() > 0 && opt->get_name() != "--merge" && opt->get_name() != "--out" &&
-              opt->get_name() != "--no-progress")
+              opt->get_name() != "--no-progress" && opt->get_name() != "--min-precision" &&
+              opt->get_name() != "--min-recall")
             throw make_error(opt->get_name(), "is taken from the shards with --merge",
                              "Pass only --merge SHARD_DIR... --out DIR");
         for (const std::string& d : b_merge) bopt.merge.emplace_back(d);
@@ -526,7 +544,8 @@ int main(int argc, char** argv) {
         std::printf("bench: shard %s is done: %s holds its shard.json\n", b_shard.c_str(), bopt.out.c_str());
         return 0;
       }
-      for (const BenchTotals& t : run_bench(bopt))
+      const std::vector<BenchTotals> totals = run_bench(bopt);
+      for (const BenchTotals& t : totals)
         std::printf("bench %s%s: %d picks, TP %d, FP %d, precision %.1f %% (95 %% CI %.1f-%.1f), recall of topmost "
                     "%.1f %%, %d of %d left in the bin, BOP AR %.3f\n",
                     t.config.c_str(), bopt.shard ? (", shard " + b_shard + "'s piles").c_str() : "", t.picks, t.tp,
@@ -534,7 +553,11 @@ int main(int argc, char** argv) {
                     t.ar);
       const char* wrote = bopt.shard ? "shard.json" : fs::exists(bopt.out / "sweep.md") ? "sweep.md" : "report.md";
       std::printf("  wrote %s\n", (bopt.out / wrote).c_str());
-      return 0;
+      const std::vector<std::string> failed = bench_gate_failures(totals, bopt);
+      for (const std::string& f : failed)
+        std::fprintf(stderr, "binpick: gate failed: %s. %s has the FP reasons\n", f.c_str(),
+                     (bopt.out / wrote).c_str());
+      return failed.empty() ? 0 : kExitGateFailed;
     }
     if (de->parsed()) {
       YoloParams yp;

@@ -43,7 +43,7 @@ struct BenchSpec {
   int tests = 5;                     // piles, each picked until nothing is detected
   std::string detector = "geometric";  // yolo:DIR (relative to the config) | geometric | oracle
   double mask_iou_min = 0.5;         // TP: projected model vs the true visible mask
-  double mssd_max_frac = 0.1;        // TP: MSSD <= this x diameter (BOP's loosest-but-one)
+  double mssd_max_frac = 0.1;        // TP: MSSD <= this x diameter (the second of BOP's 0.05-0.5; ADD-0.1d's bound)
   int max_picks = 0;                 // per test; 0 = 2 x the objects
   // Frames captured per pick of the static bin and fused by their per-pixel
   // median (pipeline/sources/temporal_fusion.hpp); 1 = the paper's one frame.

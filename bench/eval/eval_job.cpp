@@ -335,6 +335,11 @@ EvalResult run_eval(const EvalOptions& o) {
   if (models_dir.empty())
     models_dir = fs::is_regular_file(o.dataset / "models_eval" / "models_info.json") ? o.dataset / "models_eval"
                                                                                      : o.dataset / "models";
+  if (o.min_ar && !(*o.min_ar >= 0 && *o.min_ar <= 1)) {
+    std::ostringstream got;
+    got << *o.min_ar;
+    throw make_error("--min-ar " + got.str(), "must be from 0 to 1 (AR is a mean of recalls)", "Use e.g. 0.4");
+  }
   if (o.vsd_delta_mm < 0 || !std::isfinite(o.vsd_delta_mm))
     throw make_error("--vsd-delta", "must be a positive number of mm", "bop_toolkit uses 15 (5 for ITODD)");
   const double vsd_delta_mm = o.vsd_delta_mm > 0 ? o.vsd_delta_mm : bop_toolkit_vsd_delta_mm(o.estimates);

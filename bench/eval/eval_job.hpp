@@ -24,6 +24,7 @@
 // the end; bad input writes nothing.
 #include <filesystem>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -49,6 +50,9 @@ struct EvalOptions {
   // reads the dataset from the results file's BOP name
   // (METHOD_DATASET-SPLIT.csv): 5 mm for itodd, else 15 mm.
   double vsd_delta_mm = 0;
+  // Regression gate (--min-ar): `binpick eval` exits 4, the scores written,
+  // when AR is under it. Checked (0-1) before anything is read.
+  std::optional<double> min_ar;
 };
 
 // The delta that EvalOptions::vsd_delta_mm = 0 picks for a results file.

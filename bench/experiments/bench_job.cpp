@@ -758,6 +758,30 @@ std::vector<BenchTotals> write_report(const fs::path& out, const std::string& co
   return totals;
 }
 
+bool gated(const BenchOptions& o) { return o.min_precision || o.min_recall; }
+
+const char* gate_name(const BenchOptions& o) { return o.min_precision ? "--min-precision" : "--min-recall"; }
+
+[[noreturn]] void refuse_gated_sweep(const BenchOptions& o) {
+  throw make_error(gate_name(o), "gates a plain run, not a sweep (its variants fall short by design)",
+                   "Gate a run of the setting itself, without --sweep");
+}
+
+// The gates' values and the runs they can gate, before anything runs.
+void check_gates(const BenchOptions& o) {
+  for (const auto& [name, v] : {std::pair{"--min-precision", o.min_precision}, std::pair{"--min-recall", o.min_recall}})
+    if (v && !(*v >= 0 && *v <= 100)) {
+      std::ostringstream got;
+      got << *v;
+      throw make_error(std::string(name) + " " + got.str(), "must be a percentage from 0 to 100", "Use e.g. 95");
+    }
+  if (!gated(o)) return;
+  if (o.shard)
+    throw make_error(gate_name(o), "gates the whole run, and a shard holds part of its piles",
+                     "Pass it to bench --merge SHARD_DIR... --out DIR instead");
+  if (!o.sweep.empty()) refuse_gated_sweep(o);
+}
+
 ShardHeader shard_header(const BenchOptions& o) {
   return {o.rerun_command, o.sweep, o.overlays, o.shard_index, o.shard_count};
 }
@@ -775,9 +799,11 @@ bool bench_shard_done(const BenchOptions& o) {
 std::vector<BenchTotals> run_bench(const BenchOptions& o) {
   if (o.out.empty()) throw make_error("--out", "missing", "Pass an output folder");
   check_new_output_folder(o.out);  // before any work: a run must not fail only at its end
+  check_gates(o);
   if (!o.merge.empty()) {
     ShardHeader h;
     const std::vector<VariantRun> runs = merge_shards(o.merge, h);
+    if (gated(o) && !h.sweep.empty()) refuse_gated_sweep(o);
     return write_report(o.out, h.rerun_command + " --out " + o.out.string(), h.sweep, runs);
   }
   if (o.configs.empty())
@@ -839,6 +865,29 @@ std::vector<BenchTotals> run_bench(const BenchOptions& o) {
   std::vector<BenchTotals> totals;  // of this shard's piles
   for (const VariantRun& v : runs) totals.push_back(summarise(v.run, v.class_name).totals);
   return totals;
+}
+
+std::vector<std::string> bench_gate_failures(const std::vector<BenchTotals>& totals, const BenchOptions& o) {
+  std::vector<std::string> failed;
+  char line[256];
+  for (const BenchTotals& t : totals) {
+    // Two decimals: a precision of 94.96 % prints as 95.0 % in the report.
+    if (o.min_precision && !(t.precision >= *o.min_precision)) {
+      if (t.picks == 0)
+        std::snprintf(line, sizeof(line), "%s: no pick at all (nothing was detected), under --min-precision %g",
+                      t.config.c_str(), *o.min_precision);
+      else
+        std::snprintf(line, sizeof(line), "%s: precision %.2f %% (TP %d of %d picks) is under --min-precision %g",
+                      t.config.c_str(), t.precision, t.tp, t.picks, *o.min_precision);
+      failed.emplace_back(line);
+    }
+    if (o.min_recall && !(t.recall_topmost >= *o.min_recall)) {
+      std::snprintf(line, sizeof(line), "%s: recall of topmost objects %.2f %% is under --min-recall %g",
+                    t.config.c_str(), t.recall_topmost, *o.min_recall);
+      failed.emplace_back(line);
+    }
+  }
+  return failed;
 }
 
 }  // namespace binpick

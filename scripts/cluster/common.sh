@@ -9,15 +9,21 @@ die() {
   exit 2
 }
 
-# Sets KIND, OUT and ARGS (the arguments without --out) from "$@".
+# Sets KIND, OUT, ARGS (the arguments without --out) and GATES (a bench
+# job's --min-precision / --min-recall, which gate the whole run: the merge
+# takes them, the shards do not) from "$@".
 parse_job() {
   KIND=${1:-}
   case "$KIND" in
     dataset | bench) shift ;;
     *) die "the job is 'dataset ARGS... --out DIR' or 'bench ARGS... --out DIR', not '${KIND}'" ;;
   esac
-  OUT="" ARGS=()
+  OUT="" ARGS=() GATES=()
   while [ $# -gt 0 ]; do
+    case "$KIND $1" in
+      "bench --min-precision" | "bench --min-recall") [ $# -ge 2 ] || die "$1 needs a value"; GATES+=("$1" "$2"); shift 2; continue ;;
+      "bench --min-precision="* | "bench --min-recall="*) GATES+=("$1"); shift; continue ;;
+    esac
     case "$1" in
       --out) [ $# -ge 2 ] || die "--out needs a folder"; OUT=$2; shift 2 ;;
       --out=*) OUT=${1#--out=}; shift ;;

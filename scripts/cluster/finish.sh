@@ -10,6 +10,8 @@
 #   DIR ends byte-identical to one run of the job.
 # bench: `binpick bench --merge DIR.shards/* --out DIR`, which writes what one
 #   run of the job writes and stops, writing nothing, if a shard is missing.
+#   The job's gates (--min-precision, --min-recall) go to the merge: exit 4
+#   when a config is under one.
 #   The shard folders are kept; remove DIR.shards once DIR is what you want.
 set -euo pipefail
 # shellcheck source=scripts/cluster/common.sh
@@ -21,5 +23,5 @@ if [ "$KIND" = dataset ]; then
 else
   shards=$(shard_dir "")
   [ -d "$shards" ] || die "$shards: no shards. Run scripts/cluster/task.sh for each shard first"
-  exec "$B" bench --merge "$shards"* --out "$OUT"
+  exec "$B" bench --merge "$shards"* "${GATES[@]}" --out "$OUT"
 fi
