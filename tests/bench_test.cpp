@@ -171,6 +171,9 @@ TEST(PipelineParamsFor, FollowTheConfigAndKeepTheRest) {
   EXPECT_EQ(pc.reg.silhouette_sigma_mm, RegisterParams{}.silhouette_sigma_mm);  // the Kinect v2 profile's lateral noise
   EXPECT_EQ(pc.verify.max_in_plane_spread_deg, 7.0);
   EXPECT_FALSE(pipeline_params_for(load_experiment(dir / "paper_hex.yaml"), base).verify.relook);
+  EXPECT_TRUE(pc.pose_face_down);
+  circ.pipeline.pose_face_down = false;  // pipeline: pose_face_down: false
+  EXPECT_FALSE(pipeline_params_for(circ, base).pose_face_down);
   // A sensor without lateral noise: sharp edges, sigma 0.
   circ.sensor.lateral_noise.enabled = false;
   EXPECT_EQ(pipeline_params_for(circ, base).reg.silhouette_sigma_mm, 0.0);

@@ -77,6 +77,8 @@ TEST(Experiment, WrongTypeAndRangeNameTheKey) {
   EXPECT_NE(error_of(std::string(kMinimal) + "pipeline:\n  plane_delta_height_frac: 2\n")
                 .find("pipeline.plane_delta_height_frac: must be"),
             std::string::npos);
+  EXPECT_NE(error_of(std::string(kMinimal) + "pipeline:\n  pose_face_down: 2\n").find("exp.yaml:5:19: pipeline.pose_face_down"),
+            std::string::npos);
   const std::string yolo = error_of(std::string(kMinimal) + "bench:\n  detector: 'yolo:'\n");
   EXPECT_NE(yolo.find("exp.yaml:5:13: bench.detector: 'yolo:' names no model folder"), std::string::npos) << yolo;
   EXPECT_NE(error_of(std::string(kMinimal) + "bench:\n  detector: yolov8\n").find("unknown detector 'yolov8'"),
@@ -157,6 +159,7 @@ TEST(Experiment, ZeroObjectsIsAnError) {
 
 TEST(Experiment, ResolvedConfigHasEveryDefault) {
   const std::string j = experiment_to_json(parse_experiment(kMinimal, "/cfg/exp.yaml"));
-  for (const char* key : {"\"wall_height_mm\"", "\"substep_hz\"", "\"rest_hold_s\"", "\"count\":3", "\"relook\":false"})
+  for (const char* key : {"\"wall_height_mm\"", "\"substep_hz\"", "\"rest_hold_s\"", "\"count\":3", "\"relook\":false",
+                          "\"pose_face_down\":true"})
     EXPECT_NE(j.find(key), std::string::npos) << key;
 }

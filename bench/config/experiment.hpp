@@ -60,6 +60,10 @@ struct PipelineSpec {
   double plane_delta_mm = 3.0;
   // > 0: delta = this x each model's height instead (PipelineParams::delta_height_frac).
   double plane_delta_height_frac = 0;
+  // PipelineParams::pose_face_down: a part that no declared symmetry turns
+  // over is posed both ways up from each detection. false: face up only,
+  // half the registration time, where parts always land face up.
+  bool pose_face_down = true;
 };
 
 struct ExperimentSpec {

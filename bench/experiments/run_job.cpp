@@ -114,6 +114,7 @@ PipelineParams pipeline_params_for(const ExperimentSpec& spec, PipelineParams ba
   base.verify.relook = spec.pipeline.relook;
   base.plane.delta_mm = spec.pipeline.plane_delta_mm;
   base.delta_height_frac = spec.pipeline.plane_delta_height_frac;
+  base.pose_face_down = spec.pipeline.pose_face_down;
   return base;
 }
 
