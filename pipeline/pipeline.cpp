@@ -51,14 +51,18 @@ Isometry3 turn_over() {
 // One pose of a detection with what chooses between it and another
 // (PipelineParams::pose_face_down): a pose before none, a verified pose
 // before one that fails, then the larger share of the model's pixels that
-// the depth supports less the share it occludes.
+// the depth supports, less the share it occludes, plus the model box's IoU
+// with the detector's. The box counts because a thin part's wrong way up
+// can tilt until its overhang meets the floor within the support
+// tolerance: a lone L-shaped plate's mirror image, 12 mm off, had 0.92
+// support and a box IoU of 0.50; its right pose 0.83 and 0.85.
 struct Posed {
   ObjectEstimate e;
   VerifyResult v;
   bool explains_better_than(const Posed& o) const {
     if (e.ok != o.e.ok) return e.ok;
     if (v.pass != o.v.pass) return v.pass;
-    return v.support_frac - v.occluded_frac > o.v.support_frac - o.v.occluded_frac;
+    return v.support_frac - v.occluded_frac + v.box_iou > o.v.support_frac - o.v.occluded_frac + o.v.box_iou;
   }
 };
 

@@ -949,11 +949,30 @@ TEST(Pipeline, AFlatPartLyingFaceDownIsPosedFaceDown) {
   std::printf("L-shaped plate on the floor, 10 views face up / 10 face down: within 10 deg and 3 mm, up only %d / %d, "
               "both ways up %d / %d; the right way up chosen in %d of 20\n",
               right[0][0], right[1][0], right[0][1], right[1][1], chose_down);
-  // At this commit: up only 8 / 0, both ways up 8 / 6, chosen right in 18.
-  // The face-down views that stay wrong are posed off their angle about
-  // the axis either way up (a narrow L's starts 60 degrees apart).
+  // At this commit: up only 9 / 0, both ways up 9 / 10, chosen right in 20.
+  // Before the top face's centroid (ModelCloud::top_centroid_mm) and the
+  // box in the choice: 8 / 0, 8 / 6 and 18; the L was posed off its angle
+  // about the axis, searched about its origin, 1 mm off its face's centroid.
   EXPECT_EQ(right[1][0], 0);             // face down, posed face up: half a turn off, every time
   EXPECT_EQ(right[0][1], right[0][0]);   // face up: the same poses
-  EXPECT_GE(right[1][1], 5);             // face down: now mostly right
-  EXPECT_GE(chose_down, 16);
+  EXPECT_GE(right[0][1], 8);
+  EXPECT_GE(right[1][1], 8);             // face down: right
+  EXPECT_GE(chose_down, 18);
+}
+
+// Known answers for the top face's centroid, where the top-face points'
+// centroid lies on the part: the L's by hand, (840 mm2 at (30, 7) + 364 at
+// (7, 27)) / 1204 less the mesh's offset (22, 14); the rings' exactly 0, so
+// their poses do not change.
+TEST(Registration, TheTopFacesCentroidIsWhereItsPointsCentroidLies) {
+  const ModelCloud l = make_model_cloud(l_plate(), 2000);
+  EXPECT_NEAR(l.top_centroid_mm.x(), 27748.0 / 1204 - 22, 1e-9);
+  EXPECT_NEAR(l.top_centroid_mm.y(), 15708.0 / 1204 - 14, 1e-9);
+  EXPECT_TRUE(make_model_cloud(l_plate(), 2000).top_centroid_mm == l.top_centroid_mm);
+  for (const auto& [name, dims] : {std::pair{"hex", kHex}, std::pair{"round", kCircular}})
+    EXPECT_TRUE(make_model_cloud(make_ring_model(name, dims), 2000).top_centroid_mm.isZero()) << name;
+  // Turned over, the L's top face is its mirror image in y.
+  const ModelCloud t = make_model_cloud(turned_over(l_plate()), 2000);
+  EXPECT_NEAR(t.top_centroid_mm.x(), l.top_centroid_mm.x(), 1e-9);
+  EXPECT_NEAR(t.top_centroid_mm.y(), -l.top_centroid_mm.y(), 1e-9);
 }

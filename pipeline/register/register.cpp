@@ -114,6 +114,21 @@ ModelCloud make_model_cloud(const ObjectModel& model, int n, uint64_t seed) {
   }
   c.top_z_mm = static_cast<float>(mesh_bbox(m).max().z());
   c.bottom_z_mm = static_cast<float>(mesh_bbox(m).min().z());
+  {  // The top face's area centroid, from its triangles (exact: a symmetric mesh gives 0 to rounding).
+    double area = 0;
+    Eigen::Vector2d moment = Eigen::Vector2d::Zero();
+    for (const auto& f : m.faces) {
+      const Eigen::Vector3d a = m.vertices[f[0]], b = m.vertices[f[1]], cc = m.vertices[f[2]];
+      const Eigen::Vector3d n = (b - a).cross(cc - a);
+      const double ar = 0.5 * n.norm();
+      if (ar <= 0 || std::abs(n.z()) < 0.9 * n.norm() || std::min({a.z(), b.z(), cc.z()}) < c.top_z_mm - 0.3) continue;
+      area += ar;
+      moment += ar * (a + b + cc).head<2>() / 3;
+    }
+    if (area > 0) c.top_centroid_mm = moment / area;
+    // Below a micrometre it is rounding: kept at 0, so a symmetric part's poses stay bit for bit.
+    if (c.top_centroid_mm.norm() < 1e-3) c.top_centroid_mm.setZero();
+  }
   {  // Top-face footprint: samples on the top face, rasterised, closed, distance-transformed.
     const auto box = mesh_bbox(m);
     const float cell = c.footprint_cell_mm, margin = 8.0f;  // > 2 sigma of the edge jitter
@@ -387,7 +402,8 @@ struct Registrar::Impl {
   // outside the footprint, w = 0, whatever their depth).
   Isometry3 refine_in_plane(const PointCloud& top, const PointCloud& deeper, const PointCloud& doubtful,
                             const PointCloud& background, double doubtful_trust, const Isometry3& T_cam_obj,
-                            bool angle, double sigma_mm, double rmse_mm, double* spread_deg) const {
+                            bool angle, double sigma_mm, double rmse_mm, double coarse_shift_mm,
+                            double* spread_deg) const {
     const Isometry3 T_obj_cam = T_cam_obj.inverse();
     const Eigen::Vector3d c = T_obj_cam.translation();  // the camera in the object frame
     // sigma > 0: the capped negative log likelihood; sigma <= 0 (sharp
@@ -425,6 +441,7 @@ struct Registrar::Impl {
     // the ring around it, the hex paper benchmark on held-out seeds 9-12
     // went from 530 to 543 TP of 598; bench/experiments/NOTES.md, "The silhouette's ring".)
     for (const auto& p : top) add(p, true);
+    const size_t n_top = pts.size();
     if (likelihood)
       for (const auto& p : doubtful) {
         const size_t before = pts.size();
@@ -441,12 +458,15 @@ struct Registrar::Impl {
     if (n == 0) return T_cam_obj;
     const std::shared_ptr<const std::vector<float>> table = likelihood ? silhouette_nll(sigma_mm) : nullptr;
     const float* nll = likelihood ? table->data() : nullptr;
+    // The angle turns the footprint about the top face's centroid, which the
+    // points fix, not about the origin (the same for the rings).
+    const Eigen::Vector2d& pivot = model.top_centroid_mm;
     const auto penalty = [&](double a, double dx, double dy) {
       const Eigen::Matrix2d Rt = Eigen::Rotation2Dd(a).toRotationMatrix().transpose();
       const Eigen::Vector2d t(dx, dy);
       double pen = 0;
       for (const auto& sp : pts) {
-        const Eigen::Vector2d q = Rt * (sp.q - t);
+        const Eigen::Vector2d q = Rt * (sp.q - t - pivot) + pivot;
         if (likelihood) {
           pen += nll[sp.w * kSilNd + footprint_column_of(q)];
         } else {
@@ -458,6 +478,16 @@ struct Registrar::Impl {
     };
     const double base = penalty(0, 0, 0);
     double best = base, a = 0, x = 0, y = 0;
+    const bool off_axis = !pivot.isZero();
+    if (off_axis && n_top > 0) {
+      // Search about the top-face points' centroid: ICP slides a flat part
+      // in its plane (nothing but its edges holds it there), so the pose it
+      // leaves need not put the face's centroid on the points'.
+      Eigen::Vector2d m = Eigen::Vector2d::Zero();
+      for (size_t i = 0; i < n_top; ++i) m += pts[i].q;
+      m /= double(n_top);
+      x = m.x() - pivot.x(), y = m.y() - pivot.y();
+    }
     const auto search = [&](double a_half, double a_step, double t_half, double t_step) {
       const double ca = a, cx = x, cy = y;
       for (double da = -a_half; da <= a_half + 1e-12; da += a_step)
@@ -475,7 +505,10 @@ struct Registrar::Impl {
     const double deg = M_PI / 180;
     const double period = model.symmetry_period_rad;
     if (likelihood) {
-      if (angle && period > 0) search(period / 2 - 3 * deg, 3 * deg, 0, 1);  // the whole period, 3 deg
+      // The whole period, 3 deg apart; for a top face off the object's axis
+      // jointly with a shift of -s, 0 or +s in x and y (s =
+      // RegisterParams::coarse_shift_mm).
+      if (angle && period > 0) search(period / 2 - 3 * deg, 3 * deg, off_axis ? coarse_shift_mm : 0, std::max(coarse_shift_mm, 1e-3));
       else search(0, 1, 1.5, 0.5);
       if (angle) search(1.5 * deg, 0.5 * deg, 0.5, 0.5);
       else search(0, 1, 0.5, 0.25);
@@ -542,9 +575,10 @@ struct Registrar::Impl {
         a = mean, x = nearest_q->x, y = nearest_q->y;
       }
     }
-    Isometry3 M = Isometry3::Identity();
+    Isometry3 M = Isometry3::Identity();  // q' = R(a)^T (q - t - pivot) + pivot
     M.linear() = Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ()).toRotationMatrix();
-    M.translation() = Eigen::Vector3d(x, y, 0);
+    const Eigen::Vector2d shift = Eigen::Vector2d(x, y) + pivot - M.linear().topLeftCorner<2, 2>() * pivot;
+    M.translation() = Eigen::Vector3d(shift.x(), shift.y(), 0);
     return T_cam_obj * M;
   }
 
@@ -807,7 +841,9 @@ RegisterResult Registrar::register_points(const PointCloud& scene, const PlaneFi
     T_cam_obj.linear().col(0) = x;
     T_cam_obj.linear().col(1) = z.cross(x);
     T_cam_obj.linear().col(2) = z;
-    T_cam_obj.translation() = centre;
+    // The points' centroid is the top face's centroid, not the object's origin.
+    const Eigen::Vector2d& tc = s.model.top_centroid_mm;
+    T_cam_obj.translation() = centre - tc.x() * x - tc.y() * z.cross(x);
     int its = 0;
     bool conv = false;
     Isometry3 T_obj_cam = T_cam_obj.inverse();
@@ -857,9 +893,10 @@ RegisterResult Registrar::register_points(const PointCloud& scene, const PlaneFi
     const Isometry3 refined =
         evidence ? s.refine_in_plane(evidence->top, evidence->deeper, evidence->doubtful, evidence->background,
                                      evidence->doubtful_trust, best.T_cam_obj, angle, p.silhouette_sigma_mm,
-                                     best.inlier_rmse_mm, &best.in_plane_spread_deg)
+                                     best.inlier_rmse_mm, p.coarse_shift_mm, &best.in_plane_spread_deg)
                  : s.refine_in_plane(plane.selected, plane.beyond, none, none, 0, best.T_cam_obj, angle,
-                                     p.silhouette_sigma_mm, best.inlier_rmse_mm, &best.in_plane_spread_deg);
+                                     p.silhouette_sigma_mm, best.inlier_rmse_mm, p.coarse_shift_mm,
+                                     &best.in_plane_spread_deg);
     if (refined.matrix() != best.T_cam_obj.matrix()) {  // re-score only a moved pose (kd-tree queries)
       best.T_cam_obj = refined;
       s.score(scene, best.T_cam_obj.inverse(), p.max_correspondence_mm, best.fitness, best.inlier_rmse_mm);

@@ -42,6 +42,10 @@ struct ModelCloud {
   cv::Mat footprint_sdf;  // CV_32F
   Eigen::Vector2f footprint_origin = Eigen::Vector2f::Zero();
   float footprint_cell_mm = 0.25f;
+  // The top face's area centroid in the object's xy (mm): where the centroid
+  // of the top-face points the camera sees lies on the part. 0 for a part
+  // whose top face is centred on its z axis, as the rings'.
+  Eigen::Vector2d top_centroid_mm = Eigen::Vector2d::Zero();
 };
 // Dense by default: with sparse samples, point-to-plane is biased near edges
 // (150k samples: 0.02 mm / 0.03 deg from exact points; 20k: 0.24 deg).
@@ -91,6 +95,17 @@ struct RegisterParams {
   // the ICP pose, which is finer there (a lone noisy ring within 1 deg; the
   // likelihood 1.1-2.2 deg), and the mean angle over its flat minimum.
   double silhouette_sigma_mm = 4.5;
+  // A top face off the object's axis (ModelCloud::top_centroid_mm != 0,
+  // e.g. an L-shaped plate): the silhouette's coarse angle search (3 deg
+  // steps over the period) starts with the face's centroid on the top-face
+  // points' and also tries the footprint shifted by -s, 0 and +s in x and y
+  // (s = this), since partial views and the jitter bias that centroid.
+  // Oracle boxes, `binpick bench`, TP of a lone plate on 60 piles / of
+  // 15-plate piles seeds 3 and 4 (180 picks): 43 / 139 at 0 mm, 51 / 158
+  // at 2, 55 / 164 at 4, 53 / 163 at 6 (bench/experiments/NOTES.md, "Parts
+  // whose top face is off their axis"). Centred faces (the rings, the
+  // square plate) search the angle alone, as before.
+  double coarse_shift_mm = 4.0;
   // Sharp edges (silhouette_sigma_mm <= 0) only: after the silhouette, the
   // axis refitted by least squares to the points on the top face alone
   // (inside the footprint by axis_margin_mm, within 3 inlier RMSE of its
