@@ -508,7 +508,8 @@ struct Registrar::Impl {
       // The whole period, 3 deg apart; for a top face off the object's axis
       // jointly with a shift of -s, 0 or +s in x and y (s =
       // RegisterParams::coarse_shift_mm).
-      if (angle && period > 0) search(period / 2 - 3 * deg, 3 * deg, off_axis ? coarse_shift_mm : 0, std::max(coarse_shift_mm, 1e-3));
+      if (angle && period > 0)
+        search(period / 2 - 3 * deg, 3 * deg, off_axis ? coarse_shift_mm : 0, std::max(coarse_shift_mm, 1e-3));
       else search(0, 1, 1.5, 0.5);
       if (angle) search(1.5 * deg, 0.5 * deg, 0.5, 0.5);
       else search(0, 1, 0.5, 0.25);
