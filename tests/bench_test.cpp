@@ -174,6 +174,9 @@ TEST(PipelineParamsFor, FollowTheConfigAndKeepTheRest) {
   EXPECT_TRUE(pc.pose_face_down);
   circ.pipeline.pose_face_down = false;  // pipeline: pose_face_down: false
   EXPECT_FALSE(pipeline_params_for(circ, base).pose_face_down);
+  EXPECT_EQ(pc.reg.coarse_shift_mm, RegisterParams{}.coarse_shift_mm);
+  circ.pipeline.coarse_shift_mm = 0;  // pipeline: coarse_shift_mm: 0
+  EXPECT_EQ(pipeline_params_for(circ, base).reg.coarse_shift_mm, 0.0);
   // A sensor without lateral noise: sharp edges, sigma 0.
   circ.sensor.lateral_noise.enabled = false;
   EXPECT_EQ(pipeline_params_for(circ, base).reg.silhouette_sigma_mm, 0.0);

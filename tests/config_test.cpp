@@ -79,6 +79,10 @@ TEST(Experiment, WrongTypeAndRangeNameTheKey) {
             std::string::npos);
   EXPECT_NE(error_of(std::string(kMinimal) + "pipeline:\n  pose_face_down: 2\n").find("exp.yaml:5:19: pipeline.pose_face_down"),
             std::string::npos);
+  const std::string shift = error_of(std::string(kMinimal) + "pipeline:\n  coarse_shift_mm: -1\n");
+  EXPECT_NE(shift.find("exp.yaml:5:20: pipeline.coarse_shift_mm: must be"), std::string::npos) << shift;
+  EXPECT_EQ(parse_experiment(std::string(kMinimal) + "pipeline:\n  coarse_shift_mm: 0\n", "/cfg/exp.yaml").pipeline.coarse_shift_mm,
+            0.0);
   const std::string yolo = error_of(std::string(kMinimal) + "bench:\n  detector: 'yolo:'\n");
   EXPECT_NE(yolo.find("exp.yaml:5:13: bench.detector: 'yolo:' names no model folder"), std::string::npos) << yolo;
   EXPECT_NE(error_of(std::string(kMinimal) + "bench:\n  detector: yolov8\n").find("unknown detector 'yolov8'"),
@@ -160,6 +164,6 @@ TEST(Experiment, ZeroObjectsIsAnError) {
 TEST(Experiment, ResolvedConfigHasEveryDefault) {
   const std::string j = experiment_to_json(parse_experiment(kMinimal, "/cfg/exp.yaml"));
   for (const char* key : {"\"wall_height_mm\"", "\"substep_hz\"", "\"rest_hold_s\"", "\"count\":3", "\"relook\":false",
-                          "\"pose_face_down\":true"})
+                          "\"pose_face_down\":true", "\"coarse_shift_mm\":4.0"})
     EXPECT_NE(j.find(key), std::string::npos) << key;
 }

@@ -110,6 +110,7 @@ ExperimentSpec from_yaml(YamlMap y, const std::filesystem::path& file) {
   s.pipeline.plane_delta_height_frac =
       pl.number("plane_delta_height_frac", s.pipeline.plane_delta_height_frac, NumberRange::closed(0, 1));
   s.pipeline.pose_face_down = pl.boolean("pose_face_down", s.pipeline.pose_face_down);
+  s.pipeline.coarse_shift_mm = pl.number("coarse_shift_mm", s.pipeline.coarse_shift_mm, NumberRange::closed(0, 50));
   YamlMap bn = y.map("bench");
   s.bench.tests = static_cast<int>(bn.integer("tests", s.bench.tests, 1, 1000));
   s.bench.detector = bn.string("detector", s.bench.detector);
@@ -189,7 +190,8 @@ std::string experiment_to_json(const ExperimentSpec& s) {
                   {"filter_variants", s.dataset.filter_variants}};
   j["pipeline"] = {{"relook", s.pipeline.relook}, {"plane_delta_mm", s.pipeline.plane_delta_mm},
                    {"plane_delta_height_frac", s.pipeline.plane_delta_height_frac},
-                   {"pose_face_down", s.pipeline.pose_face_down}};
+                   {"pose_face_down", s.pipeline.pose_face_down},
+                   {"coarse_shift_mm", s.pipeline.coarse_shift_mm}};
   j["bench"] = {{"tests", s.bench.tests}, {"detector", s.bench.detector}, {"mask_iou_min", s.bench.mask_iou_min},
                 {"mssd_max_frac", s.bench.mssd_max_frac}, {"max_picks", s.bench.max_picks},
                 {"capture_frames", s.bench.capture_frames}};

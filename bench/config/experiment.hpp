@@ -64,6 +64,12 @@ struct PipelineSpec {
   // over is posed both ways up from each detection. false: face up only,
   // half the registration time, where parts always land face up.
   bool pose_face_down = true;
+  // RegisterParams::coarse_shift_mm: for a part whose top face is off its
+  // axis (an L), the coarse angle search also tries the footprint shifted
+  // by -s, 0 and +s mm in x and y. 0: the angle alone, at about half the
+  // registration time of such a part. Parts with a centred top face (the
+  // rings) search the angle alone whatever it is.
+  double coarse_shift_mm = 4.0;
 };
 
 struct ExperimentSpec {

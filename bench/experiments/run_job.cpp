@@ -115,6 +115,7 @@ PipelineParams pipeline_params_for(const ExperimentSpec& spec, PipelineParams ba
   base.plane.delta_mm = spec.pipeline.plane_delta_mm;
   base.delta_height_frac = spec.pipeline.plane_delta_height_frac;
   base.pose_face_down = spec.pipeline.pose_face_down;
+  base.reg.coarse_shift_mm = spec.pipeline.coarse_shift_mm;
   return base;
 }
 
