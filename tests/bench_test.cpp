@@ -832,8 +832,9 @@ TEST(PickLoop, PoolPrefersVerifiedThenSoftFailures) {
 TEST(PickLoop, RegressionGatesNameEachConfigUnderThem) {
   BenchTotals hex, circ, empty;
   hex.config = "paper_hex", hex.picks = 2983, hex.tp = 2770, hex.precision = 100.0 * 2770 / 2983,
-  hex.recall_topmost = 92.4;
+  hex.recall_topmost = 92.4, hex.ar = 0.178;
   circ.config = "paper_circular", circ.picks = 1986, circ.tp = 1915, circ.precision = 95.0, circ.recall_topmost = 96.4;
+  circ.ar = 0.25;
   empty.config = "nothing";  // no pick: precision 0
   BenchOptions o;
   EXPECT_TRUE(bench_gate_failures({hex, circ, empty}, o).empty());
@@ -856,6 +857,14 @@ TEST(PickLoop, RegressionGatesNameEachConfigUnderThem) {
   EXPECT_EQ(f[0], "paper_hex: recall of topmost objects 92.40 % is under --min-recall 93");
   o.min_precision = 95;
   EXPECT_EQ(bench_gate_failures({hex, circ}, o).size(), 2u);
+  o = BenchOptions{};
+  o.min_ar = 0.25;  // at the gate passes
+  f = bench_gate_failures({hex, circ, empty}, o);
+  ASSERT_EQ(f.size(), 2u);
+  EXPECT_EQ(f[0], "paper_hex: BOP AR 0.1780 is under --min-ar 0.25");
+  EXPECT_EQ(f[1], "nothing: BOP AR 0.0000 is under --min-ar 0.25");
+  o.min_ar = 0;
+  EXPECT_TRUE(bench_gate_failures({hex, circ, empty}, o).empty());
 }
 
 // A sweep's variants each change one setting of the command's own: its
@@ -916,6 +925,15 @@ TEST(PickLoop, BadInputIsAClearErrorAndWritesNothing) {
   o = oracle_options(cfg, out);
   o.min_precision = 100.5;
   EXPECT_NE(error_of(o).find("--min-precision 100.5: must be a percentage from 0 to 100"), std::string::npos);
+  EXPECT_FALSE(fs::exists(out));
+  o = oracle_options(cfg, out);
+  o.min_ar = 1.5;
+  EXPECT_NE(error_of(o).find("--min-ar 1.5: must be from 0 to 1"), std::string::npos) << error_of(o);
+  EXPECT_FALSE(fs::exists(out));
+  o = oracle_options(cfg, out);
+  o.min_ar = 0.1;
+  o.sweep = "default";
+  EXPECT_NE(error_of(o).find("--min-ar: gates a plain run, not a sweep"), std::string::npos);
   EXPECT_FALSE(fs::exists(out));
   o = oracle_options(cfg, out);
   o.min_recall = 90;

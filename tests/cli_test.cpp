@@ -210,6 +210,8 @@ INSTANTIATE_TEST_SUITE_P(
                 "--min-recall 150: must be a percentage from 0 to 100"},
         BadCase{"BenchGateOnASweep", "bench --config {CFG} --sweep all --min-precision 95 --out {OUT}", two_hex_rings(),
                 "--min-precision: gates a plain run, not a sweep"},
+        BadCase{"BenchGateNotAnAr", "bench --config {CFG} --min-ar 2 --out {OUT}", two_hex_rings(),
+                "--min-ar 2: must be from 0 to 1 (BOP's AR)"},
         BadCase{"EvalGateNotAnAr", "eval --dataset {BASE} --estimates {CFG} --min-ar 2 --out {OUT}", two_hex_rings(),
                 "--min-ar 2: must be from 0 to 1"},
         // An empty value (an unset shell variable) was an internal error in
@@ -570,7 +572,7 @@ TEST(Cli, RegressionGatesExitFourWithTheOutputWritten) {
   write(small, kSmallHex);
   // The oracle's boxes on two rings: every pick TP, every topmost ring picked.
   const CmdResult met = run("bench --config " + two.string() + " --detector oracle --tests 2 --overlays 0 "
-                            "--min-precision 100 --min-recall 100 --no-progress --out " + (base / "met").string());
+                            "--min-precision 100 --min-recall 100 --min-ar 0 --no-progress --out " + (base / "met").string());
   EXPECT_EQ(met.exit_code, 0) << met.output;
   // At 3 x the sensor's noise (4.8 px of edge jitter) a hex ring's angle is
   // lost, so 8 rings do not all pick right.
@@ -579,7 +581,7 @@ TEST(Cli, RegressionGatesExitFourWithTheOutputWritten) {
                           "--noise-scale 3 --min-precision 100 --no-progress --out " + under.string());
   EXPECT_EQ(u.exit_code, 4) << u.output;
   EXPECT_NE(u.output.find("binpick: gate failed: small: precision "), std::string::npos) << u.output;
-  EXPECT_NE(u.output.find("is under --min-precision 100. " + (under / "report.md").string() + " has the FP reasons"),
+  EXPECT_NE(u.output.find("is under --min-precision 100. " + (under / "report.md").string() + " has the FP reasons and the scores"),
             std::string::npos) << u.output;
   for (const char* f : {"report.md", "per_pick.csv", "summary.json"}) EXPECT_TRUE(fs::is_regular_file(under / f)) << f;
   // A merge is gated as the unsharded run would be.
@@ -589,6 +591,13 @@ TEST(Cli, RegressionGatesExitFourWithTheOutputWritten) {
   const CmdResult m = run("bench --merge " + (base / "s0").string() + " " + (base / "s1").string() +
                           " --min-precision 100 --out " + (base / "merged").string());
   EXPECT_EQ(m.exit_code, 0) << m.output;
+  // The same merge under an AR gate no pose set can reach.
+  const CmdResult ma = run("bench --merge " + (base / "s0").string() + " " + (base / "s1").string() +
+                           " --min-ar 1 --out " + (base / "merged_ar").string());
+  EXPECT_EQ(ma.exit_code, 4) << ma.output;
+  EXPECT_NE(ma.output.find("binpick: gate failed: two: BOP AR "), std::string::npos) << ma.output;
+  EXPECT_NE(ma.output.find(" is under --min-ar 1. "), std::string::npos) << ma.output;
+  EXPECT_TRUE(fs::is_regular_file(base / "merged_ar" / "report.md"));
   // eval --min-ar: the scores are written either way.
   const fs::path ds = base / "ds", est = base / "run";
   ASSERT_EQ(run("dataset --config " + small.string() + " --scenes 1 --format bop --no-progress --out " + ds.string())
@@ -718,7 +727,7 @@ TEST(Cli, ClusterScriptsShardAJobAndFinishIt) {
   write(base / "b_three.shards" / "1", "a file where shard 1's folder goes");
   // The job's gate goes to the merge (finish.sh), not to the shards, which
   // refuse any gate.
-  const std::string job3 = bench + " --min-precision 0 --out " + b_three.string();
+  const std::string job3 = bench + " --min-precision 0 --min-ar=0 --out " + b_three.string();
   const CmdResult failed = run_shell(clean + "scripts/cluster/local.sh 2 " + job3);
   EXPECT_EQ(failed.exit_code, 1) << failed.output;
   EXPECT_TRUE(fs::exists(base / "b_three.shards" / "0" / "shard.json"));

@@ -39,7 +39,7 @@ namespace {
 // Exit codes: 0 done; 1 bad input (binpick::Error); 3 a fault of binpick's
 // own; CLI11's 101-115 usage errors; 4 a run that finished and wrote all its
 // output, with a score under a regression gate (bench --min-precision /
-// --min-recall, eval --min-ar).
+// --min-recall / --min-ar, eval --min-ar).
 constexpr int kExitGateFailed = 4;
 
 std::string command_line(int argc, char** argv) {
@@ -391,6 +391,8 @@ int main(int argc, char** argv) {
   bn->add_option("--min-recall", bopt.min_recall,
                  "Regression gate (%): exit 4, the report written, when a config's recall of topmost objects is "
                  "under it");
+  bn->add_option("--min-ar", bopt.min_ar,
+                 "Regression gate (0-1): exit 4, the report written, when a config's BOP AR is under it");
 
   auto* ev = app.add_subcommand("eval", "BOP scores (AR_VSD, AR_MSSD, AR_MSPD) of a BOP results CSV on a BOP dataset");
   EvalOptions eopt;
@@ -528,7 +530,7 @@ int main(int argc, char** argv) {
         for (const CLI::Option* opt : bn->get_options())
           if (opt->count() > 0 && opt->get_name() != "--merge" && opt->get_name() != "--out" &&
               opt->get_name() != "--no-progress" && opt->get_name() != "--min-precision" &&
-              opt->get_name() != "--min-recall")
+              opt->get_name() != "--min-recall" && opt->get_name() != "--min-ar")
             throw make_error(opt->get_name(), "is taken from the shards with --merge",
                              "Pass only --merge SHARD_DIR... --out DIR");
         for (const std::string& d : b_merge) bopt.merge.emplace_back(d);
@@ -555,7 +557,7 @@ int main(int argc, char** argv) {
       std::printf("  wrote %s\n", (bopt.out / wrote).c_str());
       const std::vector<std::string> failed = bench_gate_failures(totals, bopt);
       for (const std::string& f : failed)
-        std::fprintf(stderr, "binpick: gate failed: %s. %s has the FP reasons\n", f.c_str(),
+        std::fprintf(stderr, "binpick: gate failed: %s. %s has the FP reasons and the scores\n", f.c_str(),
                      (bopt.out / wrote).c_str());
       return failed.empty() ? 0 : kExitGateFailed;
     }

@@ -758,9 +758,11 @@ std::vector<BenchTotals> write_report(const fs::path& out, const std::string& co
   return totals;
 }
 
-bool gated(const BenchOptions& o) { return o.min_precision || o.min_recall; }
+bool gated(const BenchOptions& o) { return o.min_precision || o.min_recall || o.min_ar; }
 
-const char* gate_name(const BenchOptions& o) { return o.min_precision ? "--min-precision" : "--min-recall"; }
+const char* gate_name(const BenchOptions& o) {
+  return o.min_precision ? "--min-precision" : o.min_recall ? "--min-recall" : "--min-ar";
+}
 
 [[noreturn]] void refuse_gated_sweep(const BenchOptions& o) {
   throw make_error(gate_name(o), "gates a plain run, not a sweep (its variants fall short by design)",
@@ -775,6 +777,11 @@ void check_gates(const BenchOptions& o) {
       got << *v;
       throw make_error(std::string(name) + " " + got.str(), "must be a percentage from 0 to 100", "Use e.g. 95");
     }
+  if (o.min_ar && !(*o.min_ar >= 0 && *o.min_ar <= 1)) {
+    std::ostringstream got;
+    got << *o.min_ar;
+    throw make_error("--min-ar " + got.str(), "must be from 0 to 1 (BOP's AR)", "Use e.g. 0.15");
+  }
   if (!gated(o)) return;
   if (o.shard)
     throw make_error(gate_name(o), "gates the whole run, and a shard holds part of its piles",
@@ -884,6 +891,10 @@ std::vector<std::string> bench_gate_failures(const std::vector<BenchTotals>& tot
     if (o.min_recall && !(t.recall_topmost >= *o.min_recall)) {
       std::snprintf(line, sizeof(line), "%s: recall of topmost objects %.2f %% is under --min-recall %g",
                     t.config.c_str(), t.recall_topmost, *o.min_recall);
+      failed.emplace_back(line);
+    }
+    if (o.min_ar && !(t.ar >= *o.min_ar)) {
+      std::snprintf(line, sizeof(line), "%s: BOP AR %.4f is under --min-ar %g", t.config.c_str(), t.ar, *o.min_ar);
       failed.emplace_back(line);
     }
   }

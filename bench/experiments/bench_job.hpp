@@ -144,11 +144,11 @@ struct BenchOptions {
   // (configs and options come from the shards). Writes OUT as one run of
   // that command would.
   std::vector<std::filesystem::path> merge;
-  // Regression gates (--min-precision, --min-recall), in %; unset: none.
-  // Checked against each config's totals once the report is written
-  // (bench_gate_failures); refused with --shard, whose piles are a part,
-  // and with --sweep, whose variants fall short by design.
-  std::optional<double> min_precision, min_recall;
+  // Regression gates (--min-precision, --min-recall in %, --min-ar 0-1);
+  // unset: none. Checked against each config's totals once the report is
+  // written (bench_gate_failures); refused with --shard, whose piles are a
+  // part, and with --sweep, whose variants fall short by design.
+  std::optional<double> min_precision, min_recall, min_ar;
 };
 
 // One setting changed from the command's own (its --detector, noise scale,
@@ -177,8 +177,9 @@ struct BenchTotals {
 // Throws binpick::Error for bad options or input; nothing is written then.
 std::vector<BenchTotals> run_bench(const BenchOptions& options);
 
-// One line per config whose precision or recall of topmost objects is under
-// the options' gate (min_precision, min_recall); empty when all pass.
+// One line per config whose precision, recall of topmost objects or BOP AR
+// is under the options' gate (min_precision, min_recall, min_ar); empty
+// when all pass.
 std::vector<std::string> bench_gate_failures(const std::vector<BenchTotals>& totals, const BenchOptions& options);
 
 // With --shard and --resume: true when OUT already holds this shard's

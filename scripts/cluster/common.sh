@@ -10,7 +10,7 @@ die() {
 }
 
 # Sets KIND, OUT, ARGS (the arguments without --out) and GATES (a bench
-# job's --min-precision / --min-recall, which gate the whole run: the merge
+# job's --min-precision / --min-recall / --min-ar, which gate the whole run: the merge
 # takes them, the shards do not) from "$@".
 parse_job() {
   KIND=${1:-}
@@ -21,8 +21,8 @@ parse_job() {
   OUT="" ARGS=() GATES=()
   while [ $# -gt 0 ]; do
     case "$KIND $1" in
-      "bench --min-precision" | "bench --min-recall") [ $# -ge 2 ] || die "$1 needs a value"; GATES+=("$1" "$2"); shift 2; continue ;;
-      "bench --min-precision="* | "bench --min-recall="*) GATES+=("$1"); shift; continue ;;
+      "bench --min-precision" | "bench --min-recall" | "bench --min-ar") [ $# -ge 2 ] || die "$1 needs a value"; GATES+=("$1" "$2"); shift 2; continue ;;
+      "bench --min-precision="* | "bench --min-recall="* | "bench --min-ar="*) GATES+=("$1"); shift; continue ;;
     esac
     case "$1" in
       --out) [ $# -ge 2 ] || die "--out needs a folder"; OUT=$2; shift 2 ;;

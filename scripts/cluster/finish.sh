@@ -10,7 +10,7 @@
 #   DIR ends byte-identical to one run of the job.
 # bench: `binpick bench --merge DIR.shards/* --out DIR`, which writes what one
 #   run of the job writes and stops, writing nothing, if a shard is missing.
-#   The job's gates (--min-precision, --min-recall) go to the merge: exit 4
+#   The job's gates (--min-precision, --min-recall, --min-ar) go to the merge: exit 4
 #   when a config is under one.
 #   The shard folders are kept; remove DIR.shards once DIR is what you want.
 set -euo pipefail
