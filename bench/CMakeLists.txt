@@ -32,9 +32,10 @@ target_link_libraries(binpick_train PUBLIC binpick_types binpick_detect
 # bench/experiments/run_job: `binpick run` (the pipeline over a frame source);
 # capture_job: `binpick capture` (live Kinect v2 frames into a BOP scene folder);
 # noise_job: `binpick noise` (sensor noise statistics of a still scene, simulated or recorded);
+# sensor_fit: `binpick noise --fit` (the sensor profile under which a config's scene shows a recording's noise);
 # pose_average: a pose averaged over frames of the still bin (run --average, bench --average-frames).
 add_library(binpick_run experiments/run_job.cpp experiments/capture_job.cpp experiments/noise_job.cpp
-            experiments/pose_average.cpp)
+            experiments/sensor_fit.cpp experiments/pose_average.cpp)
 target_link_libraries(binpick_run PUBLIC binpick_dataset binpick_pipeline binpick_metrics
                       PRIVATE nlohmann_json::nlohmann_json)
 

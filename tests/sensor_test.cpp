@@ -574,6 +574,30 @@ TEST(Sensor, CommittedProfileEqualsTheBuiltInDefaults) {
   EXPECT_EQ(sensor_profile_to_json(file), sensor_profile_to_json(ToFParams{}));
 }
 
+// sensor_profile_to_yaml (`binpick noise --fit`'s sensor_fit.yaml) reads
+// back to the same profile, every key included: the shipped ones, and one
+// whose every number is off its default.
+TEST(Sensor, AProfileWrittenAsYamlReadsBackTheSame) {
+  for (const char* name : {"kinect_v2.yaml", "kinect_v2_bilateral.yaml"}) {
+    const ToFParams p = load_sensor_profile(std::string(BINPICK_SOURCE_DIR) + "/assets/sensors/" + name);
+    EXPECT_EQ(sensor_profile_to_yaml(parse_sensor_profile(sensor_profile_to_yaml(p), "back.yaml")),
+              sensor_profile_to_yaml(p)) << name;
+  }
+  ToFParams p;
+  p.lateral_sigma_px = 2.0963907453012291;  // as a fit writes it: the full double
+  p.edge_close_delta_mm = 41.5, p.edge_avg_delta_mm = 0.25, p.edge_ab_std_dev_threshold = 0.07;
+  p.multipath_static = true, p.bilateral_filter.enabled = true, p.axial_noise.scale = 1.3;
+  const ToFParams back = parse_sensor_profile(sensor_profile_to_yaml(p), "back.yaml");
+  EXPECT_EQ(back.lateral_sigma_px, p.lateral_sigma_px);
+  EXPECT_EQ(back.edge_close_delta_mm, 41.5);
+  EXPECT_EQ(back.edge_avg_delta_mm, 0.25);
+  EXPECT_EQ(back.edge_ab_std_dev_threshold, 0.07);
+  EXPECT_TRUE(back.multipath_static);
+  EXPECT_TRUE(back.bilateral_filter.enabled);
+  EXPECT_EQ(back.axial_noise.scale, 1.3);
+  EXPECT_EQ(sensor_profile_to_json(back), sensor_profile_to_json(p));
+}
+
 // Ground truth with real rings.
 const ToFSensor& exact_sensor() {
   static const ToFSensor s(ToFParams::exact());

@@ -14,7 +14,10 @@
 #include <nlohmann/json.hpp>
 
 #include "bench/experiments/capture_job.hpp"
+#include "bench/config/sensor_profile.hpp"
 #include "bench/experiments/noise_job.hpp"
+#include "bench/experiments/sensor_fit.hpp"
+#include "bench/experiments/sim_source.hpp"
 #include "pipeline/sources/file_source.hpp"
 #include "pipeline/sources/freenect2_source.hpp"
 #include "pipeline/types/atomic_file.hpp"
@@ -421,4 +424,90 @@ TEST(Noise, SimulatedKinectEdgeNoiseIsIndependentPerPixel) {
   EXPECT_LT(s.flat_median_std_mm, 1.6);
   EXPECT_TRUE(fs::exists(o.out / "noise.json"));
   EXPECT_NE(read_file(o.out / "noise.md").find("binpick noise"), std::string::npos);
+}
+
+// Known answer for `binpick noise --fit`: a recording of lateral_plate.yaml's
+// plate made under an edge jitter of 2.1 px and 1.3 x the profile's axial
+// and amplitude noise, with noise draws of its own (not the fit's seeds),
+// gives those settings back. 16 frames x 26 scan lines: the spread is known
+// to about 3.5 %, sigma_px to about 0.09 px.
+TEST(SensorFit, ARecordingsEdgeJitterAndFlatNoiseAreFoundAgain) {
+  const fs::path cfg = fs::path(BINPICK_SOURCE_DIR) / "assets/experiments/lateral_plate.yaml";
+  ExperimentSpec spec = load_experiment(cfg);
+  spec.sensor.lateral_sigma_px = 2.1;
+  spec.sensor.axial_noise.scale = spec.sensor.amplitude_noise.scale = 1.3;
+  const ExperimentModels models = load_models(spec);
+  SimSource src(spec, models, 1, 1);
+  src.start_scene(0);
+  std::vector<Frame> frames;
+  for (int k = 0; k < 16; ++k) frames.push_back(src.render(mix_seed(777, static_cast<uint64_t>(k))).sensor.frame);
+  const fs::path rec = temp("fit_recording");
+  write_recording(rec, frames);
+  NoiseOptions o;
+  o.source = "file:" + rec.string();
+  o.frames = 0;
+  o.edge_roi = PixelRect{232, 212, 268, 238};
+  o.fit = cfg;
+  o.out = temp("fit_out");
+  SensorFit fit;
+  run_noise(o, "binpick noise", &fit);
+  EXPECT_NEAR(fit.fitted.sigma_px, 2.1, 0.25);
+  EXPECT_NEAR(fit.fitted.noise_scale, 1.3, 0.08);
+  EXPECT_NEAR(fit.fitted.spread_px, fit.target.spread_px, 0.02);
+  EXPECT_NEAR(fit.fitted.flat_std_mm, fit.target.flat_std_mm, 0.02);
+  EXPECT_DOUBLE_EQ(fit.base.sigma_px, 1.6);  // the config's own profile
+  EXPECT_LT(fit.base.spread_px, fit.target.spread_px - 0.1);
+  EXPECT_TRUE(fit.warnings.empty()) << fit.warnings.front();
+  // The profile written reads back as the fit's, every key included.
+  const sensor::ToFParams back = load_sensor_profile(o.out / "sensor_fit.yaml");
+  EXPECT_EQ(sensor_profile_to_yaml(back), sensor_profile_to_yaml(fit.profile));
+  EXPECT_DOUBLE_EQ(back.lateral_sigma_px, fit.fitted.sigma_px);
+  EXPECT_DOUBLE_EQ(back.axial_noise.scale, fit.fitted.noise_scale);
+  EXPECT_NE(read_file(o.out / "noise.md").find("## The sensor profile fitted to it"), std::string::npos);
+}
+
+// The fit needs an edge and a config that loads; either is refused before
+// any work, and nothing is written.
+TEST(SensorFit, BadInputIsRefusedBeforeAnyWork) {
+  NoiseOptions o;
+  o.source = "sim:" + std::string(BINPICK_SOURCE_DIR) + "/assets/experiments/lateral_plate.yaml";
+  o.frames = 2;
+  o.fit = fs::path(BINPICK_SOURCE_DIR) / "assets/experiments/lateral_plate.yaml";
+  o.out = temp("fit_bad");
+  try {
+    run_noise(o, "");
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("Give --edge-roi"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(o.out));
+  o.edge_roi = PixelRect{232, 212, 268, 238};
+  o.fit = temp("none") / "missing.yaml";
+  try {
+    run_noise(o, "");
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("missing.yaml"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(o.out));
+}
+
+// A recording whose neighbouring pixels share their noise (here the
+// simulator's libfreenect2 bilateral filter) is another kind of noise than
+// the profile draws: the fit matches its two numbers and says so.
+TEST(SensorFit, ARecordingOfAnotherKindOfNoiseIsNamed) {
+  NoiseOptions o;
+  o.source = "sim:" + std::string(BINPICK_SOURCE_DIR) + "/assets/experiments/lateral_plate.yaml";
+  o.sensor = fs::path(BINPICK_SOURCE_DIR) / "assets/sensors/kinect_v2_bilateral.yaml";
+  o.frames = 4;
+  o.edge_roi = PixelRect{232, 212, 268, 238};
+  o.fit = fs::path(BINPICK_SOURCE_DIR) / "assets/experiments/lateral_plate.yaml";
+  o.out = temp("fit_filtered");
+  SensorFit fit;
+  run_noise(o, "binpick noise", &fit);
+  ASSERT_EQ(fit.warnings.size(), 1u);
+  EXPECT_NE(fit.warnings[0].find("neighbouring flat pixels' noise is correlated 0.6"), std::string::npos)
+      << fit.warnings[0];
+  EXPECT_NE(read_file(o.out / "sensor_fit.yaml").find("# warning: neighbouring flat pixels"), std::string::npos);
+  EXPECT_NEAR(fit.fitted.spread_px, fit.target.spread_px, 0.03);
 }

@@ -18,6 +18,7 @@
 #include "bench/dataset/dataset_job.hpp"
 #include "bench/experiments/capture_job.hpp"
 #include "bench/experiments/noise_job.hpp"
+#include "bench/experiments/sensor_fit.hpp"
 #include "bench/experiments/render_job.hpp"
 #include "bench/experiments/run_job.hpp"
 #include "bench/eval/eval_job.hpp"
@@ -347,6 +348,8 @@ int main(int argc, char** argv) {
                                          "edge pixels' spread about a fitted line (lateral noise as usually measured)")
       ->expected(4)
       ->delimiter(',');
+  nz->add_option("--fit", nopt.fit, "CONFIG.yaml of the recorded scene (with --edge-roi): also sensor_fit.yaml, its "
+                                    "sensor profile with the edge jitter and the flat noise fitted to these frames");
 
   auto* bn = app.add_subcommand("bench", "The paper's pick loop on simulated piles, scored (Tables 2-3, BOP, ablations)");
   BenchOptions bopt;
@@ -489,7 +492,8 @@ int main(int argc, char** argv) {
     }
     if (nz->parsed()) {
       if (!edge_roi.empty()) nopt.edge_roi = PixelRect{edge_roi[0], edge_roi[1], edge_roi[2], edge_roi[3]};
-      const NoiseStats n = run_noise(nopt, command_line(argc, argv));
+      SensorFit fit;
+      const NoiseStats n = run_noise(nopt, command_line(argc, argv), &fit);
       std::printf("noise %s: %d frames; temporal depth std %.3f mm flat, %.3f mm at edges; neighbour correlation "
                   "flat %.3f / %.3f, edges %.3f / %.3f (right / below); invalid %.4f\n",
                   nopt.out.c_str(), n.frames, n.flat_median_std_mm, n.edge_median_std_mm, n.flat.right, n.flat.down,
@@ -497,7 +501,14 @@ int main(int argc, char** argv) {
       if (n.straight_edge)
         std::printf("  straight edge: edge pixels spread %.3f px about a fitted line (%d lines, %.1f deg)\n",
                     n.straight_edge->spread_px, n.straight_edge->lines, n.straight_edge->slope_deg);
-      std::printf("  wrote noise.json and noise.md\n");
+      if (!nopt.fit.empty()) {
+        std::printf("  fitted to %s: lateral_noise.sigma_px %.3f (spread %.3f px against %.3f), axial and amplitude "
+                    "noise x %.3f (flat std %.3f mm against %.3f), %zu settings tried\n",
+                    nopt.fit.c_str(), fit.fitted.sigma_px, fit.fitted.spread_px, fit.target.spread_px,
+                    fit.fitted.noise_scale, fit.fitted.flat_std_mm, fit.target.flat_std_mm, fit.steps.size());
+        for (const std::string& w : fit.warnings) std::fprintf(stderr, "binpick: warning: %s\n", w.c_str());
+      }
+      std::printf("  wrote noise.json and noise.md%s\n", nopt.fit.empty() ? "" : " and sensor_fit.yaml");
       return 0;
     }
     if (ev->parsed()) {

@@ -127,4 +127,27 @@ std::string sensor_profile_to_json(const sensor::ToFParams& p) {
   return j.dump();
 }
 
+std::string sensor_profile_to_yaml(const sensor::ToFParams& p) {
+  nlohmann::ordered_json j = nlohmann::ordered_json::parse(sensor_profile_to_json(p));
+  auto& f = j["flying_pixel_filter"];  // the JSON leaves these out (its readers need only the switch)
+  f["edge_ab_avg_min_value"] = p.edge_ab_avg_min_value;
+  f["edge_ab_std_dev_threshold"] = p.edge_ab_std_dev_threshold;
+  f["edge_close_delta_mm"] = p.edge_close_delta_mm;
+  f["edge_far_delta_mm"] = p.edge_far_delta_mm;
+  f["edge_max_delta_mm"] = p.edge_max_delta_mm;
+  f["edge_avg_delta_mm"] = p.edge_avg_delta_mm;
+  // Sections as block mappings; scalars and lists as JSON writes them (the
+  // shortest text that reads back to the same double), which YAML reads.
+  std::string y;
+  for (const auto& [key, value] : j.items()) {
+    if (!value.is_object()) {
+      y += key + ": " + value.dump() + "\n";
+      continue;
+    }
+    y += key + ":\n";
+    for (const auto& [k, v] : value.items()) y += "  " + k + ": " + v.dump() + "\n";
+  }
+  return y;
+}
+
 }  // namespace binpick

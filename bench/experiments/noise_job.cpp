@@ -7,6 +7,8 @@
 #include <nlohmann/json.hpp>
 #include <tuple>
 
+#include "bench/config/sensor_profile.hpp"
+#include "bench/experiments/sensor_fit.hpp"
 #include "bench/experiments/sim_source.hpp"
 #include "bench/experiments/source_spec.hpp"
 #include "pipeline/sources/file_source.hpp"
@@ -37,6 +39,12 @@ struct Pairs {
 };
 
 json num(double x) { return std::isfinite(x) ? json(x) : json(nullptr); }
+
+std::string fmt3(double x) {
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%.3f", x);
+  return buf;
+}
 
 std::string edge_roi_name(const PixelRect& r) {
   return "--edge-roi " + std::to_string(r.u0) + "," + std::to_string(r.v0) + "," + std::to_string(r.u1) + "," +
@@ -254,7 +262,7 @@ EdgeSpread straight_edge_spread(const std::vector<Frame>& frames, const PixelRec
   return e;
 }
 
-NoiseStats run_noise(const NoiseOptions& o, const std::string& command) {
+NoiseStats run_noise(const NoiseOptions& o, const std::string& command, SensorFit* fit_out) {
   if (o.out.empty()) throw make_error("--out", "missing", "Pass an output folder");
   const SourceSpec source = parse_source(o.source);
   const bool sim = source.sim, file = source.file, kinect = source.kinect;
@@ -265,6 +273,11 @@ NoiseStats run_noise(const NoiseOptions& o, const std::string& command) {
                      "Give U0,V0,U1,V1 with 0 <= U0 < U1 <= width and 0 <= V0 < V1 <= height");
   if (!o.sensor.empty() && !sim)
     throw make_error("--sensor", "is for --source sim:CFG", "A recording's or a live sensor's noise is its own");
+  if (!o.fit.empty() && !o.edge_roi)
+    throw make_error("--fit " + o.fit.string(), "fits the edge jitter to a straight edge's spread",
+                     "Give --edge-roi U0,V0,U1,V1 over one edge of the recorded scene");
+  std::optional<ExperimentSpec> fit_spec;
+  if (!o.fit.empty()) fit_spec = load_experiment(o.fit);  // a bad config stops before any work
   check_new_output_folder(o.out);  // before any work
   std::vector<Frame> frames;
   const fs::path& path = source.path;
@@ -289,6 +302,8 @@ NoiseStats run_noise(const NoiseOptions& o, const std::string& command) {
   }
   NoiseStats s = still_scene_noise(frames, o.params);
   if (o.edge_roi) s.straight_edge = straight_edge_spread(frames, *o.edge_roi);
+  std::optional<SensorFit> fit;
+  if (fit_spec) fit = fit_sensor(*fit_spec, load_models(*fit_spec), s, *o.edge_roi, o.params);
 
   json j = {{"source", o.source}, {"frames", s.frames}, {"width", s.width}, {"height", s.height},
             {"invalid_frac", s.invalid_frac}, {"flicker_frac", s.flicker_frac}, {"valid_pixels", s.valid_pixels},
@@ -347,8 +362,50 @@ NoiseStats run_noise(const NoiseOptions& o, const std::string& command) {
     std::snprintf(buf, sizeof(buf), "| %.0f-%.0f | %d | %.3f |\n", b.from_mm, b.to_mm, b.pixels, b.median_std_mm);
     md += buf;
   }
+  std::string yaml;  // sensor_fit.yaml, with --fit
+  if (fit) {
+    const auto step = [](const SensorFitStep& t) {
+      return json{{"sigma_px", num(t.sigma_px)}, {"noise_scale", num(t.noise_scale)}, {"spread_px", num(t.spread_px)},
+                  {"flat_std_mm", num(t.flat_std_mm)}, {"slope_deg", num(t.slope_deg)}};
+    };
+    json steps = json::array();
+    for (const SensorFitStep& t : fit->steps) steps.push_back(step(t));
+    j["fit"] = {{"config", o.fit.string()}, {"target", {{"spread_px", num(fit->target.spread_px)},
+                                                        {"flat_std_mm", num(fit->target.flat_std_mm)},
+                                                        {"slope_deg", num(fit->target.slope_deg)}}},
+                {"base", step(fit->base)}, {"fitted", step(fit->fitted)}, {"steps", steps},
+                {"warnings", fit->warnings}};
+    md += "\n## The sensor profile fitted to it (`--fit " + o.fit.string() + "`)\n\n";
+    md += "The config's first pile rendered " + std::to_string(s.frames) +
+          " times under each setting tried (" + std::to_string(fit->steps.size()) +
+          "; bench/experiments/sensor_fit.hpp). `sensor_fit.yaml` is the config's profile with the fitted "
+          "settings.\n\n| | this recording | simulator, the config's profile | simulator, fitted |\n|---|---|---|---|\n";
+    std::snprintf(buf, sizeof(buf), "| lateral_noise.sigma_px | | %.3f | **%.3f** |\n", fit->base.sigma_px,
+                  fit->fitted.sigma_px);
+    md += buf;
+    std::snprintf(buf, sizeof(buf), "| x axial and amplitude noise | | 1 | **%.3f** |\n", fit->fitted.noise_scale);
+    md += buf;
+    std::snprintf(buf, sizeof(buf), "| edge pixels' spread (px) | %.3f | %.3f | %.3f |\n", fit->target.spread_px,
+                  fit->base.spread_px, fit->fitted.spread_px);
+    md += buf;
+    std::snprintf(buf, sizeof(buf), "| flat temporal std of depth, median (mm) | %.3f | %.3f | %.3f |\n",
+                  fit->target.flat_std_mm, fit->base.flat_std_mm, fit->fitted.flat_std_mm);
+    md += buf;
+    std::snprintf(buf, sizeof(buf), "| the edge's angle to the scan lines (deg) | %.1f | %.1f | %.1f |\n",
+                  fit->target.slope_deg, fit->base.slope_deg, fit->fitted.slope_deg);
+    md += buf;
+    for (const std::string& w : fit->warnings) md += "\n**Warning:** " + w + ".\n";
+    yaml = "# binpick sensor profile, fitted by:\n#   " + command + "\n# to " + o.source + ": edge spread " +
+                       fmt3(fit->target.spread_px) + " px, flat temporal std " + fmt3(fit->target.flat_std_mm) +
+                       " mm (noise.md). The rest is " + o.fit.string() + "'s profile.\n";
+    for (const std::string& w : fit->warnings) yaml += "# warning: " + w + "\n";
+    yaml += sensor_profile_to_yaml(fit->profile);
+  }
   const std::string noise_json = j.dump(2) + "\n";
-  write_new_folder(o.out, {{"noise.json", noise_json}, {"noise.md", md}});
+  std::vector<FolderFile> files = {{"noise.json", noise_json}, {"noise.md", md}};
+  if (fit) files.push_back({"sensor_fit.yaml", yaml});
+  write_new_folder(o.out, files);
+  if (fit && fit_out) *fit_out = *fit;
   return s;
 }
 

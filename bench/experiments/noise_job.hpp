@@ -89,10 +89,18 @@ struct NoiseOptions {
   std::filesystem::path sensor;  // sim: a sensor profile instead of the config's (--sensor)
   NoiseParams params;
   std::optional<PixelRect> edge_roi;  // also straight_edge_spread over it (--edge-roi)
+  // --fit CFG: also the sensor profile under which CFG's scene shows these
+  // numbers (bench/experiments/sensor_fit.hpp), as sensor_fit.yaml. Needs
+  // edge_roi.
+  std::filesystem::path fit;
 };
 
+struct SensorFit;
+
 // Checks --out, reads or renders the frames, writes noise.json and
-// noise.md (with the command) atomically. Throws binpick::Error.
-NoiseStats run_noise(const NoiseOptions& options, const std::string& command);
+// noise.md (with the command) atomically, and with options.fit
+// sensor_fit.yaml (then *fit, if given, holds the fit). Throws
+// binpick::Error.
+NoiseStats run_noise(const NoiseOptions& options, const std::string& command, SensorFit* fit = nullptr);
 
 }  // namespace binpick
