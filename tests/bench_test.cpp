@@ -429,7 +429,7 @@ TEST(PickLoop, FusedCapturesKeepTheOraclePileAllTrueAndDeterministic) {
   ASSERT_EQ(totals.size(), 1u);
   EXPECT_EQ(totals[0].tp, 6);
   EXPECT_EQ(totals[0].fp, 0);
-  EXPECT_NE(read_file(a / "report.md").find("| sensor frames per pick (per-pixel median; the paper: 1) | 3 |"),
+  EXPECT_NE(read_file(a / "report.md").find("| sensor frames per pick (fused per pixel: the median of the surface most frames see; the paper: 1) | 3 |"),
             std::string::npos);
   o.out = b;
   run_bench(o);

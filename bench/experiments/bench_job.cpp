@@ -564,7 +564,7 @@ Written summarise(const ConfigRun& run, const std::string& class_name) {
      << f3(run.ar.ar_vsd) << ", MSSD " << f3(run.ar.ar_mssd) << ", MSPD " << f3(run.ar.ar_mspd) << "; "
      << run.ar.estimates << " estimates, " << run.ar.targets << " targets) |\n";
   md << "| detector runs per frame (depth filter, deeper levels, relook) | " << f1(run.detector_runs / n) << " |\n";
-  md << "| sensor frames per pick (per-pixel median; the paper: 1) | " << run.capture_frames << " |\n";
+  md << "| sensor frames per pick (fused per pixel: the median of the surface most frames see; the paper: 1) | " << run.capture_frames << " |\n";
   if (run.average_frames > 1)
     md << "| pipeline frames per pick whose poses of the picked object are averaged (the paper: 1) | "
        << run.average_frames << " (poses averaged per pick: "
