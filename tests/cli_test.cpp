@@ -247,6 +247,8 @@ INSTANTIATE_TEST_SUITE_P(
                 "--seed 99999999999999999999: is not a whole number from -9223372036854775808"},
         BadCase{"RunSourceNamesNoFolder", "run --source file: --config {CFG} --out {OUT}", two_hex_rings(),
                 "--source file:: names no folder"},
+        BadCase{"DatasetJobsNegative", "dataset --config {CFG} --scenes 1 --jobs -1 --out {OUT}", two_hex_rings(),
+                "--jobs -1: must be >= 0. Use 0 for one per core"},
         BadCase{"NoiseFitWithoutAnEdge", "noise --source sim:{CFG} --frames 2 --fit {CFG} --out {OUT}", two_hex_rings(),
                 "fits the edge jitter to a straight edge's spread. Give --edge-roi"},
         BadCase{"NoiseSourceNamesNoConfig", "noise --source sim: --out {OUT}", "", "--source sim:: names no config"},

@@ -397,6 +397,34 @@ TEST(Dataset, UnionOfTwoShardsEqualsASingleRun) {
   EXPECT_EQ(files_under(a), files_under(single));
 }
 
+// Scenes written side by side (--jobs; the default is one per core) give
+// the same bytes as one at a time: each scene comes from its own seed, and
+// each has its own Bullet world and Embree scene. Along pick sequences of
+// uneven length (a pile can empty early) and as still frames.
+TEST(Dataset, ScenesSideBySideWriteTheSameBytes) {
+  const fs::path one = temp("jobs_1"), three = temp("jobs_3"), still_one = temp("still_1"), still_two = temp("still_2");
+  DatasetOptions o = options(one, 4, 3);
+  o.jobs = 1;
+  EXPECT_EQ(run_dataset(o).jobs, 1);
+  o = options(three, 4, 3);
+  o.jobs = 3;
+  const DatasetReport r = run_dataset(o);
+  EXPECT_EQ(r.jobs, 3);
+  EXPECT_EQ(r.frames_written, 12);
+  EXPECT_EQ(files_under(three), files_under(one));
+  o = options(still_one, 2, 2);
+  o.still = true, o.jobs = 1;
+  run_dataset(o);
+  o = options(still_two, 2, 2);
+  o.still = true, o.jobs = 8;  // more jobs than scenes: one per scene
+  EXPECT_EQ(run_dataset(o).jobs, 2);
+  EXPECT_EQ(files_under(still_two), files_under(still_one));
+  o = options(temp("jobs_bad"), 1, 1);
+  o.jobs = -1;
+  EXPECT_THROW(run_dataset(o), Error);
+  EXPECT_FALSE(fs::exists(o.out));
+}
+
 // Shards share one folder on a cluster and start in any order: a shard
 // never removes the hidden temporary files of another shard's writes in
 // flight (that broke the other's rename), and the unsharded finish removes

@@ -291,6 +291,8 @@ int main(int argc, char** argv) {
   ds->add_option("--shard", shard, "i/N: write only the scenes s with s % N == i")->capture_default_str();
   ds->add_flag("--resume", dopt.resume, "Continue a killed run: done frames are kept, nothing is redone");
   ds->add_flag("--no-progress", [&](int64_t) { dopt.progress = false; }, "No progress bar");
+  ds->add_option("--jobs", dopt.jobs, "Scenes written side by side (0: one per core); the output is the same")
+      ->capture_default_str();
 
   auto* run = app.add_subcommand("run", "Run the paper's pipeline on recorded or simulated frames");
   RunOptions ropt;
@@ -634,8 +636,9 @@ int main(int argc, char** argv) {
       std::printf("dataset %s: %d frames written, %d already done, %d scenes in shard %s, %.1f s (%.2f frames/s)%s\n",
                   dopt.out.c_str(), r.frames_written, r.frames_skipped, r.scenes_in_shard, shard.c_str(), r.wall_s,
                   r.frames_written / std::max(r.wall_s, 1e-9), finished.c_str());
-      std::printf("  time: physics %.1f s, render + ground truth %.1f s, writing %.1f s (%.1f frames/s)\n", r.physics_s,
-                  r.render_s, r.write_s, r.frames_written / std::max(r.write_s, 1e-9));
+      std::printf("  time%s: physics %.1f s, render + ground truth %.1f s, writing %.1f s (%.1f frames/s)\n",
+                  r.jobs > 1 ? (", summed over " + std::to_string(r.jobs) + " scenes side by side").c_str() : "",
+                  r.physics_s, r.render_s, r.write_s, r.frames_written / std::max(r.write_s, 1e-9));
       return 0;
     }
   } catch (const Error& e) {

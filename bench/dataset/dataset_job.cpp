@@ -2,7 +2,9 @@
 
 #include <unistd.h>
 
+#include <mutex>
 #include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
 
 #include <algorithm>
 #include <chrono>
@@ -458,6 +460,7 @@ DatasetReport run_dataset(const DatasetOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   if (o.scenes < 1) throw make_error("--scenes", "must be >= 1", "");
   if (o.frames_per_scene < 1) throw make_error("--frames-per-scene", "must be >= 1", "");
+  if (o.jobs < 0) throw make_error("--jobs " + std::to_string(o.jobs), "must be >= 0", "Use 0 for one per core");
   const ExperimentSpec spec = load_experiment(o.config, o.sensor);
   const ExperimentModels models = load_models(spec);
   const EncodeParams enc = encode_params_for(spec);
@@ -570,16 +573,26 @@ DatasetReport run_dataset(const DatasetOptions& o) {
   rep.scenes_in_shard = static_cast<int>(mine.size());
   const sensor::ToFSensor sensor(spec.sensor);  // one per run: its ray table is costly
   Progress bar(static_cast<int>(mine.size()) * o.frames_per_scene, o.progress);
+  std::mutex mu;  // rep and the progress bar, shared by the scenes in flight
   int done_frames = 0;
-  for (size_t mi = 0; mi < mine.size(); ++mi) {
-    const int s = mine[mi];
+  const auto tick = [&](int frames) {
+    const std::lock_guard<std::mutex> hold(mu);
+    done_frames += frames;
+    bar.tick(done_frames);
+  };
+  // One scene, from its own seed: what it writes does not depend on which
+  // other scenes run beside it, or in what order.
+  const auto run_scene = [&](int s) {
+    DatasetReport t;  // this scene's share of rep
     std::vector<json> recs = scene_records(L, s, o.frames_per_scene);
     if (scene_done(recs, o.frames_per_scene)) {
-      rep.frames_skipped += static_cast<int>(recs.size());
+      t.frames_skipped += static_cast<int>(recs.size());
+      if (o.bop) assemble_scene(L, s, recs);
+      const std::lock_guard<std::mutex> hold(mu);
+      rep.frames_skipped += t.frames_skipped;
       done_frames += o.frames_per_scene;
       bar.tick(done_frames);
-      if (o.bop) assemble_scene(L, s, recs);
-      continue;
+      return;
     }
     const uint64_t scene_seed = mix_seed(spec.seed, static_cast<uint64_t>(s));
     auto clock = std::chrono::steady_clock::now();
@@ -591,16 +604,17 @@ DatasetReport run_dataset(const DatasetOptions& o) {
     };
     physics::Pile pile(spec.bin, spec.physics, models.models);
     pile.drop(models.drop_order, scene_seed);
-    rep.physics_s += lap();
+    t.physics_s += lap();
     scene::SimWorld world(pile, sensor, T_world_cam, spec.bin_ir_albedo);
+    int ticked = 0;
     for (int f = 0; f < o.frames_per_scene; ++f) {
       json rec;
       if (f < static_cast<int>(recs.size())) {
         rec = recs[f];  // done before: replay the pick only
-        ++rep.frames_skipped;
+        ++t.frames_skipped;
       } else {
         const scene::RenderedFrame fr = world.render(mix_seed(scene_seed, static_cast<uint64_t>(f) + 1));
-        rep.render_s += lap();
+        t.render_s += lap();
         rec = write_frame(L, o, spec, enc, s, f, fr, pile.objects(), T_world_cam);
         // The pick for the next frame: a random topmost object in the bin
         // (none for a still pile).
@@ -619,20 +633,46 @@ DatasetReport run_dataset(const DatasetOptions& o) {
         rec["last"] = f + 1 == o.frames_per_scene || (!o.still && (next < 0 || pile.objects().size() <= 1));
         write_json(L.record(s, f), rec);
         recs.push_back(rec);
-        ++rep.frames_written;
+        ++t.frames_written;
         if (o.bop) assemble_scene(L, s, recs);
-        rep.write_s += lap();
+        t.write_s += lap();
       }
-      ++done_frames;
-      bar.tick(done_frames);
+      tick(1);
+      ++ticked;
       if (rec["last"].get<bool>()) break;
       if (o.still) continue;
       lap();
       pile.remove(rec["next_pick"].get<int>());
-      rep.physics_s += lap();
+      t.physics_s += lap();
     }
-    done_frames = static_cast<int>(mi + 1) * o.frames_per_scene;  // a scene may end early (empty pile)
+    const std::lock_guard<std::mutex> hold(mu);
+    rep.frames_written += t.frames_written;
+    rep.frames_skipped += t.frames_skipped;
+    rep.physics_s += t.physics_s;
+    rep.render_s += t.render_s;
+    rep.write_s += t.write_s;
+    done_frames += o.frames_per_scene - ticked;  // a scene may end early (empty pile)
     bar.tick(done_frames);
+  };
+  // Scenes side by side, one per job: a pile settles on one core (Bullet's
+  // world is single-threaded, for byte-identical piles), and settling is
+  // most of a scene's time. Each scene has its own Bullet world and Embree
+  // scene; what Bullet shares between worlds is statistics counters only
+  // (gNumManifold and the like, which no step reads), and Debian's Bullet
+  // is built without its profiler (btEnterProfileZoneDefault is empty).
+  // Each scene is isolated, so that a thread waiting inside one scene's
+  // parallel render takes no other scene's work.
+  rep.jobs = std::clamp(o.jobs > 0 ? o.jobs : tbb::this_task_arena::max_concurrency(), 1,
+                        std::max(1, static_cast<int>(mine.size())));
+  if (rep.jobs == 1) {
+    for (const int s : mine) run_scene(s);
+  } else {
+    tbb::task_arena arena(rep.jobs);
+    arena.execute([&] {
+      tbb::parallel_for(
+          size_t(0), mine.size(), [&](size_t i) { tbb::this_task_arena::isolate([&] { run_scene(mine[i]); }); },
+          tbb::simple_partitioner());
+    });
   }
   bool all_done = true;
   for (int s = 0; s < o.scenes && all_done; ++s) all_done = scene_done(scene_records(L, s, o.frames_per_scene), o.frames_per_scene);

@@ -47,6 +47,9 @@ struct DatasetOptions {
   int shard_index = 0, shard_count = 1;
   bool resume = false;
   bool progress = true;  // progress bar on stderr
+  // Scenes written side by side (--jobs); 0: one per core. The output is
+  // the same byte for byte whatever it is.
+  int jobs = 0;
 };
 
 // Parses "bop,coco,darknet" and "i/N"; throws binpick::Error with the flag.
@@ -60,7 +63,8 @@ struct DatasetReport {
   int scenes_in_shard = 0;
   bool finalized = false;  // cross-scene files written
   double wall_s = 0;
-  double physics_s = 0, render_s = 0, write_s = 0;  // where the time went
+  double physics_s = 0, render_s = 0, write_s = 0;  // where the time went, summed over the scenes
+  int jobs = 1;  // scenes side by side
 };
 
 DatasetReport run_dataset(const DatasetOptions& options);
