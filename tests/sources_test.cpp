@@ -474,21 +474,12 @@ TEST(SensorFit, BadInputIsRefusedBeforeAnyWork) {
   o.frames = 2;
   o.fit = fs::path(BINPICK_SOURCE_DIR) / "assets/experiments/lateral_plate.yaml";
   o.out = temp("fit_bad");
-  try {
-    run_noise(o, "");
-    ADD_FAILURE() << "no error";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("Give --edge-roi"), std::string::npos) << e.what();
-  }
+  const auto error = [&] { return binpick::test::error_of([&] { run_noise(o, ""); }); };
+  EXPECT_NE(error().find("Give --edge-roi"), std::string::npos) << error();
   EXPECT_FALSE(fs::exists(o.out));
   o.edge_roi = PixelRect{232, 212, 268, 238};
   o.fit = temp("none") / "missing.yaml";
-  try {
-    run_noise(o, "");
-    ADD_FAILURE() << "no error";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("missing.yaml"), std::string::npos) << e.what();
-  }
+  EXPECT_NE(error().find("missing.yaml"), std::string::npos) << error();
   EXPECT_FALSE(fs::exists(o.out));
 }
 
