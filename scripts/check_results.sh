@@ -98,8 +98,9 @@ for d in "${targets[@]}"; do
     new="$WORK/$f"
     if [ ! -f "$new" ]; then
       differ+=("$f (not written)")
-    elif [[ "$f" == *.md ]]; then
-      # A generated report names its own --out: the scratch folder here.
+    elif [[ "$f" == *.md || "$f" == */sensor_fit.yaml ]]; then
+      # A generated report (and a fitted profile's header) names its own
+      # --out: the scratch folder here.
       cmp -s <(untimed "$f") <(untimed "$new" | sed "s|$WORK/||g") || differ+=("$f")
     elif [[ "$f" == */scores.json ]]; then
       # binpick eval's average_time_per_image_s is the run's own wall-clock time.
