@@ -52,6 +52,9 @@ SensorFit fit_sensor(const ExperimentSpec& spec, const ExperimentModels& models,
                      const PixelRect& roi, const NoiseParams& params) {
   if (!target.straight_edge)
     throw make_error("--fit", "needs the recording's straight edge", "Give --edge-roi U0,V0,U1,V1 over one edge");
+  if (!std::isfinite(target.flat_median_std_mm) || !std::isfinite(target.straight_edge->spread_px))
+    throw make_error("--fit", "the recording shows no flat pixels (or no edge) to measure its noise on",
+                     "Record a still scene with flat surfaces, as the config's plate in its bin");
   SensorFit fit;
   fit.target.flat_std_mm = target.flat_median_std_mm;
   fit.target.spread_px = target.straight_edge->spread_px;
