@@ -351,6 +351,41 @@ std::string without_times(const std::string& report) {
   return out;
 }
 
+// Piles side by side (--jobs) write what one at a time writes: every file
+// byte for byte but report.md's times. Each pile has a pipeline of its own:
+// the shipped YOLO model's network and the oracle both hold one frame's
+// state. One TP and one FP overlay: the first piles' must win over the
+// ones a faster pile found first.
+TEST(PickLoop, PilesSideBySideWriteWhatOneAtATimeWrites) {
+  for (const std::string& detector :
+       {std::string("oracle"), "yolo:" + std::string(BINPICK_SOURCE_DIR) + "/assets/detectors/hex_ring"}) {
+    const fs::path cfg = pile_config("hex_ring", 6, 4);
+    const fs::path one = temp("jobs_one"), three = temp("jobs_three");
+    BenchOptions o = oracle_options(cfg, one);
+    o.detector = detector;
+    o.tests = 4;
+    o.overlays = 1;
+    o.jobs = 1;
+    const auto totals = run_bench(o);
+    o.out = three, o.jobs = 3;
+    const auto totals3 = run_bench(o);
+    EXPECT_EQ(totals3[0].tp, totals[0].tp) << detector;
+    EXPECT_EQ(totals3[0].ar, totals[0].ar) << detector;
+    auto a = files_under(one), b = files_under(three);
+    ASSERT_EQ(a.size(), b.size()) << detector;
+    for (auto& [name, bytes] : a) {
+      ASSERT_TRUE(b.count(name)) << name;
+      if (name == "report.md") EXPECT_EQ(without_times(bytes), without_times(b[name])) << detector;
+      else EXPECT_EQ(bytes, b[name]) << name << " " << detector;
+    }
+    EXPECT_NE(b["report.md"].find("3 piles side by side"), std::string::npos) << detector;
+  }
+  BenchOptions bad = oracle_options(pile_config("hex_ring", 6, 4), temp("jobs_bad"));
+  bad.jobs = -2;
+  EXPECT_NE(error_of(bad).find("--jobs -2: must be >= 0"), std::string::npos) << error_of(bad);
+  EXPECT_FALSE(fs::exists(bad.out));
+}
+
 // Shards of a run (--shard i/N), merged (--merge), write what the run writes:
 // every file byte for byte but report.md's times. Pile 2 of 3 is shard 1's,
 // so its overlay must give way to pile 1's when one TP overlay is kept. A

@@ -247,6 +247,8 @@ INSTANTIATE_TEST_SUITE_P(
                 "--seed 99999999999999999999: is not a whole number from -9223372036854775808"},
         BadCase{"RunSourceNamesNoFolder", "run --source file: --config {CFG} --out {OUT}", two_hex_rings(),
                 "--source file:: names no folder"},
+        BadCase{"BenchJobsNegative", "bench --config {CFG} --detector oracle --jobs -1 --out {OUT}", two_hex_rings(),
+                "--jobs -1: must be >= 0. Use 0 for one per core"},
         BadCase{"DatasetJobsNegative", "dataset --config {CFG} --scenes 1 --jobs -1 --out {OUT}", two_hex_rings(),
                 "--jobs -1: must be >= 0. Use 0 for one per core"},
         BadCase{"NoiseFitWithoutAnEdge", "noise --source sim:{CFG} --frames 2 --fit {CFG} --out {OUT}", two_hex_rings(),
@@ -552,7 +554,8 @@ TEST(Cli, BenchShardsMergeUnderTheUnshardedCommand) {
   const fs::path cfg = base / "two.yaml";
   write(cfg, two_hex_rings());
   const std::string common = "bench --config " + cfg.string() + " --detector oracle --tests 2 --overlays 0";
-  const CmdResult s0 = run(common + " --shard 0/2 --no-progress --out " + (base / "s0").string());
+  // --jobs changes no output, so shards run with other --jobs merge too.
+  const CmdResult s0 = run(common + " --shard 0/2 --jobs 2 --no-progress --out " + (base / "s0").string());
   const CmdResult s1 = run(common + " --shard=1/2 --out=" + (base / "s1").string());
   ASSERT_EQ(s0.exit_code, 0) << s0.output;
   ASSERT_EQ(s1.exit_code, 0) << s1.output;

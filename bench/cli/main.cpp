@@ -363,6 +363,10 @@ int main(int argc, char** argv) {
   bn->add_option("--out", bopt.out, "Output folder (new or empty), e.g. results/paper_reproduction")->required();
   bn->add_option("--detector", bopt.detector, "yolo:MODEL_DIR, geometric or oracle (default: each config's)");
   bn->add_option("--tests", bopt.tests, "Piles per config (default, or 0: each config's bench.tests)");
+  bn->add_option("--jobs", bopt.jobs,
+                 "Piles side by side, each with its own pipeline (0: one per core); every output but the times is "
+                 "the same")
+      ->capture_default_str();
   bn->add_option("--seed", bopt.seed, "Seed of the piles (default: each config's seed); another one gives held-out piles");
   bn->add_option("--noise-scale", bopt.noise_scale, "x every sensor noise effect")->capture_default_str();
   bn->add_option("--sensor", bopt.sensor, sensor_help);
@@ -551,7 +555,8 @@ int main(int argc, char** argv) {
       if (!b_shard.empty()) {
         parse_shard(b_shard, bopt.shard_index, bopt.shard_count);
         bopt.shard = true;
-        bopt.rerun_command = command_without(argc, argv, {"--shard", "--out"}, {"--no-progress", "--resume"});
+        // --jobs changes no output: shards run with other --jobs still merge.
+        bopt.rerun_command = command_without(argc, argv, {"--shard", "--out", "--jobs"}, {"--no-progress", "--resume"});
       }
       apply_ablations(bopt.pipeline, b_search, b_method, b_channels, b_no_filter, b_no_plane, b_no_verify);
       bopt.command = command_line(argc, argv);

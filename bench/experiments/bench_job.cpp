@@ -11,6 +11,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
+#include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
 #include "bench/dataset/dataset_job.hpp"
@@ -297,23 +298,51 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
   for (const ObjectModel& m : models.models)
     for (const std::string& w : {part_too_small(m, spec), plane_delta_near_height(m, pp)})
       if (!w.empty()) warn_once(w);
-  const Pipeline pipe(models.models, detector, pp);
   std::vector<std::vector<metrics::SymTransform>> syms;
   for (const auto& m : models.models) syms.push_back(metrics::symmetry_transforms(m.symmetries));
   const metrics::BopThresholds th = metrics::BopThresholds::bop19(spec.sensor.camera.width);
   const sensor::ToFSensor sensor(spec.sensor);
   const Isometry3 T_world_cam = experiment_T_world_cam(spec);
   scene::check_camera_sees_bin(spec.sensor.camera, T_world_cam, spec.bin);
-  int tp_overlays = 0, fp_overlays = 0;
-  std::vector<metrics::ImageErrors> bop_images;  // every frame's
-  PartsOnASide sides;
-  for (int test = 0; test < tests; ++test) {
-    if (o.shard && test % o.shard_count != o.shard_index) continue;  // another shard's pile
+  // The piles of this run (of this shard's, with --shard).
+  std::vector<int> piles_here;
+  for (int test = 0; test < tests; ++test)
+    if (!o.shard || test % o.shard_count == o.shard_index) piles_here.push_back(test);
+  // Piles side by side (--jobs), each through a pipeline of its own: the
+  // YOLO detector's network runs one frame at a time, and the oracle holds
+  // its frame's truth. A pile's picks depend on its own seed only, so the
+  // piles come out as one at a time gives them, and are merged in order.
+  const int jobs = std::clamp(o.jobs > 0 ? o.jobs : tbb::this_task_arena::max_concurrency(), 1,
+                              std::max(1, static_cast<int>(piles_here.size())));
+  struct Worker {
+    OracleDetector* oracle = nullptr;
+    std::unique_ptr<Pipeline> pipe;
+  };
+  std::vector<Worker> workers(static_cast<size_t>(jobs));
+  workers[0].oracle = oracle;
+  workers[0].pipe = std::make_unique<Pipeline>(models.models, detector, pp);
+  for (size_t i = 1; i < workers.size(); ++i)
+    workers[i].pipe = std::make_unique<Pipeline>(
+        models.models, make_detector(run.detector, models, pp.encode, true, &workers[i].oracle), pp);
+  struct PileRun {
+    TestResult tr;
+    std::vector<metrics::ImageErrors> bop_images;  // every frame's
+    std::vector<Overlay> overlays;                 // this pile's first TP and FP ones, in pick order
+    StageTimes time_ms;
+    int frames = 0, detector_runs = 0;
+    long averaged_poses = 0;
+    PartsOnASide sides;
+  };
+  std::vector<PileRun> pile_runs(piles_here.size());
+  const auto run_pile = [&](size_t i, const Worker& w) {
+    const int test = piles_here[i];
+    PileRun& out = pile_runs[i];
+    int tp_overlays = 0, fp_overlays = 0;  // this pile's; the first of all piles are kept below
     const uint64_t seed = mix_seed(spec.seed, static_cast<uint64_t>(test));
     physics::Pile pile(spec.bin, spec.physics, models.models);
     pile.drop(models.drop_order, seed);
     scene::SimWorld world(pile, sensor, T_world_cam, spec.bin_ir_albedo);
-    sides.count(pile, T_world_cam);
+    out.sides.count(pile, T_world_cam);
     TestResult tr;
     tr.test = test;
     tr.objects = static_cast<int>(pile.objects().size());
@@ -339,20 +368,20 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
       for (int j = 1; j < capture_frames; ++j)
         captured.push_back(world.render(mix_seed(frame_seed, static_cast<uint64_t>(j))).sensor.frame);
       Frame f = fuse_frames(captured);
-      if (oracle) oracle->set_ground_truth(&fr.gt);
+      if (w.oracle) w.oracle->set_ground_truth(&fr.gt);
       bool pickable = false;
       for (const auto& s : pile.objects())
         for (const auto& g : fr.gt.objects) pickable |= g.id == s.id && s.in_bin && g.topmost;
       tr.pickable_frames += pickable;
       const auto t0 = std::chrono::steady_clock::now();
-      const PipelineResult r = pipe.process(f);
+      const PipelineResult r = w.pipe->process(f);
       const double frame_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-      ++run.frames;
-      run.detector_runs += r.filter.detector_runs + r.deeper_runs + r.relook_runs;
+      ++out.frames;
+      out.detector_runs += r.filter.detector_runs + r.deeper_runs + r.relook_runs;
       for (double StageTimes::*m : {&StageTimes::encode, &StageTimes::filter_detect, &StageTimes::back_project,
                                     &StageTimes::plane, &StageTimes::reg, &StageTimes::verify, &StageTimes::total})
-        run.time_ms.*m += r.times.*m;
-      bop_images.push_back(image_errors(r, fr.gt, f, models.models, syms, th));
+        out.time_ms.*m += r.times.*m;
+      out.bop_images.push_back(image_errors(r, fr.gt, f, models.models, syms, th));
       if (r.objects.empty()) {
         tr.stop = "nothing detected";
         break;
@@ -373,18 +402,18 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
           for (int i = 0; i < capture_frames; ++i)
             frames.push_back(world.render(mix_seed(frame_seed, 1000 * static_cast<uint64_t>(j) + i)).sensor.frame);
           const auto t1 = std::chrono::steady_clock::now();
-          more.push_back(pipe.process(fuse_frames(frames)));
+          more.push_back(w.pipe->process(fuse_frames(frames)));
           more_ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t1).count();
           const PipelineResult& m = more.back();
-          ++run.frames;
-          run.detector_runs += m.filter.detector_runs + m.deeper_runs + m.relook_runs;
+          ++out.frames;
+          out.detector_runs += m.filter.detector_runs + m.deeper_runs + m.relook_runs;
           for (double StageTimes::*t : {&StageTimes::encode, &StageTimes::filter_detect, &StageTimes::back_project,
                                         &StageTimes::plane, &StageTimes::reg, &StageTimes::verify, &StageTimes::total})
-            run.time_ms.*t += m.times.*t;
+            out.time_ms.*t += m.times.*t;
         }
         int used = 1;
         picked = average_pose(picked, more, syms[static_cast<size_t>(picked.detection.class_id)], 4, &used);
-        run.averaged_poses += used;
+        out.averaged_poses += used;
       }
       Pick p = score_pick_with(picked, fr.gt, f, models.models, syms, spec.bench);
       p.verified = r.objects[chosen].verify.checked && r.objects[chosen].verify.pass;
@@ -409,7 +438,7 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
         char name[96];
         std::snprintf(name, sizeof(name), "overlays/%s_test%d_pick%02d_%s.png", spec.name.c_str(), test + 1, k + 1,
                       p.tp ? "TP" : ("FP_" + p.reason).c_str());
-        run.overlays.push_back({name, test + 1, k + 1, p.tp, pipeline_overlay(f, r.encoded, one, models.models)});
+        out.overlays.push_back({name, test + 1, k + 1, p.tp, pipeline_overlay(f, r.encoded, one, models.models)});
         ++(p.tp ? tp_overlays : fp_overlays);
       }
       if (p.gt_id >= 0) pile.remove(p.gt_id);
@@ -418,7 +447,46 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
                      p.tp ? "TP" : ("FP " + p.reason).c_str());
     }
     for (const auto& s : pile.objects()) tr.left_in_bin += s.in_bin;
-    run.tests.push_back(std::move(tr));
+    out.tr = std::move(tr);
+  };
+  if (jobs == 1) {
+    for (size_t i = 0; i < piles_here.size(); ++i) run_pile(i, workers[0]);
+  } else {
+    // Each pile isolated: a thread waiting inside one pile's parallel work
+    // takes no other pile's, so no two piles in flight share a worker.
+    tbb::task_arena arena(jobs);
+    arena.execute([&] {
+      tbb::parallel_for(
+          size_t(0), piles_here.size(),
+          [&](size_t i) {
+            tbb::this_task_arena::isolate(
+                [&] { run_pile(i, workers[static_cast<size_t>(tbb::this_task_arena::current_thread_index())]); });
+          },
+          tbb::simple_partitioner());
+    });
+  }
+  run.jobs = jobs;
+  int tp_overlays = 0, fp_overlays = 0;
+  std::vector<metrics::ImageErrors> bop_images;  // every frame's
+  PartsOnASide sides;
+  for (PileRun& pr : pile_runs) {
+    run.tests.push_back(std::move(pr.tr));
+    bop_images.insert(bop_images.end(), pr.bop_images.begin(), pr.bop_images.end());
+    for (Overlay& ov : pr.overlays) {
+      int& shown = ov.tp ? tp_overlays : fp_overlays;
+      if (shown < overlays) run.overlays.push_back(std::move(ov)), ++shown;
+    }
+    for (double StageTimes::*m : {&StageTimes::encode, &StageTimes::filter_detect, &StageTimes::back_project,
+                                  &StageTimes::plane, &StageTimes::reg, &StageTimes::verify, &StageTimes::total})
+      run.time_ms.*m += pr.time_ms.*m;
+    run.frames += pr.frames;
+    run.detector_runs += pr.detector_runs;
+    run.averaged_poses += pr.averaged_poses;
+    for (size_t m = 0; m < pr.sides.dropped.size(); ++m) {
+      if (sides.dropped.size() <= m) sides.dropped.resize(m + 1, 0), sides.on_a_side.resize(m + 1, 0);
+      sides.dropped[m] += pr.sides.dropped[m];
+      sides.on_a_side[m] += pr.sides.on_a_side[m];
+    }
   }
   for (const std::string& w : sides.warnings(models.models)) warn_once(w);
   run.ar_counts = metrics::bop_ar_counts(bop_images, th);
@@ -575,7 +643,9 @@ Written summarise(const ConfigRun& run, const std::string& class_name) {
                 run.time_ms.encode / n, run.time_ms.filter_detect / n, run.time_ms.back_project / n,
                 run.time_ms.plane / n, run.time_ms.reg / n, run.time_ms.verify / n, run.time_ms.total / n);
   md << "| time per frame, ms (all detections posed, " << tbb::this_task_arena::max_concurrency()
-     << " threads; the pose stages summed over detections) | " << tm << " |\n\n";
+     << " threads; the pose stages summed over detections"
+     << (run.jobs > 1 ? "; " + std::to_string(run.jobs) + " piles side by side, sharing the cores" : std::string())
+     << ") | " << tm << " |\n\n";
 
   // Pose errors of the picks with a pose (median / 90th percentile).
   std::vector<double> te, re, adds, mssd;
@@ -830,6 +900,7 @@ std::vector<BenchTotals> run_bench(const BenchOptions& o) {
   if (o.tests < 0)
     throw make_error("--tests " + std::to_string(o.tests), "must be >= 1 (0: each config's bench.tests)", "Use e.g. 5");
   if (o.overlays < 0) throw make_error("--overlays " + std::to_string(o.overlays), "must be >= 0", "Use 0 for none");
+  if (o.jobs < 0) throw make_error("--jobs " + std::to_string(o.jobs), "must be >= 0", "Use 0 for one per core");
   if (o.capture_frames < 0 || o.capture_frames > 100)
     throw make_error("--capture-frames " + std::to_string(o.capture_frames), "must be 1-100 (0: the config's)",
                      "Use e.g. 5");

@@ -149,6 +149,11 @@ struct BenchOptions {
   // written (bench_gate_failures); refused with --shard, whose piles are a
   // part, and with --sweep, whose variants fall short by design.
   std::optional<double> min_precision, min_recall, min_ar;
+  // Piles run side by side (--jobs), each through a pipeline of its own; 0:
+  // one per core. Every output but the wall-clock times is the same
+  // whatever it is. 1 (the default) keeps the times those of one pile on
+  // the machine, as the paper's per-stage times are.
+  int jobs = 1;
 };
 
 // One setting changed from the command's own (its --detector, noise scale,

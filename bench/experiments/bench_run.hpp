@@ -47,6 +47,7 @@ struct ConfigRun {
   int capture_frames = 1;   // sensor frames fused into each pipeline frame
   int average_frames = 1;   // pipeline frames whose poses of the picked object are averaged
   long averaged_poses = 0;  // poses that went into the picks' averages, summed
+  int jobs = 1;             // piles run side by side (BenchOptions::jobs; times only)
   std::vector<Overlay> overlays;  // in (test, pick) order
   metrics::ArScores ar;
 };
