@@ -396,8 +396,8 @@ NoiseStats run_noise(const NoiseOptions& o, const std::string& command, SensorFi
     md += buf;
     for (const std::string& w : fit->warnings) md += "\n**Warning:** " + w + ".\n";
     yaml = "# binpick sensor profile, fitted by:\n#   " + command + "\n# to " + o.source + ": edge spread " +
-                       fmt3(fit->target.spread_px) + " px, flat temporal std " + fmt3(fit->target.flat_std_mm) +
-                       " mm (noise.md). The rest is " + o.fit.string() + "'s profile.\n";
+           fmt3(fit->target.spread_px) + " px, flat temporal std " + fmt3(fit->target.flat_std_mm) +
+           " mm (noise.md). The rest is " + o.fit.string() + "'s profile.\n";
     for (const std::string& w : fit->warnings) yaml += "# warning: " + w + "\n";
     yaml += sensor_profile_to_yaml(fit->profile);
   }
