@@ -21,6 +21,7 @@
 #include "pipeline/types/atomic_file.hpp"
 #include "pipeline/types/error.hpp"
 #include "pipeline/types/rng.hpp"
+#include "sim/scene/world.hpp"
 #include "tests/scratch_dir.hpp"
 
 using namespace binpick;
@@ -422,6 +423,158 @@ TEST(Dataset, ScenesSideBySideWriteTheSameBytes) {
   o = options(temp("jobs_bad"), 1, 1);
   o.jobs = -1;
   EXPECT_THROW(run_dataset(o), Error);
+  EXPECT_FALSE(fs::exists(o.out));
+}
+
+// dataset.randomize: each scene draws its camera, albedos and noise from
+// its own seed. The piles are the config's own (the draws have a stream of
+// their own), and the ground truth is in the moved camera: every ring's
+// world pose, from either set's camera and scene_gt, is the same. The
+// crop and the encoder's range stay the config's, and the bytes are the
+// same whatever --jobs is.
+TEST(Dataset, RandomizedScenesKeepTheirPilesAndTheirTruth) {
+  const fs::path cfg = temp("cfg_randomized") / "randomized.yaml";
+  fs::create_directories(cfg.parent_path());
+  const std::string randomize =
+      "  randomize:\n    camera_offset_mm: [20, 20, 30]\n    camera_tilt_deg: 3\n    camera_roll_deg: 5\n"
+      "    object_albedo_frac: 0.3\n    bin_albedo_frac: 0.3\n    noise_scale: [0.7, 1.5]\n";
+  std::ofstream(cfg) << read_file(small_config()) << randomize;
+  const fs::path nominal = temp("nominal"), moved = temp("moved"), moved2 = temp("moved_jobs2");
+  run_dataset(options(nominal, 3, 2));
+  DatasetOptions o = options(moved, 3, 2);
+  o.config = cfg;
+  o.jobs = 1;
+  run_dataset(o);
+  const ExperimentSpec spec = load_experiment(cfg);
+  const RandomizeSpec& r = spec.dataset.randomize;
+  ASSERT_TRUE(r.any());
+  std::set<double> heights;
+  for (int s = 0; s < 3; ++s) {
+    const fs::path sd = fs::path("train_pbr") / ("00000" + std::to_string(s));
+    const json cam_n = json::parse(read_file(nominal / sd / "scene_camera.json")),
+               cam_m = json::parse(read_file(moved / sd / "scene_camera.json"));
+    const json gt_n = json::parse(read_file(nominal / sd / "scene_gt.json")),
+               gt_m = json::parse(read_file(moved / sd / "scene_gt.json"));
+    const SceneLook look = scene_look(spec, 1, mix_seed(spec.seed, static_cast<uint64_t>(s)));
+    const json& drawn = cam_m["0"]["binpick_randomized"];
+    EXPECT_FALSE(cam_n["0"].contains("binpick_randomized"));
+    for (int k = 0; k < 3; ++k) {
+      EXPECT_EQ(drawn["camera_offset_mm"][k].get<double>(), look.camera_offset_mm[k]);
+      EXPECT_LE(std::abs(look.camera_offset_mm[k]), r.camera_offset_mm[k]);
+    }
+    EXPECT_LE(std::abs(look.camera_rotation_deg.x()), 3.0);
+    EXPECT_LE(std::abs(look.camera_rotation_deg.z()), 5.0);
+    EXPECT_NEAR(look.model_albedo_scale.at(0), 1.0, 0.3);
+    EXPECT_GE(look.noise_scale, 0.7);
+    EXPECT_LE(look.noise_scale, 1.5);
+    EXPECT_EQ(drawn["noise_scale"].get<double>(), look.noise_scale);
+    heights.insert(look.T_world_cam.translation().z());
+    for (const auto& [im, c] : cam_m.items()) {
+      const auto T_world_cam = [](const json& c) {
+        Isometry3 T_cam_world = Isometry3::Identity();
+        for (int i = 0; i < 3; ++i) {
+          T_cam_world.translation()[i] = c["cam_t_w2c"][i].get<double>();
+          for (int j = 0; j < 3; ++j) T_cam_world.linear()(i, j) = c["cam_R_w2c"][3 * i + j].get<double>();
+        }
+        return Isometry3(T_cam_world.inverse());
+      };
+      const Isometry3 T_wc_m = T_world_cam(c), T_wc_n = T_world_cam(cam_n[im]);
+      EXPECT_TRUE(T_wc_m.isApprox(look.T_world_cam, 1e-9)) << "scene " << s << " image " << im;
+      EXPECT_GT((T_wc_m.translation() - T_wc_n.translation()).norm(), 0.1);
+      ASSERT_EQ(gt_m[im].size(), gt_n[im].size()) << "scene " << s << " image " << im;  // the same picks
+      for (size_t g = 0; g < gt_m[im].size(); ++g) {
+        const auto T_cam_obj = [](const json& o) {
+          Isometry3 T = Isometry3::Identity();
+          for (int i = 0; i < 3; ++i) {
+            T.translation()[i] = o["cam_t_m2c"][i].get<double>();
+            for (int j = 0; j < 3; ++j) T.linear()(i, j) = o["cam_R_m2c"][3 * i + j].get<double>();
+          }
+          return T;
+        };
+        const Isometry3 W_m = T_wc_m * T_cam_obj(gt_m[im][g]), W_n = T_wc_n * T_cam_obj(gt_n[im][g]);
+        EXPECT_LT((W_m.translation() - W_n.translation()).norm(), 1e-6) << "scene " << s << " ring " << g;
+        EXPECT_LT((W_m.linear() - W_n.linear()).norm(), 1e-9) << "scene " << s << " ring " << g;
+      }
+    }
+  }
+  EXPECT_EQ(heights.size(), 3u);  // each scene its own camera
+  // The crop is the config's: the same roi.txt and image size.
+  EXPECT_EQ(read_file(moved / "darknet/roi.txt"), read_file(nominal / "darknet/roi.txt"));
+  const cv::Mat a = cv::imread((nominal / "darknet/images/000000_000000.png").string()),
+                b = cv::imread((moved / "darknet/images/000000_000000.png").string());
+  EXPECT_EQ(a.size(), b.size());
+  EXPECT_GT(cv::norm(a, b, cv::NORM_L1), 0.0);
+  // Side by side, the same bytes.
+  o.out = moved2;
+  o.jobs = 2;
+  run_dataset(o);
+  EXPECT_EQ(files_under(moved2), files_under(moved));
+  // Unset, nothing is drawn: the config's camera and albedos exactly.
+  const ExperimentSpec plain = load_experiment(small_config());
+  const SceneLook l = scene_look(plain, 1, 12345);
+  EXPECT_TRUE(l.T_world_cam.isApprox(experiment_T_world_cam(plain), 0));
+  EXPECT_EQ(l.noise_scale, 1.0);
+  EXPECT_EQ(l.bin_ir_albedo, plain.bin_ir_albedo);
+  EXPECT_EQ(l.model_albedo_scale, std::vector<double>{1.0});
+}
+
+// A randomized albedo is the IR's: with every sensor effect off, IR is
+// albedo x cos / r^2, so each pixel's IR scales by its surface's factor.
+TEST(Dataset, RandomizedAlbedosScaleTheIrOfTheirSurfaces) {
+  const ExperimentSpec spec = load_experiment(small_config());
+  const ExperimentModels models = load_models(spec);
+  SimSource src(spec, models, 1, 1);
+  src.start_scene(0);
+  const sensor::ToFSensor exact(sensor::ToFParams::exact());
+  const Isometry3 T_world_cam = experiment_T_world_cam(spec);
+  scene::SimWorld plain(src.pile(), exact, T_world_cam, 0.3);
+  scene::SimWorld scaled(src.pile(), exact, T_world_cam, 0.3 * 0.8, {1.25});
+  const scene::RenderedFrame f0 = plain.render(1), f1 = scaled.render(1);
+  int objects = 0, bin = 0;
+  for (int v = 0; v < f0.sensor.ids.rows; ++v)
+    for (int u = 0; u < f0.sensor.ids.cols; ++u) {
+      const float a = f0.sensor.frame.ir.at<float>(v, u), b = f1.sensor.frame.ir.at<float>(v, u);
+      const int id = f0.sensor.ids.at<int>(v, u);
+      if (a <= 0) continue;
+      const double expected = id >= 0 ? 0.55 * 1.25 / 0.55 : 0.8;  // the ring's albedo 0.55 x 1.25 stays under 1
+      EXPECT_NEAR(b / a, expected, 1e-5) << u << "," << v;
+      (id >= 0 ? objects : bin)++;
+    }
+  EXPECT_GT(objects, 1000);
+  EXPECT_GT(bin, 10000);
+  EXPECT_THROW(scene::SimWorld(src.pile(), exact, T_world_cam, 0.3, {1.0, 1.0}), Error);  // one per model
+}
+
+// What dataset.randomize cannot take is refused before anything is written.
+TEST(Dataset, ABadRandomizationIsAClearError) {
+  const auto config_with = [](const std::string& name, const std::string& randomize) {
+    const fs::path cfg = temp("cfg_bad_" + name) / "bad.yaml";
+    fs::create_directories(cfg.parent_path());
+    std::ofstream(cfg) << read_file(small_config()) << "  randomize:\n" << randomize;
+    return cfg;
+  };
+  const auto message = [](const fs::path& cfg) {
+    try {
+      load_experiment(cfg);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(message(config_with("order", "    noise_scale: [2, 1]\n")).find("dataset.randomize.noise_scale"),
+            std::string::npos);
+  EXPECT_NE(message(config_with("tilt", "    camera_tilt_deg: 40\n")).find("camera_tilt_deg"), std::string::npos);
+  EXPECT_NE(message(config_with("key", "    camera_yaw_deg: 4\n")).find("unknown key"), std::string::npos);
+  // A camera moved so far that it loses the bin: no folder at all.
+  DatasetOptions o = options(temp("lost_bin"), 4, 1);
+  o.config = config_with("lost", "    camera_offset_mm: [400, 400, 0]\n");
+  try {
+    run_dataset(o);
+    ADD_FAILURE() << "a camera that loses the bin was taken";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("no longer sees the bin"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("Lower camera_offset_mm"), std::string::npos) << e.what();
+  }
   EXPECT_FALSE(fs::exists(o.out));
 }
 

@@ -520,6 +520,30 @@ TEST(Sensor, SameSeedSameFrameDifferentSeedDifferentNoise) {
   EXPECT_GT(cv::norm(a.frame.depth_mm, c.frame.depth_mm, cv::NORM_INF), 0.0);
 }
 
+// A sensor with other noise on another's ray table (a dataset scene's
+// randomized noise) gives the frames a sensor built on its own gives; a
+// table of another camera or sample count is refused.
+TEST(Sensor, ASensorOnAnothersRayTableGivesTheSameFrames) {
+  const auto scene = box_on_floor();
+  const ToFSensor base{ToFParams{}};
+  ToFParams noisier;
+  noisier.scale_noise(1.7);
+  EXPECT_DOUBLE_EQ(noisier.lateral_noise.scale, 1.7);
+  EXPECT_DOUBLE_EQ(noisier.multipath.scale, 1.0);  // not a random draw's size
+  const SensorFrame a = ToFSensor(noisier, base).capture(*scene, camera_above(1000), 3),
+                    b = ToFSensor(noisier).capture(*scene, camera_above(1000), 3),
+                    c = base.capture(*scene, camera_above(1000), 3);
+  EXPECT_EQ(cv::norm(a.frame.depth_mm, b.frame.depth_mm, cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(a.frame.ir, b.frame.ir, cv::NORM_INF), 0.0);
+  EXPECT_GT(cv::norm(a.frame.depth_mm, c.frame.depth_mm, cv::NORM_INF), 0.0);
+  ToFParams other = noisier;
+  other.samples_per_pixel = 2;
+  EXPECT_THROW(ToFSensor(other, base), binpick::Error);
+  other = noisier;
+  other.camera.fx += 1;
+  EXPECT_THROW(ToFSensor(other, base), binpick::Error);
+}
+
 TEST(Sensor, UnknownKeyInProfileIsAnError) {
   try {
     parse_sensor_profile("axial_noise:\n  enabled: true\n  sclae: 2\n", "kinect.yaml");

@@ -104,6 +104,19 @@ ExperimentSpec from_yaml(YamlMap y, const std::filesystem::path& file) {
   s.dataset.valid_fraction = ds.number("valid_fraction", s.dataset.valid_fraction, NumberRange::closed(0, 1));
   s.dataset.dont_care_band = ds.number("dont_care_band", s.dataset.dont_care_band, NumberRange::closed(0, 0.5));
   s.dataset.filter_variants = static_cast<int>(ds.integer("filter_variants", s.dataset.filter_variants, 0, 16));
+  YamlMap rz = ds.map("randomize");
+  RandomizeSpec& r = s.dataset.randomize;
+  const auto offset = rz.numbers("camera_offset_mm", std::vector<double>{0, 0, 0}, 3, NumberRange::closed(0, 1000));
+  r.camera_offset_mm = Eigen::Vector3d(offset[0], offset[1], offset[2]);
+  r.camera_tilt_deg = rz.number("camera_tilt_deg", 0, NumberRange::closed(0, 30));
+  r.camera_roll_deg = rz.number("camera_roll_deg", 0, NumberRange::closed(0, 180));
+  r.object_albedo_frac = rz.number("object_albedo_frac", 0, NumberRange::closed(0, 0.9));
+  r.bin_albedo_frac = rz.number("bin_albedo_frac", 0, NumberRange::closed(0, 0.9));
+  const auto noise = rz.numbers("noise_scale", std::vector<double>{1, 1}, 2, NumberRange::closed(0, 20));
+  r.noise_scale_min = noise[0], r.noise_scale_max = noise[1];
+  if (noise[0] > noise[1])
+    throw make_error(rz.where("noise_scale"), "the first value (the least scale) is above the second",
+                     "Give [least, most], e.g. [0.5, 2]");
   YamlMap pl = y.map("pipeline");
   s.pipeline.relook = pl.boolean("relook", s.pipeline.relook);
   s.pipeline.plane_delta_mm = pl.number("plane_delta_mm", s.pipeline.plane_delta_mm, NumberRange::closed(0.1, 100));
@@ -188,6 +201,16 @@ std::string experiment_to_json(const ExperimentSpec& s) {
                   {"min_visib_fract", s.dataset.min_visib_fract}, {"valid_fraction", s.dataset.valid_fraction},
                   {"dont_care_band", s.dataset.dont_care_band},
                   {"filter_variants", s.dataset.filter_variants}};
+  // Only when set, so that the resolved config (and a dataset's manifest)
+  // of every config without it stays what it was.
+  if (const RandomizeSpec& r = s.dataset.randomize; r.any())
+    j["dataset"]["randomize"] = {
+        {"camera_offset_mm", {r.camera_offset_mm.x(), r.camera_offset_mm.y(), r.camera_offset_mm.z()}},
+        {"camera_tilt_deg", r.camera_tilt_deg},
+        {"camera_roll_deg", r.camera_roll_deg},
+        {"object_albedo_frac", r.object_albedo_frac},
+        {"bin_albedo_frac", r.bin_albedo_frac},
+        {"noise_scale", {r.noise_scale_min, r.noise_scale_max}}};
   j["pipeline"] = {{"relook", s.pipeline.relook}, {"plane_delta_mm", s.pipeline.plane_delta_mm},
                    {"plane_delta_height_frac", s.pipeline.plane_delta_height_frac},
                    {"pose_face_down", s.pipeline.pose_face_down},

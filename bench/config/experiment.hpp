@@ -22,6 +22,26 @@ struct ObjectRequest {
   int count = 0;
 };
 
+// Domain randomization of a training set (bench/dataset): each scene draws,
+// from its own seed, how far the real cell may differ from its config. The
+// camera is moved and turned about its own axes, the albedos and the
+// sensor's noise scaled; what the pipeline derives from the config (the
+// detector's crop, the encoder's depth range) stays the config's, as it
+// does in a cell whose camera is not quite where the config says.
+// All zero (the default): every scene is the config's exactly.
+struct RandomizeSpec {
+  Eigen::Vector3d camera_offset_mm = Eigen::Vector3d::Zero();  // U(-a, a) per world axis
+  double camera_tilt_deg = 0;   // U(-a, a) about the camera's x and y axes, each
+  double camera_roll_deg = 0;   // U(-a, a) about its optical axis
+  double object_albedo_frac = 0;  // each model's IR albedo x U(1 - f, 1 + f), capped at 1
+  double bin_albedo_frac = 0;     // the bin's, the same way
+  double noise_scale_min = 1, noise_scale_max = 1;  // x the random sensor effects, U(min, max)
+  bool any() const {
+    return !camera_offset_mm.isZero() || camera_tilt_deg > 0 || camera_roll_deg > 0 || object_albedo_frac > 0 ||
+           bin_albedo_frac > 0 || noise_scale_min != 1 || noise_scale_max != 1;
+  }
+};
+
 // What a training set labels and how it splits (bench/dataset).
 struct DatasetSpec {
   enum class Labels { Visible, Topmost } labels = Labels::Visible;
@@ -36,6 +56,7 @@ struct DatasetSpec {
   // Darknet: depth-filtered copies of each frame (paper 2.2) at the levels the
   // filter loop meets at run time: t = nearest ch3 depth + U(2, 50) mm.
   int filter_variants = 2;
+  RandomizeSpec randomize;
 };
 
 // The pick loop of `binpick bench` (paper 4.1).

@@ -83,11 +83,6 @@ constexpr int kLevelContactPx = 20;
 
 using Pick = PickScore;
 
-// Sensor noise x s: the random effects (shot, axial, amplitude, lateral).
-void scale_noise(sensor::ToFParams& p, double s) {
-  for (sensor::Effect* e : {&p.ir_shot_noise, &p.axial_noise, &p.amplitude_noise, &p.lateral_noise}) e->scale *= s;
-}
-
 metrics::DepthImage to_depth_image(const cv::Mat& depth_mm) {
   metrics::DepthImage d{depth_mm.cols, depth_mm.rows, std::vector<float>(depth_mm.total())};
   for (int v = 0; v < depth_mm.rows; ++v)
@@ -278,7 +273,7 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
                      double noise_scale, const PipelineParams& pipeline_params, int capture_override, int overlays) {
   ExperimentSpec spec = load_experiment(config, o.sensor);
   if (o.seed >= 0) spec.seed = static_cast<uint64_t>(o.seed);
-  scale_noise(spec.sensor, noise_scale);
+  spec.sensor.scale_noise(noise_scale);
   const ExperimentModels models = load_models(spec);
   const int tests = o.tests > 0 ? o.tests : spec.bench.tests;
   const int capture_frames = capture_override > 0 ? capture_override : spec.bench.capture_frames;

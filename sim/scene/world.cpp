@@ -28,15 +28,19 @@ void check_camera_sees_bin(const CameraModel& camera, const Isometry3& T_world_c
 }
 
 SimWorld::SimWorld(const physics::Pile& pile, const sensor::ToFSensor& sensor, const Isometry3& T_world_cam,
-                   double bin_ir_albedo)
+                   double bin_ir_albedo, const std::vector<double>& model_albedo_scale)
     : pile_(pile), sensor_(sensor), T_world_cam_(T_world_cam) {
   const auto& b = pile.bin();
   check_camera_sees_bin(sensor.params().camera, T_world_cam, b);
+  if (!model_albedo_scale.empty() && model_albedo_scale.size() != pile.models().size())
+    throw make_error("SimWorld", "one albedo scale per model is needed", "internal use: please report it");
   std::vector<const Mesh*> meshes;
   std::vector<float> albedo;
-  for (const auto& m : pile.models()) {
+  for (size_t i = 0; i < pile.models().size(); ++i) {
+    const auto& m = pile.models()[i];
     meshes.push_back(&m.mesh);
-    albedo.push_back(static_cast<float>(m.ir_albedo));
+    const double scale = model_albedo_scale.empty() ? 1.0 : model_albedo_scale[i];
+    albedo.push_back(static_cast<float>(scale == 1.0 ? m.ir_albedo : std::min(1.0, m.ir_albedo * scale)));
     double r = 0;
     for (const auto& v : m.mesh.vertices) r = std::max(r, v.norm());
     bound_radius_mm_.push_back(r);

@@ -23,8 +23,10 @@ class SimWorld {
  public:
   // `sensor` is shared across scenes (its per-pixel ray table is costly to
   // build) and must outlive the world. Throws if the camera misses the bin.
+  // `model_albedo_scale`, one per model of the pile (empty: all 1), scales
+  // each model's IR albedo, capped at 1 (a dataset's randomized look).
   SimWorld(const physics::Pile& pile, const sensor::ToFSensor& sensor, const Isometry3& T_world_cam,
-           double bin_ir_albedo);
+           double bin_ir_albedo, const std::vector<double>& model_albedo_scale = {});
   // Syncs the ray-casting scene with the pile, then renders one frame.
   RenderedFrame render(uint64_t seed);
 

@@ -130,7 +130,7 @@ ToFSensor::ToFSensor(const ToFParams& p) : params_(p) {
   check(p);
   offsets_px_ = sample_offsets(p.samples_per_pixel);
   const int W = p.camera.width, H = p.camera.height, S = p.samples_per_pixel;
-  dirs_cam_.resize(static_cast<size_t>(W) * H * S);
+  auto dirs = std::make_shared<std::vector<Eigen::Vector3f>>(static_cast<size_t>(W) * H * S);
   // Undistortion is iterative: do it once per camera, not per frame.
   tbb::parallel_for(tbb::blocked_range<int>(0, H), [&](const tbb::blocked_range<int>& rows) {
     for (int v = rows.begin(); v < rows.end(); ++v)
@@ -138,15 +138,33 @@ ToFSensor::ToFSensor(const ToFParams& p) : params_(p) {
         for (int s = 0; s < S; ++s) {
           const Eigen::Vector2d n = p.camera.pixel_to_normalized(
               Eigen::Vector2d(u + offsets_px_[s].x(), v + offsets_px_[s].y()));
-          dirs_cam_[(static_cast<size_t>(v) * W + u) * S + s] = Eigen::Vector3f(float(n.x()), float(n.y()), 1.f);
+          (*dirs)[(static_cast<size_t>(v) * W + u) * S + s] = Eigen::Vector3f(float(n.x()), float(n.y()), 1.f);
         }
   });
-  for (size_t i = 0; i < dirs_cam_.size(); ++i)
-    if (!dirs_cam_[i].allFinite()) throw no_finite_ray(static_cast<int>(i / S % W), static_cast<int>(i / S / W));
+  for (size_t i = 0; i < dirs->size(); ++i)
+    if (!(*dirs)[i].allFinite()) throw no_finite_ray(static_cast<int>(i / S % W), static_cast<int>(i / S / W));
+  dirs_cam_ = std::move(dirs);
+}
+
+ToFSensor::ToFSensor(const ToFParams& p, const ToFSensor& same_rays)
+    : params_(p), dirs_cam_(same_rays.dirs_cam_), offsets_px_(same_rays.offsets_px_) {
+  check(p);
+  const CameraModel &a = p.camera, &b = same_rays.params_.camera;
+  const bool same = a.width == b.width && a.height == b.height && a.fx == b.fx && a.fy == b.fy && a.cx == b.cx &&
+                    a.cy == b.cy && a.k1 == b.k1 && a.k2 == b.k2 && a.k3 == b.k3 && a.p1 == b.p1 && a.p2 == b.p2 &&
+                    p.samples_per_pixel == same_rays.params_.samples_per_pixel;
+  if (!same)
+    throw make_error("sensor", "a sensor can share the ray table of a sensor with the same camera and samples per pixel only",
+                     "Build it on its own (internal use: please report it)");
+}
+
+void ToFParams::scale_noise(double s) {
+  for (Effect* e : {&ir_shot_noise, &axial_noise, &amplitude_noise, &lateral_noise}) e->scale *= s;
 }
 
 SensorFrame ToFSensor::capture(const render::RayScene& scene, const Isometry3& T_world_cam, uint64_t seed) const {
   const ToFParams& p = params_;
+  const std::vector<Eigen::Vector3f>& dirs_cam = *dirs_cam_;
   const int W = p.camera.width, H = p.camera.height, S = p.samples_per_pixel;
   SensorFrame out;
   out.frame.camera = p.camera;
@@ -165,7 +183,7 @@ SensorFrame ToFSensor::capture(const render::RayScene& scene, const Isometry3& T
   auto row_dirs = [&](int v, std::vector<Eigen::Vector3f>& dirs) {
     dirs.resize(row_len);
     for (int u = 0; u < W; ++u)
-      for (int s = 0; s < S_used; ++s) dirs[u * S_used + s] = R * dirs_cam_[(static_cast<size_t>(v) * W + u) * S + s];
+      for (int s = 0; s < S_used; ++s) dirs[u * S_used + s] = R * dirs_cam[(static_cast<size_t>(v) * W + u) * S + s];
   };
   tbb::parallel_for(tbb::blocked_range<int>(0, H), [&](const tbb::blocked_range<int>& rows) {
     std::vector<Eigen::Vector3f> dirs;
@@ -241,7 +259,7 @@ SensorFrame ToFSensor::capture(const render::RayScene& scene, const Isometry3& T
           if (!band.at<uchar>(v, u)) continue;
           shifted_px.push_back(u);
           for (int s = 0; s < S_used; ++s) {
-            Eigen::Vector3f d = dirs_cam_[(static_cast<size_t>(v) * W + u) * S + s];
+            Eigen::Vector3f d = dirs_cam[(static_cast<size_t>(v) * W + u) * S + s];
             d.x() += dx;
             d.y() += dy;
             shifted.push_back(R * d);
@@ -262,7 +280,7 @@ SensorFrame ToFSensor::capture(const render::RayScene& scene, const Isometry3& T
       }
       for (int u = 0; u < W; ++u) {
         PixelRng& rng = rngs[u];
-        const Eigen::Vector3f& d0 = dirs_cam_[(static_cast<size_t>(v) * W + u) * S];
+        const Eigen::Vector3f& d0 = dirs_cam[(static_cast<size_t>(v) * W + u) * S];
 
         // ToF measurement: each return path adds a phasor (amplitude, phase
         // 4 pi f d / c) per modulation frequency; the sensor sees their sum.
@@ -416,7 +434,7 @@ SensorFrame ToFSensor::capture(const render::RayScene& scene, const Isometry3& T
           r_mm += filtered[i].amp[f] * p.modulation_mhz[f] * dist[f];
           wsum += filtered[i].amp[f] * p.modulation_mhz[f];
         }
-        if (wsum > 0) depth.at<float>(v, u) = finish(r_mm / wsum, phasors[i].ir, dirs_cam_[i * S]);
+        if (wsum > 0) depth.at<float>(v, u) = finish(r_mm / wsum, phasors[i].ir, dirs_cam[i * S]);
       }
     });
   }

@@ -5,6 +5,7 @@
 // Defaults and their sources: assets/sensors/kinect_v2.yaml.
 #include <array>
 #include <cstdint>
+#include <memory>
 #include <vector>
 #include <opencv2/core.hpp>
 
@@ -60,6 +61,9 @@ struct ToFParams {
 
   // Every effect off: depth is the exact Z of each pixel's centre ray.
   static ToFParams exact();
+  // The random effects (IR shot, axial, amplitude and lateral noise) x s:
+  // `binpick bench --noise-scale` and `dataset.randomize.noise_scale`.
+  void scale_noise(double s);
 };
 
 struct SensorFrame {
@@ -86,6 +90,11 @@ void bilateral_filter(const std::vector<PixelPhasors>& in, int W, int H, const T
 class ToFSensor {
  public:
   explicit ToFSensor(const ToFParams& params);
+  // The same, sharing `same_rays`' per-pixel ray table instead of building
+  // one (its undistortion is the costly part): a sensor per scene with other
+  // noise. Throws binpick::Error unless the camera and samples per pixel
+  // are `same_rays`' own.
+  ToFSensor(const ToFParams& params, const ToFSensor& same_rays);
   // Throws binpick::Error for parameters the constructor cannot take (a
   // lateral jitter past 50 px, a distortion that gives no finite ray), so
   // that a config loader can refuse them before any output is written.
@@ -96,7 +105,7 @@ class ToFSensor {
   const ToFParams& params() const { return params_; }
   // Camera-frame direction (x/z, y/z, 1) of pixel (u, v)'s centre ray (undistorted).
   const Eigen::Vector3f& centre_dir_cam(int u, int v) const {
-    return dirs_cam_[(static_cast<size_t>(v) * params_.camera.width + u) * params_.samples_per_pixel];
+    return (*dirs_cam_)[(static_cast<size_t>(v) * params_.camera.width + u) * params_.samples_per_pixel];
   }
 
   // Fankhauser et al. 2015 axial noise (mm) at depth z (mm) and incidence theta (rad).
@@ -104,7 +113,8 @@ class ToFSensor {
 
  private:
   ToFParams params_;
-  std::vector<Eigen::Vector3f> dirs_cam_;  // (x/z, y/z, 1) per pixel and sample, row-major
+  // (x/z, y/z, 1) per pixel and sample, row-major; shared by the sensors of one camera.
+  std::shared_ptr<const std::vector<Eigen::Vector3f>> dirs_cam_;
   std::vector<Eigen::Vector2f> offsets_px_;
 };
 
