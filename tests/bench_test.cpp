@@ -309,6 +309,28 @@ TEST(PickLoop, OracleOnASeededPileIsAllTruePositives) {
   fs::remove_all(out);
 }
 
+// randomize: each pile is seen from its own moved camera, with its own
+// albedos and noise. The oracle's picks stay all TP: the truth they are
+// scored against is the moved camera's, and the pipeline needs no camera
+// pose. The piles are the config's own, so the same rings are picked.
+TEST(PickLoop, ARandomizedCellKeepsTheOraclePileAllTrue) {
+  const fs::path plain_cfg = pile_config("circular_ring", 6, 4);
+  const fs::path cfg = temp("cfg_randomized") / "pile.yaml";
+  fs::create_directories(cfg.parent_path());
+  std::ofstream(cfg) << read_file(plain_cfg)
+                     << "randomize:\n  camera_offset_mm: [20, 20, 30]\n  camera_tilt_deg: 3\n  camera_roll_deg: 5\n"
+                        "  object_albedo_frac: 0.2\n  bin_albedo_frac: 0.2\n  noise_scale: [0.8, 1.2]\n";
+  BenchOptions o = oracle_options(cfg, temp("randomized_bench"));
+  o.tests = 2;
+  const auto totals = run_bench(o);
+  ASSERT_EQ(totals.size(), 1u);
+  EXPECT_EQ(totals[0].picks, 12);
+  EXPECT_EQ(totals[0].tp, 12) << read_file(o.out / "per_pick.csv");
+  const auto summary = nlohmann::json::parse(read_file(o.out / "summary.json"));
+  EXPECT_NE(summary.dump().find("turned by up to 3 deg (tilt) and 5 deg (roll)"), std::string::npos) << summary.dump();
+  EXPECT_NE(read_file(o.out / "report.md").find("cell randomized per pile"), std::string::npos);
+}
+
 TEST(PickLoop, IdenticalSeedsGiveIdenticalOutput) {
   const fs::path cfg = pile_config("hex_ring", 5, 8), a = temp("same_a"), b = temp("same_b");
   run_bench(oracle_options(cfg, a));

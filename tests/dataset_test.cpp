@@ -426,7 +426,7 @@ TEST(Dataset, ScenesSideBySideWriteTheSameBytes) {
   EXPECT_FALSE(fs::exists(o.out));
 }
 
-// dataset.randomize: each scene draws its camera, albedos and noise from
+// randomize: each scene draws its camera, albedos and noise from
 // its own seed. The piles are the config's own (the draws have a stream of
 // their own), and the ground truth is in the moved camera: every ring's
 // world pose, from either set's camera and scene_gt, is the same. The
@@ -436,8 +436,8 @@ TEST(Dataset, RandomizedScenesKeepTheirPilesAndTheirTruth) {
   const fs::path cfg = temp("cfg_randomized") / "randomized.yaml";
   fs::create_directories(cfg.parent_path());
   const std::string randomize =
-      "  randomize:\n    camera_offset_mm: [20, 20, 30]\n    camera_tilt_deg: 3\n    camera_roll_deg: 5\n"
-      "    object_albedo_frac: 0.3\n    bin_albedo_frac: 0.3\n    noise_scale: [0.7, 1.5]\n";
+      "randomize:\n  camera_offset_mm: [20, 20, 30]\n  camera_tilt_deg: 3\n  camera_roll_deg: 5\n"
+      "  object_albedo_frac: 0.3\n  bin_albedo_frac: 0.3\n  noise_scale: [0.7, 1.5]\n";
   std::ofstream(cfg) << read_file(small_config()) << randomize;
   const fs::path nominal = temp("nominal"), moved = temp("moved"), moved2 = temp("moved_jobs2");
   run_dataset(options(nominal, 3, 2));
@@ -446,7 +446,7 @@ TEST(Dataset, RandomizedScenesKeepTheirPilesAndTheirTruth) {
   o.jobs = 1;
   run_dataset(o);
   const ExperimentSpec spec = load_experiment(cfg);
-  const RandomizeSpec& r = spec.dataset.randomize;
+  const RandomizeSpec& r = spec.randomize;
   ASSERT_TRUE(r.any());
   std::set<double> heights;
   for (int s = 0; s < 3; ++s) {
@@ -545,12 +545,12 @@ TEST(Dataset, RandomizedAlbedosScaleTheIrOfTheirSurfaces) {
   EXPECT_THROW(scene::SimWorld(src.pile(), exact, T_world_cam, 0.3, {1.0, 1.0}), Error);  // one per model
 }
 
-// What dataset.randomize cannot take is refused before anything is written.
+// What randomize: cannot take is refused before anything is written.
 TEST(Dataset, ABadRandomizationIsAClearError) {
   const auto config_with = [](const std::string& name, const std::string& randomize) {
     const fs::path cfg = temp("cfg_bad_" + name) / "bad.yaml";
     fs::create_directories(cfg.parent_path());
-    std::ofstream(cfg) << read_file(small_config()) << "  randomize:\n" << randomize;
+    std::ofstream(cfg) << read_file(small_config()) << "randomize:\n" << randomize;
     return cfg;
   };
   const auto message = [](const fs::path& cfg) {
@@ -561,13 +561,13 @@ TEST(Dataset, ABadRandomizationIsAClearError) {
     }
     return std::string();
   };
-  EXPECT_NE(message(config_with("order", "    noise_scale: [2, 1]\n")).find("dataset.randomize.noise_scale"),
+  EXPECT_NE(message(config_with("order", "  noise_scale: [2, 1]\n")).find("randomize.noise_scale"),
             std::string::npos);
-  EXPECT_NE(message(config_with("tilt", "    camera_tilt_deg: 40\n")).find("camera_tilt_deg"), std::string::npos);
-  EXPECT_NE(message(config_with("key", "    camera_yaw_deg: 4\n")).find("unknown key"), std::string::npos);
+  EXPECT_NE(message(config_with("tilt", "  camera_tilt_deg: 40\n")).find("camera_tilt_deg"), std::string::npos);
+  EXPECT_NE(message(config_with("key", "  camera_yaw_deg: 4\n")).find("unknown key"), std::string::npos);
   // A camera moved so far that it loses the bin: no folder at all.
   DatasetOptions o = options(temp("lost_bin"), 4, 1);
-  o.config = config_with("lost", "    camera_offset_mm: [400, 400, 0]\n");
+  o.config = config_with("lost", "  camera_offset_mm: [400, 400, 0]\n");
   try {
     run_dataset(o);
     ADD_FAILURE() << "a camera that loses the bin was taken";

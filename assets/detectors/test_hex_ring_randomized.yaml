@@ -1,6 +1,6 @@
 # Test set of a hex_ring detector for a cell that is not quite its config:
 # test_hex_ring.yaml (the same seed, so the same piles) with each scene's
-# camera, albedos and sensor noise drawn as dataset.randomize below says
+# camera, albedos and sensor noise drawn as randomize: below says
 # (assets/detectors/README.md, "Randomized scenes"). Every pile held out.
 name: test_hex_ring_randomized
 seed: 303
@@ -29,10 +29,10 @@ dataset:
   min_visib_fract: 0.75 # at most a quarter hidden by neighbours
   valid_fraction: 1.0   # every scene held out: a test set, never trained on or used to pick a checkpoint
   filter_variants: 2    # depth-filtered copies at the levels the filter meets
-  randomize:            # per scene, from its seed; the crop and the encoder's range stay the config's
-    camera_offset_mm: [20, 20, 30]  # a hand-measured camera mount: +-20 mm across, +-30 mm in height
-    camera_tilt_deg: 3
-    camera_roll_deg: 5
-    object_albedo_frac: 0.3         # the rings' IR albedo (0.55) x 0.7-1.3: another steel finish
-    bin_albedo_frac: 0.3            # the tote's (0.3) likewise
-    noise_scale: [0.7, 1.5]         # another unit's noise
+randomize:            # per scene, from its seed; the crop and the encoder's range stay the config's
+  camera_offset_mm: [20, 20, 30]  # a hand-measured camera mount: +-20 mm across, +-30 mm in height
+  camera_tilt_deg: 3
+  camera_roll_deg: 5
+  object_albedo_frac: 0.3         # the rings' IR albedo (0.55) x 0.7-1.3: another steel finish
+  bin_albedo_frac: 0.3            # the tote's (0.3) likewise
+  noise_scale: [0.7, 1.5]         # another unit's noise

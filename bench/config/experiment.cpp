@@ -104,8 +104,8 @@ ExperimentSpec from_yaml(YamlMap y, const std::filesystem::path& file) {
   s.dataset.valid_fraction = ds.number("valid_fraction", s.dataset.valid_fraction, NumberRange::closed(0, 1));
   s.dataset.dont_care_band = ds.number("dont_care_band", s.dataset.dont_care_band, NumberRange::closed(0, 0.5));
   s.dataset.filter_variants = static_cast<int>(ds.integer("filter_variants", s.dataset.filter_variants, 0, 16));
-  YamlMap rz = ds.map("randomize");
-  RandomizeSpec& r = s.dataset.randomize;
+  YamlMap rz = y.map("randomize");
+  RandomizeSpec& r = s.randomize;
   const auto offset = rz.numbers("camera_offset_mm", std::vector<double>{0, 0, 0}, 3, NumberRange::closed(0, 1000));
   r.camera_offset_mm = Eigen::Vector3d(offset[0], offset[1], offset[2]);
   r.camera_tilt_deg = rz.number("camera_tilt_deg", 0, NumberRange::closed(0, 30));
@@ -203,8 +203,8 @@ std::string experiment_to_json(const ExperimentSpec& s) {
                   {"filter_variants", s.dataset.filter_variants}};
   // Only when set, so that the resolved config (and a dataset's manifest)
   // of every config without it stays what it was.
-  if (const RandomizeSpec& r = s.dataset.randomize; r.any())
-    j["dataset"]["randomize"] = {
+  if (const RandomizeSpec& r = s.randomize; r.any())
+    j["randomize"] = {
         {"camera_offset_mm", {r.camera_offset_mm.x(), r.camera_offset_mm.y(), r.camera_offset_mm.z()}},
         {"camera_tilt_deg", r.camera_tilt_deg},
         {"camera_roll_deg", r.camera_roll_deg},

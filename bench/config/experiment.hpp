@@ -22,12 +22,13 @@ struct ObjectRequest {
   int count = 0;
 };
 
-// Domain randomization of a training set (bench/dataset): each scene draws,
-// from its own seed, how far the real cell may differ from its config. The
-// camera is moved and turned about its own axes, the albedos and the
-// sensor's noise scaled; what the pipeline derives from the config (the
+// A simulated cell that is not quite its config (`randomize:`): each scene
+// (a dataset's scene, a bench pile, a run's scene) draws, from its own
+// seed, a camera moved and turned about its own axes, scaled albedos and
+// a scaled sensor noise. What the pipeline derives from the config (the
 // detector's crop, the encoder's depth range) stays the config's, as it
-// does in a cell whose camera is not quite where the config says.
+// does in a cell whose camera is not where its config says: domain
+// randomization for training sets, a robustness test for the pick loop.
 // All zero (the default): every scene is the config's exactly.
 struct RandomizeSpec {
   Eigen::Vector3d camera_offset_mm = Eigen::Vector3d::Zero();  // U(-a, a) per world axis
@@ -56,7 +57,6 @@ struct DatasetSpec {
   // Darknet: depth-filtered copies of each frame (paper 2.2) at the levels the
   // filter loop meets at run time: t = nearest ch3 depth + U(2, 50) mm.
   int filter_variants = 2;
-  RandomizeSpec randomize;
 };
 
 // The pick loop of `binpick bench` (paper 4.1).
@@ -109,6 +109,7 @@ struct ExperimentSpec {
   // and the bin (wall tops to floor), see bench/dataset.
   EncodeParams encode;
   bool encode_depth_range_auto = true;
+  RandomizeSpec randomize;
   DatasetSpec dataset;
   PipelineSpec pipeline;
   BenchSpec bench;

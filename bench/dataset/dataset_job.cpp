@@ -10,7 +10,6 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <optional>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
@@ -150,7 +149,7 @@ json write_frame(const Layout& L, const DatasetOptions& o, const ExperimentSpec&
                          {"cam_dist", {cam.k1, cam.k2, cam.p1, cam.p2, cam.k3}},
                          {"cam_R_w2c", flat(T_cam_world.linear())},
                          {"cam_t_w2c", vec(T_cam_world.translation())}};
-  if (spec.dataset.randomize.any())  // what this scene drew (bop_toolkit ignores the key)
+  if (spec.randomize.any())  // what this scene drew (bop_toolkit ignores the key)
     rec["scene_camera"]["binpick_randomized"] = {{"camera_offset_mm", vec(look.camera_offset_mm)},
                                                  {"camera_rotation_deg", vec(look.camera_rotation_deg)},
                                                  {"object_albedo_scale", look.model_albedo_scale},
@@ -465,32 +464,6 @@ EncodeParams encode_params_for(const ExperimentSpec& spec) {
   return e;
 }
 
-SceneLook scene_look(const ExperimentSpec& spec, size_t model_count, uint64_t scene_seed) {
-  SceneLook l;
-  l.T_world_cam = experiment_T_world_cam(spec);
-  l.model_albedo_scale.assign(model_count, 1.0);
-  l.bin_ir_albedo = spec.bin_ir_albedo;
-  const RandomizeSpec& r = spec.dataset.randomize;
-  if (!r.any()) return l;
-  // A stream of its own: the pile, the noise and the picks draw what they drew before.
-  Rng rng(mix_seed(scene_seed, 0x72616e646f6dULL));
-  const auto sym = [&](double a) { return a * (2 * rng.uniform() - 1); };
-  for (int k = 0; k < 3; ++k) l.camera_offset_mm[k] = sym(r.camera_offset_mm[k]);
-  l.camera_rotation_deg = {sym(r.camera_tilt_deg), sym(r.camera_tilt_deg), sym(r.camera_roll_deg)};
-  for (double& a : l.model_albedo_scale) a = 1 + sym(r.object_albedo_frac);
-  l.bin_albedo_scale = 1 + sym(r.bin_albedo_frac);
-  l.noise_scale = rng.uniform(r.noise_scale_min, r.noise_scale_max);
-  const double deg = M_PI / 180;
-  l.T_world_cam.translation() += l.camera_offset_mm;
-  l.T_world_cam.linear() = l.T_world_cam.linear() *
-                           (Eigen::AngleAxisd(l.camera_rotation_deg.x() * deg, Eigen::Vector3d::UnitX()) *
-                            Eigen::AngleAxisd(l.camera_rotation_deg.y() * deg, Eigen::Vector3d::UnitY()) *
-                            Eigen::AngleAxisd(l.camera_rotation_deg.z() * deg, Eigen::Vector3d::UnitZ()))
-                               .toRotationMatrix();
-  l.bin_ir_albedo = std::min(1.0, spec.bin_ir_albedo * l.bin_albedo_scale);
-  return l;
-}
-
 DatasetReport run_dataset(const DatasetOptions& o) {
   const auto t0 = std::chrono::steady_clock::now();
   if (o.scenes < 1) throw make_error("--scenes", "must be >= 1", "");
@@ -501,22 +474,7 @@ DatasetReport run_dataset(const DatasetOptions& o) {
   const EncodeParams enc = encode_params_for(spec);
   const Isometry3 T_world_cam = experiment_T_world_cam(spec);
   scene::check_camera_sees_bin(spec.sensor.camera, T_world_cam, spec.bin);  // before any output exists
-  if (spec.dataset.randomize.any())
-    for (int s = 0; s < o.scenes; ++s) {
-      const SceneLook look = scene_look(spec, models.models.size(), mix_seed(spec.seed, static_cast<uint64_t>(s)));
-      try {
-        scene::check_camera_sees_bin(spec.sensor.camera, look.T_world_cam, spec.bin);
-      } catch (const Error& e) {
-        std::string why = e.what();  // "camera: what. fix": what alone
-        if (why.rfind("camera: ", 0) == 0) why = why.substr(8);
-        if (const size_t dot = why.rfind(". "); dot != std::string::npos) why.resize(dot);
-        throw make_error(spec.config_file.string() + ": dataset.randomize",
-                         "scene " + std::to_string(s) + "'s camera, moved by " + vec(look.camera_offset_mm).dump() +
-                             " mm and turned by " + vec(look.camera_rotation_deg).dump() + " deg, no longer sees the bin (" +
-                             why + ")",
-                         "Lower camera_offset_mm, camera_tilt_deg or camera_roll_deg, or raise the camera");
-      }
-    }
+  check_looks_see_bin(spec, models.models.size(), o.scenes);
   const Layout L{o.out};
   json manifest = {{"format", "binpick.dataset/1"},
                    {"scenes", o.scenes},
@@ -657,14 +615,8 @@ DatasetReport run_dataset(const DatasetOptions& o) {
     pile.drop(models.drop_order, scene_seed);
     t.physics_s += lap();
     const SceneLook look = scene_look(spec, models.models.size(), scene_seed);
-    std::optional<sensor::ToFSensor> scene_sensor;  // this scene's noise, on the run's ray table
-    if (look.noise_scale != 1) {
-      sensor::ToFParams p = spec.sensor;
-      p.scale_noise(look.noise_scale);
-      scene_sensor.emplace(p, sensor);
-    }
-    scene::SimWorld world(pile, scene_sensor ? *scene_sensor : sensor, look.T_world_cam, look.bin_ir_albedo,
-                          look.model_albedo_scale);
+    LookedWorld looked(pile, sensor, look);
+    scene::SimWorld& world = looked.world();
     int ticked = 0;
     for (int f = 0; f < o.frames_per_scene; ++f) {
       json rec;

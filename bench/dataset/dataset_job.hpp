@@ -69,19 +69,6 @@ struct DatasetReport {
 
 DatasetReport run_dataset(const DatasetOptions& options);
 
-// One scene's draw of `dataset.randomize`, from its seed alone (so shards
-// and --jobs draw the same). Unset, it is the config's camera, albedos and
-// noise exactly, and nothing is drawn.
-struct SceneLook {
-  Isometry3 T_world_cam = Isometry3::Identity();
-  Eigen::Vector3d camera_offset_mm = Eigen::Vector3d::Zero();     // world axes
-  Eigen::Vector3d camera_rotation_deg = Eigen::Vector3d::Zero();  // about the camera's x, y, z
-  std::vector<double> model_albedo_scale;  // one per model
-  double bin_albedo_scale = 1, bin_ir_albedo = 0;
-  double noise_scale = 1;
-};
-SceneLook scene_look(const ExperimentSpec& spec, size_t model_count, uint64_t scene_seed);
-
 // The bin's working area in the image: the inner box from its floor to its
 // wall tops, projected with the camera model, 4 px margin, clipped to the
 // image. Darknet images are this crop; the detector gets it back from roi.txt.

@@ -297,8 +297,8 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
   for (const auto& m : models.models) syms.push_back(metrics::symmetry_transforms(m.symmetries));
   const metrics::BopThresholds th = metrics::BopThresholds::bop19(spec.sensor.camera.width);
   const sensor::ToFSensor sensor(spec.sensor);
-  const Isometry3 T_world_cam = experiment_T_world_cam(spec);
-  scene::check_camera_sees_bin(spec.sensor.camera, T_world_cam, spec.bin);
+  scene::check_camera_sees_bin(spec.sensor.camera, experiment_T_world_cam(spec), spec.bin);
+  check_looks_see_bin(spec, models.models.size(), tests);
   // The piles of this run (of this shard's, with --shard).
   std::vector<int> piles_here;
   for (int test = 0; test < tests; ++test)
@@ -336,8 +336,10 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
     const uint64_t seed = mix_seed(spec.seed, static_cast<uint64_t>(test));
     physics::Pile pile(spec.bin, spec.physics, models.models);
     pile.drop(models.drop_order, seed);
-    scene::SimWorld world(pile, sensor, T_world_cam, spec.bin_ir_albedo);
-    out.sides.count(pile, T_world_cam);
+    const SceneLook look = scene_look(spec, models.models.size(), seed);  // randomize: the pile's cell
+    LookedWorld looked(pile, sensor, look);
+    scene::SimWorld& world = looked.world();
+    out.sides.count(pile, look.T_world_cam);
     TestResult tr;
     tr.test = test;
     tr.objects = static_cast<int>(pile.objects().size());
@@ -461,6 +463,15 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
     });
   }
   run.jobs = jobs;
+  if (const RandomizeSpec& r = spec.randomize; r.any()) {
+    char b[320];
+    std::snprintf(b, sizeof(b),
+                  "camera moved by up to (%g, %g, %g) mm and turned by up to %g deg (tilt) and %g deg (roll), "
+                  "albedos x 1 +- %g (objects) and %g (bin), noise x %g-%g",
+                  r.camera_offset_mm.x(), r.camera_offset_mm.y(), r.camera_offset_mm.z(), r.camera_tilt_deg,
+                  r.camera_roll_deg, r.object_albedo_frac, r.bin_albedo_frac, r.noise_scale_min, r.noise_scale_max);
+    run.randomized = b;
+  }
   int tp_overlays = 0, fp_overlays = 0;
   std::vector<metrics::ImageErrors> bop_images;  // every frame's
   PartsOnASide sides;
@@ -628,6 +639,9 @@ Written summarise(const ConfigRun& run, const std::string& class_name) {
      << run.ar.estimates << " estimates, " << run.ar.targets << " targets) |\n";
   md << "| detector runs per frame (depth filter, deeper levels, relook) | " << f1(run.detector_runs / n) << " |\n";
   md << "| sensor frames per pick (fused per pixel: the median of the surface most frames see; the paper: 1) | " << run.capture_frames << " |\n";
+  if (!run.randomized.empty())
+    md << "| cell randomized per pile (the config's randomize:; the crop and the encoder's range are the config's) | "
+       << run.randomized << " |\n";
   if (run.average_frames > 1)
     md << "| pipeline frames per pick whose poses of the picked object are averaged (the paper: 1) | "
        << run.average_frames << " (poses averaged per pick: "
@@ -732,6 +746,7 @@ Written summarise(const ConfigRun& run, const std::string& class_name) {
                         {"ar_mspd", run.ar.ar_mspd}, {"targets", run.ar.targets}, {"estimates", run.ar.estimates}}},
                {"detector_runs_per_frame", run.detector_runs / n}, {"capture_frames", run.capture_frames}};
   if (run.average_frames > 1) w.summary["average_frames"] = run.average_frames;  // absent: one frame, as before
+  if (!run.randomized.empty()) w.summary["randomized"] = run.randomized;  // absent: the config's cell exactly
   return w;
 }
 

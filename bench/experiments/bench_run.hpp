@@ -48,6 +48,7 @@ struct ConfigRun {
   int average_frames = 1;   // pipeline frames whose poses of the picked object are averaged
   long averaged_poses = 0;  // poses that went into the picks' averages, summed
   int jobs = 1;             // piles run side by side (BenchOptions::jobs; times only)
+  std::string randomized;   // the config's randomize: ranges, as the report says them; empty: unset
   std::vector<Overlay> overlays;  // in (test, pick) order
   metrics::ArScores ar;
 };

@@ -91,6 +91,7 @@ struct Reader {
 json to_json(const VariantRun& v) {
   json r = {{"variant", v.variant}, {"class_name", v.class_name}};
   run_fields(v.run, Writer{r});
+  if (!v.run.randomized.empty()) r["randomized"] = v.run.randomized;  // absent in shards of unrandomized configs
   r["tests"] = json::array();
   for (const TestResult& t : v.run.tests) {
     json tj;
@@ -114,6 +115,7 @@ VariantRun from_json(const json& r, const fs::path& dir) {
   v.variant = r.at("variant").get<std::string>();
   v.class_name = r.at("class_name").get<std::string>();
   run_fields(v.run, Reader{r});
+  if (r.contains("randomized")) v.run.randomized = r.at("randomized").get<std::string>();
   for (const json& tj : r.at("tests")) {
     TestResult t;
     test_fields(t, Reader{tj});

@@ -278,6 +278,9 @@ NoiseStats run_noise(const NoiseOptions& o, const std::string& command, SensorFi
                      "Give --edge-roi U0,V0,U1,V1 over one edge of the recorded scene");
   std::optional<ExperimentSpec> fit_spec;
   if (!o.fit.empty()) fit_spec = load_experiment(o.fit);  // a bad config stops before any work
+  if (fit_spec && fit_spec->randomize.any())
+    throw make_error("--fit " + o.fit.string(), "has a randomize: section, which would move the camera and scale the noise being fitted",
+                     "Fit with the config's cell as it is: remove its randomize: section (or use a copy without it)");
   check_new_output_folder(o.out);  // before any work
   std::vector<Frame> frames;
   const fs::path& path = source.path;

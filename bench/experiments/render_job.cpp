@@ -1,6 +1,8 @@
 #include "bench/experiments/render_job.hpp"
 
 #include <chrono>
+#include <cmath>
+#include <cstdio>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -19,15 +21,79 @@ Isometry3 experiment_T_world_cam(const ExperimentSpec& spec) {
                                     spec.bin.inner_y_mm + 2 * spec.bin.wall_thickness_mm, spec.bin.wall_height_mm);
 }
 
+SceneLook scene_look(const ExperimentSpec& spec, size_t model_count, uint64_t scene_seed) {
+  SceneLook l;
+  l.T_world_cam = experiment_T_world_cam(spec);
+  l.model_albedo_scale.assign(model_count, 1.0);
+  l.bin_ir_albedo = spec.bin_ir_albedo;
+  const RandomizeSpec& r = spec.randomize;
+  if (!r.any()) return l;
+  // A stream of its own: the pile, the noise and the picks draw what they drew before.
+  Rng rng(mix_seed(scene_seed, 0x72616e646f6dULL));
+  const auto sym = [&](double a) { return a * (2 * rng.uniform() - 1); };
+  for (int k = 0; k < 3; ++k) l.camera_offset_mm[k] = sym(r.camera_offset_mm[k]);
+  l.camera_rotation_deg = {sym(r.camera_tilt_deg), sym(r.camera_tilt_deg), sym(r.camera_roll_deg)};
+  for (double& a : l.model_albedo_scale) a = 1 + sym(r.object_albedo_frac);
+  l.bin_albedo_scale = 1 + sym(r.bin_albedo_frac);
+  l.noise_scale = rng.uniform(r.noise_scale_min, r.noise_scale_max);
+  const double deg = M_PI / 180;
+  l.T_world_cam.translation() += l.camera_offset_mm;
+  l.T_world_cam.linear() = l.T_world_cam.linear() *
+                           (Eigen::AngleAxisd(l.camera_rotation_deg.x() * deg, Eigen::Vector3d::UnitX()) *
+                            Eigen::AngleAxisd(l.camera_rotation_deg.y() * deg, Eigen::Vector3d::UnitY()) *
+                            Eigen::AngleAxisd(l.camera_rotation_deg.z() * deg, Eigen::Vector3d::UnitZ()))
+                               .toRotationMatrix();
+  l.bin_ir_albedo = std::min(1.0, spec.bin_ir_albedo * l.bin_albedo_scale);
+  return l;
+}
+
+void check_looks_see_bin(const ExperimentSpec& spec, size_t model_count, int scenes) {
+  if (!spec.randomize.any()) return;
+  const auto vec = [](const Eigen::Vector3d& v) {
+    char b[96];
+    std::snprintf(b, sizeof(b), "(%.1f, %.1f, %.1f)", v.x(), v.y(), v.z());
+    return std::string(b);
+  };
+  for (int s = 0; s < scenes; ++s) {
+    const SceneLook look = scene_look(spec, model_count, mix_seed(spec.seed, static_cast<uint64_t>(s)));
+    try {
+      scene::check_camera_sees_bin(spec.sensor.camera, look.T_world_cam, spec.bin);
+    } catch (const Error& e) {
+      std::string why = e.what();  // "camera: what. fix": what alone
+      if (why.rfind("camera: ", 0) == 0) why = why.substr(8);
+      if (const size_t dot = why.rfind(". "); dot != std::string::npos) why.resize(dot);
+      throw make_error(spec.config_file.string() + ": randomize",
+                       "scene " + std::to_string(s) + "'s camera, moved by " + vec(look.camera_offset_mm) +
+                           " mm and turned by " + vec(look.camera_rotation_deg) + " deg, no longer sees the bin (" +
+                           why + ")",
+                       "Lower camera_offset_mm, camera_tilt_deg or camera_roll_deg, or raise the camera");
+    }
+  }
+}
+
+LookedWorld::LookedWorld(const physics::Pile& pile, const sensor::ToFSensor& run_sensor, const SceneLook& look) {
+  if (look.noise_scale != 1) {
+    sensor::ToFParams p = run_sensor.params();
+    p.scale_noise(look.noise_scale);
+    own_ = std::make_unique<sensor::ToFSensor>(p, run_sensor);
+  }
+  world_ = std::make_unique<scene::SimWorld>(pile, own_ ? *own_ : run_sensor, look.T_world_cam, look.bin_ir_albedo,
+                                             look.model_albedo_scale);
+}
+
 RenderResult run_render(const ExperimentSpec& spec, const ExperimentModels& models, uint64_t seed,
                         const DropProgressFn& on_progress) {
   RenderResult r;
   // A camera that misses the bin fails before the (slower) drop.
   scene::check_camera_sees_bin(spec.sensor.camera, experiment_T_world_cam(spec), spec.bin);
+  const SceneLook look = scene_look(spec, models.models.size(), seed);  // the pile's seed, as run_scene's
+  scene::check_camera_sees_bin(spec.sensor.camera, look.T_world_cam, spec.bin);
   r.scene = run_scene(spec, models, seed, on_progress);
-  r.sensor = std::make_unique<sensor::ToFSensor>(spec.sensor);
-  r.world = std::make_unique<scene::SimWorld>(*r.scene.pile, *r.sensor, experiment_T_world_cam(spec),
-                                              spec.bin_ir_albedo);
+  sensor::ToFParams p = spec.sensor;
+  p.scale_noise(look.noise_scale);
+  r.sensor = std::make_unique<sensor::ToFSensor>(p);
+  r.world = std::make_unique<scene::SimWorld>(*r.scene.pile, *r.sensor, look.T_world_cam, look.bin_ir_albedo,
+                                              look.model_albedo_scale);
   const auto t0 = std::chrono::steady_clock::now();
   r.frame = r.world->render(mix_seed(seed, 0));  // frame 0 of this scene
   r.render_wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -8,6 +8,7 @@ SimSource::SimSource(const ExperimentSpec& spec, const ExperimentModels& models,
     : spec_(spec), models_(models), scenes_(scenes), frames_per_scene_(frames_per_scene),
       sensor_(std::make_unique<sensor::ToFSensor>(spec.sensor)) {
   scene::check_camera_sees_bin(spec.sensor.camera, experiment_T_world_cam(spec), spec.bin);
+  check_looks_see_bin(spec, models.models.size(), scenes);
 }
 
 uint64_t SimSource::scene_seed() const { return mix_seed(spec_.seed, static_cast<uint64_t>(scene_)); }
@@ -19,10 +20,10 @@ void SimSource::start_scene(int s) {
   pending_pick_ = -1;
   pile_ = std::make_unique<physics::Pile>(spec_.bin, spec_.physics, models_.models);
   pile_->drop(models_.drop_order, scene_seed());
-  world_ = std::make_unique<scene::SimWorld>(*pile_, *sensor_, experiment_T_world_cam(spec_), spec_.bin_ir_albedo);
+  world_ = std::make_unique<LookedWorld>(*pile_, *sensor_, scene_look(spec_, models_.models.size(), scene_seed()));
 }
 
-scene::RenderedFrame SimSource::render(uint64_t seed) { return world_->render(seed); }
+scene::RenderedFrame SimSource::render(uint64_t seed) { return world_->world().render(seed); }
 
 bool SimSource::next(Frame& frame, scene::FrameGroundTruth& gt) {
   if (scene_ < 0 || frame_ + 1 >= frames_per_scene_ || (frame_ >= 0 && pending_pick_ < 0)) {
@@ -32,7 +33,7 @@ bool SimSource::next(Frame& frame, scene::FrameGroundTruth& gt) {
     pile_->remove(pending_pick_);
   }
   ++frame_;
-  scene::RenderedFrame f = world_->render(mix_seed(scene_seed(), static_cast<uint64_t>(frame_) + 1));
+  scene::RenderedFrame f = world_->world().render(mix_seed(scene_seed(), static_cast<uint64_t>(frame_) + 1));
   frame = f.sensor.frame;
   frame.source_id = "sim:" + spec_.name + "/" + std::to_string(scene_) + "/" + std::to_string(frame_);
   gt = std::move(f.gt);

@@ -33,7 +33,7 @@ class SimSource {
   int pending_pick_ = -1;
   std::unique_ptr<sensor::ToFSensor> sensor_;
   std::unique_ptr<physics::Pile> pile_;
-  std::unique_ptr<scene::SimWorld> world_;
+  std::unique_ptr<LookedWorld> world_;  // the scene under its look (randomize:)
 };
 
 }  // namespace binpick

@@ -62,7 +62,7 @@ struct ToFParams {
   // Every effect off: depth is the exact Z of each pixel's centre ray.
   static ToFParams exact();
   // The random effects (IR shot, axial, amplitude and lateral noise) x s:
-  // `binpick bench --noise-scale` and `dataset.randomize.noise_scale`.
+  // `binpick bench --noise-scale` and a config's `randomize: noise_scale`.
   void scale_noise(double s);
 };
 
