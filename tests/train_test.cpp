@@ -92,6 +92,10 @@ constexpr double kRecordedHexAp = 1.000, kRecordedCircularAp = 0.993;
 constexpr double kRecordedHexApStrict = 0.978, kRecordedCircularApStrict = 0.976;
 constexpr double kRecordedHexApOwnNms = 0.999, kRecordedCircularApOwnNms = 0.980;
 constexpr double kRecordedHexApStrictOwnNms = 0.975, kRecordedCircularApStrictOwnNms = 0.954;
+// hex_ring_randomized (2026-12-25): the hex model fine-tuned on piles under
+// train_hex_ring_randomized.yaml's randomize:, on that config's pile 9001.
+constexpr double kRecordedRandomizedAp = 1.000, kRecordedRandomizedApStrict = 0.962;
+constexpr double kRecordedRandomizedApOwnNms = 0.999, kRecordedRandomizedApStrictOwnNms = 0.961;
 
 }  // namespace
 
@@ -193,6 +197,8 @@ TEST(ShippedDetectors, LoadAndReachTheirRecordedAp) {
   };
   const std::map<std::string, Recorded> recorded = {
       {"hex_ring", {kRecordedHexAp, kRecordedHexApStrict, kRecordedHexApOwnNms, kRecordedHexApStrictOwnNms}},
+      {"hex_ring_randomized",
+       {kRecordedRandomizedAp, kRecordedRandomizedApStrict, kRecordedRandomizedApOwnNms, kRecordedRandomizedApStrictOwnNms}},
       {"circular_ring",
        {kRecordedCircularAp, kRecordedCircularApStrict, kRecordedCircularApOwnNms, kRecordedCircularApStrictOwnNms}}};
   for (const auto& [ring, rec] : recorded) {
