@@ -481,7 +481,8 @@ TEST(Dataset, RandomizedScenesKeepTheirPilesAndTheirTruth) {
       const Isometry3 T_wc_m = T_world_cam(c), T_wc_n = T_world_cam(cam_n[im]);
       EXPECT_TRUE(T_wc_m.isApprox(look.T_world_cam, 1e-9)) << "scene " << s << " image " << im;
       EXPECT_GT((T_wc_m.translation() - T_wc_n.translation()).norm(), 0.1);
-      ASSERT_EQ(gt_m[im].size(), gt_n[im].size()) << "scene " << s << " image " << im;  // the same picks
+      // These piles pick the same rings; others need not (a pick is a ring topmost in the moved camera's view).
+      ASSERT_EQ(gt_m[im].size(), gt_n[im].size()) << "scene " << s << " image " << im;
       for (size_t g = 0; g < gt_m[im].size(); ++g) {
         const auto T_cam_obj = [](const json& o) {
           Isometry3 T = Isometry3::Identity();
