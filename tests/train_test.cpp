@@ -96,6 +96,9 @@ constexpr double kRecordedHexApStrictOwnNms = 0.975, kRecordedCircularApStrictOw
 // train_hex_ring_randomized.yaml's randomize:, on that config's pile 9001.
 constexpr double kRecordedRandomizedAp = 1.000, kRecordedRandomizedApStrict = 0.962;
 constexpr double kRecordedRandomizedApOwnNms = 0.999, kRecordedRandomizedApStrictOwnNms = 0.961;
+// circular_ring_randomized (2026-12-25), the same for the circular model.
+constexpr double kRecordedCircularRandomizedAp = 0.837, kRecordedCircularRandomizedApStrict = 0.814;
+constexpr double kRecordedCircularRandomizedApOwnNms = 0.971, kRecordedCircularRandomizedApStrictOwnNms = 0.933;
 
 }  // namespace
 
@@ -199,6 +202,9 @@ TEST(ShippedDetectors, LoadAndReachTheirRecordedAp) {
       {"hex_ring", {kRecordedHexAp, kRecordedHexApStrict, kRecordedHexApOwnNms, kRecordedHexApStrictOwnNms}},
       {"hex_ring_randomized",
        {kRecordedRandomizedAp, kRecordedRandomizedApStrict, kRecordedRandomizedApOwnNms, kRecordedRandomizedApStrictOwnNms}},
+      {"circular_ring_randomized",
+       {kRecordedCircularRandomizedAp, kRecordedCircularRandomizedApStrict, kRecordedCircularRandomizedApOwnNms,
+        kRecordedCircularRandomizedApStrictOwnNms}},
       {"circular_ring",
        {kRecordedCircularAp, kRecordedCircularApStrict, kRecordedCircularApOwnNms, kRecordedCircularApStrictOwnNms}}};
   for (const auto& [ring, rec] : recorded) {

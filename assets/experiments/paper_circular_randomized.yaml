@@ -1,0 +1,50 @@
+# The paper's circular-ring experiment (paper_circular.yaml) in a cell that
+# is not quite its config: each pile is seen from its own camera, moved and
+# turned as far as a hand-measured mount may be, with its own albedos and
+# sensor noise (the `randomize:` section below, the same as
+# assets/detectors/test_circular_ring_randomized.yaml's). The crop and the
+# encoder's range stay this config's. README, "A cell that is not quite its
+# config"; results/randomized_cell.
+name: paper_circular_randomized
+seed: 1
+bin:
+  # The paper gives no box size; this one holds a 20-ring pile one to two
+  # rings deep, as in its Fig. 4 and 11.
+  inner_size_mm: [260, 200]
+  wall_height_mm: 100
+  wall_thickness_mm: 10
+  floor_thickness_mm: 10
+  friction: 0.5
+  restitution: 0.1
+objects:
+  - model: ../objects/circular_ring
+    count: 20
+physics:
+  substep_hz: 480
+  wave_size: 10
+encode:
+  # Eq. 2: the bin is the background. Its floor returns about 12600 (albedo
+  # 0.3 at 690 mm), a ring's top face about 23400 (albedo 0.55), so this
+  # threshold removes the bin and keeps ring faces tilted up to ~50 degrees.
+  ir_threshold: 14000
+pipeline:
+  # A round ring leaning from below the depth filter's level onto the top
+  # layer shows only its upper part there, and the detector misses it; the
+  # ring it leans on is then picked, not topmost. relook: one detector run
+  # on the unfiltered image too (pipeline/verify/verify.hpp, VerifyParams::
+  # relook). Held-out seeds 9-16: 749 -> 758 TP; 18-21: 374 -> 378. The hex
+  # ring loses with it (1052 -> 1027), so paper_hex leaves it off.
+  relook: true
+bench:
+  # The paper's experiment (4.1): 5 piles, each picked until nothing is detected.
+  tests: 5
+  detector: yolo:../detectors/circular_ring_randomized   # the circular model fine-tuned on randomized piles (assets/detectors/README.md)
+  mask_iou_min: 0.5    # TP: the projected model matches the object's visible mask
+  mssd_max_frac: 0.1   # ... and MSSD <= 0.1 x diameter (symmetry-aware)
+randomize:                        # per pile, from its seed
+  camera_offset_mm: [20, 20, 30]  # +-20 mm across, +-30 mm in height
+  camera_tilt_deg: 3
+  camera_roll_deg: 5
+  object_albedo_frac: 0.3         # the rings' IR albedo x 0.7-1.3
+  bin_albedo_frac: 0.3            # the tote's (0.3) likewise
+  noise_scale: [0.7, 1.5]         # another unit's noise
