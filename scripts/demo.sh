@@ -14,6 +14,9 @@ cd "$(dirname "$0")/.."
 scripts/setup.sh
 scripts/build.sh
 out=out/demo/paper_hex
+# The demo's own folders, from a run before: binpick refuses to write into a
+# folder holding files it did not write (summary.txt is the demo's).
+rm -rf "$out" out/demo/paper_hex_frame
 mkdir -p out/demo
 build/bench/binpick scene --config assets/experiments/paper_hex.yaml --out "$out" | tee out/demo/.summary.txt
 mv out/demo/.summary.txt "$out/summary.txt"
