@@ -14,7 +14,7 @@ add_library(binpick_model model/mesh.cpp model/mesh_io.cpp model/ring.cpp model/
 target_link_libraries(binpick_model PUBLIC binpick_types PRIVATE binpick_config_yaml assimp::assimp yaml-cpp)
 
 # pipeline/encode: the paper's 3-channel encoding (2.1) and depth filter (2.2).
-add_library(binpick_encode encode/encode.cpp)
+add_library(binpick_encode encode/encode.cpp encode/floor.cpp)
 target_link_libraries(binpick_encode PUBLIC binpick_types)
 
 # pipeline/geometry: back-projection, plane fit + shift (3.1). PCL inside the .cpp only.

@@ -127,12 +127,14 @@ PipelineResult Pipeline::detect(const Frame& frame) const {
   const auto t0 = std::chrono::steady_clock::now();
   PipelineResult r;
   // 2.1 Encode.
-  r.encoded = encode_frame(frame.depth_mm, frame.ir, p_.encode);
+  r.floor = measure_floor_shift(frame.depth_mm, frame.camera, p_.floor);
+  r.encode = shifted(p_.encode, r.floor);
+  r.encoded = encode_frame(frame.depth_mm, frame.ir, r.encode);
   const cv::Mat seen = detector_view(r.encoded, p_.channels);
   r.times.encode = ms_since(t0);
   // 2.2 + 2.3 Depth-based filter around the detector.
   const auto t1 = std::chrono::steady_clock::now();
-  r.filter = filtered_detect(seen, frame, p_.encode, *detector_, p_.filter);
+  r.filter = filtered_detect(seen, frame, r.encode, *detector_, p_.filter);
   for (const Detection& d : r.filter.detections)
     if (d.class_id < 0 || d.class_id >= static_cast<int>(models_.size()))
       throw make_error("pipeline", "detector class " + std::to_string(d.class_id) + " has no object model (" +
@@ -401,7 +403,7 @@ void Pipeline::look_past_the_level(const Frame& frame, PipelineResult& r) const 
   for (const double dt : p_.verify.deeper_mm) {
     if (any_verified(r.objects)) break;
     const double t = r.filter.t_mm + dt;
-    if (t > p_.encode.depth_max_mm) break;
+    if (t > r.encode.depth_max_mm) break;
     const auto t0 = std::chrono::steady_clock::now();
     cv::Mat img = seen.clone();
     depth_filter(img, frame.depth_mm, t);

@@ -12,6 +12,7 @@
 
 #include "pipeline/detect/detector.hpp"
 #include "pipeline/encode/encode.hpp"
+#include "pipeline/encode/floor.hpp"
 #include "pipeline/filter/depth_filter_search.hpp"
 #include "pipeline/geometry/geometry.hpp"
 #include "pipeline/model/object_model.hpp"
@@ -22,6 +23,11 @@ namespace binpick {
 
 struct PipelineParams {
   EncodeParams encode;
+  // binpick: the working area (encode's depth range, and so the filter's
+  // levels) shifted by how much deeper the frame shows the bin floor than
+  // the config's camera would (pipeline/encode/floor.hpp). Off by default:
+  // the paper's fixed range.
+  FloorParams floor;
   // Ablation of the encoding: channels not listed are zeroed before the
   // detector sees the image (ch3 still drives the depth filter).
   enum class Channels { All, DepthOnly, IrOnly } channels = Channels::All;
@@ -113,7 +119,9 @@ struct ObjectEstimate {
 };
 
 struct PipelineResult {
-  cv::Mat encoded;  // before the depth filter
+  FloorShift floor;     // PipelineParams::floor: the shift read from this frame (0 when off)
+  EncodeParams encode;  // the working area this frame was encoded and filtered with
+  cv::Mat encoded;      // before the depth filter
   FilterResult filter;
   std::vector<ObjectEstimate> objects;  // one per detection, same order (then those found deeper, then the relook's)
   int deeper_runs = 0;                  // detector runs past the first level (verification found no pose)

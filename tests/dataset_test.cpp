@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <map>
 #include <set>
 #include <nlohmann/json.hpp>
@@ -15,8 +16,11 @@
 #include "bench/dataset/coco_rle.hpp"
 #include "bench/dataset/dataset_job.hpp"
 #include "bench/experiments/render_job.hpp"
+#include "bench/experiments/run_job.hpp"
 #include "bench/experiments/sim_source.hpp"
 #include "pipeline/encode/encode.hpp"
+#include "pipeline/encode/floor.hpp"
+#include "pipeline/pipeline.hpp"
 #include "pipeline/sources/file_source.hpp"
 #include "pipeline/types/atomic_file.hpp"
 #include "pipeline/types/error.hpp"
@@ -88,6 +92,167 @@ TEST(Encode, Eq1AndFilterAreExact) {
       EXPECT_EQ(f.at<cv::Vec3b>(v, u)[2], d > 0 && d <= 650 ? e.at<cv::Vec3b>(v, u)[2] : 0) << u << "," << v;
       EXPECT_EQ(f.at<cv::Vec3b>(v, u)[0], e.at<cv::Vec3b>(v, u)[0]);  // ch1, ch2 untouched
     }
+}
+
+namespace {
+
+// The depth a camera at T_cam_bin sees of the plane z = height over the
+// floor's (x, y) extent: exact, whole pixels' rays (Embree-free).
+void paint_plane(cv::Mat& depth, const CameraModel& cam, const Isometry3& T_cam_bin, double height,
+                 const std::function<bool(double x, double y)>& where) {
+  const Isometry3 T_bin_cam = T_cam_bin.inverse();
+  for (int v = 0; v < depth.rows; ++v)
+    for (int u = 0; u < depth.cols; ++u) {
+      const Eigen::Vector2d xy = cam.pixel_to_normalized({u, v});
+      const Eigen::Vector3d dir = T_bin_cam.linear() * Eigen::Vector3d(xy.x(), xy.y(), 1);
+      const double z = (height - T_bin_cam.translation().z()) / dir.z();
+      const Eigen::Vector3d f = T_bin_cam.translation() + z * dir;
+      if (z > 0 && where(f.x(), f.y())) depth.at<float>(v, u) = static_cast<float>(z);
+    }
+}
+
+// A camera straight down over the floor's centre, 690 mm up (the paper's cells).
+Isometry3 camera_over_floor(double height_mm) {
+  Isometry3 T_bin_cam = Isometry3::Identity();
+  T_bin_cam.linear() = Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  T_bin_cam.translation() = Eigen::Vector3d(0, 0, height_mm);
+  return T_bin_cam.inverse();
+}
+
+FloorParams floor_260x200(const Isometry3& T_cam_bin) {
+  FloorParams p;
+  p.follow = true;
+  p.T_cam_bin = T_cam_bin;
+  p.half_x_mm = 130;
+  p.half_y_mm = 100;
+  return p;
+}
+
+}  // namespace
+
+TEST(Floor, TheConfigsOwnFloorReadsNoShiftAndARaisedCameraItsHeight) {
+  const CameraModel cam;
+  const Isometry3 nominal = camera_over_floor(690);
+  const FloorParams p = floor_260x200(nominal);
+  const auto floor = [](double x, double y) { return std::abs(x) <= 130 && std::abs(y) <= 100; };
+  for (const double raise : {0.0, 20.0, -17.0, 1.0}) {
+    cv::Mat depth(cam.height, cam.width, CV_32F, cv::Scalar(0));
+    paint_plane(depth, cam, camera_over_floor(690 + raise), 0, floor);
+    const FloorShift s = measure_floor_shift(depth, cam, p);
+    EXPECT_TRUE(s.measured) << raise;
+    const double expected = raise == 1.0 ? 0.0 : raise;  // under min_shift_mm (2): the sensor's error, not the camera's
+    EXPECT_EQ(s.shift_mm, expected);
+    EXPECT_EQ(s.floor_pixels, s.pixels) << raise;  // the whole floor is floor
+    EXPECT_GT(s.pixels, 10000);
+    const EncodeParams e = shifted(EncodeParams{600, 710, 30000, 1500}, s);
+    EXPECT_EQ(e.depth_min_mm, 600 + expected);
+    EXPECT_EQ(e.depth_max_mm, 710 + expected);
+  }
+}
+
+// A turned camera sees the floor as a slope: the shift is its mean over the
+// floor's pixels. Rings lying on it, a layer 5 mm above, over most of it,
+// and the Kinect's noise (whole mm) do not move it.
+TEST(Floor, ATurnedCameraOverAPileReadsTheFloorsMeanShift) {
+  const CameraModel cam;
+  const Isometry3 nominal = camera_over_floor(690);
+  const FloorParams p = floor_260x200(nominal);
+  Isometry3 T_bin_cam = nominal.inverse();
+  T_bin_cam.translation() += Eigen::Vector3d(8, -6, 14);
+  T_bin_cam.linear() = T_bin_cam.linear() * Eigen::AngleAxisd(3 * M_PI / 180, Eigen::Vector3d(0.6, 0.8, 0)).toRotationMatrix();
+  const Isometry3 moved = T_bin_cam.inverse();
+  cv::Mat depth(cam.height, cam.width, CV_32F, cv::Scalar(0));
+  paint_plane(depth, cam, moved, 0, [](double x, double y) { return std::abs(x) <= 130 && std::abs(y) <= 100; });
+  // The expected shift, from the two cameras' floor depths at each pixel the config's sees the floor in.
+  cv::Mat nominal_floor(depth.size(), CV_32F, cv::Scalar(0)), moved_floor(depth.size(), CV_32F, cv::Scalar(0));
+  const auto inside = [](double x, double y) { return std::abs(x) <= 115 && std::abs(y) <= 85; };  // edge_mm 15
+  paint_plane(nominal_floor, cam, nominal, 0, inside);
+  paint_plane(moved_floor, cam, moved, 0, [](double, double) { return true; });
+  double sum = 0;
+  int n = 0;
+  for (int v = 0; v < depth.rows; ++v)
+    for (int u = 0; u < depth.cols; ++u)
+      if (nominal_floor.at<float>(v, u) > 0) sum += moved_floor.at<float>(v, u) - nominal_floor.at<float>(v, u), ++n;
+  const double expected = sum / n;
+  ASSERT_GT(std::abs(expected - 14), 0.5);  // the turn matters
+  // Rings: discs 45 mm across on a 50 mm grid, 5 mm above the floor (about 60 % of it).
+  paint_plane(depth, cam, moved, 5, [](double x, double y) {
+    const double gx = x - 50 * std::round(x / 50), gy = y - 50 * std::round(y / 50);
+    return std::abs(x) <= 130 && std::abs(y) <= 100 && gx * gx + gy * gy <= 22.5 * 22.5;
+  });
+  PixelRng rng(11);
+  for (int v = 0; v < depth.rows; ++v)
+    for (int u = 0; u < depth.cols; ++u)
+      if (float& d = depth.at<float>(v, u); d > 0) d = std::round(d + 1.3 * rng.normal());
+  const FloorShift s = measure_floor_shift(depth, cam, p);
+  ASSERT_TRUE(s.measured);
+  EXPECT_NEAR(s.shift_mm, expected, 1.5);  // whole mm, from cells 1 mm bins wide
+  EXPECT_LT(s.floor_pixels, 0.6 * s.pixels);  // the rings are not the floor
+  EXPECT_GT(s.floor_pixels, 0.25 * s.pixels);
+}
+
+// The pipeline as a config with follow_floor sets it: the frame's floor,
+// 20 mm deeper than the config's camera would see it, shifts the working
+// area, and so the filter's levels (an empty bin: none finds anything, and
+// the search ends one step past the shifted Depth_max).
+TEST(Floor, APipelineThatFollowsTheFloorEncodesAndFiltersOverTheShiftedArea) {
+  const fs::path cfg = temp("cfg_floor_pipeline") / "floor.yaml";
+  fs::create_directories(cfg.parent_path());
+  std::ofstream(cfg) << read_file(small_config()) << "encode:\n  follow_floor: true\n";
+  const ExperimentSpec spec = load_experiment(cfg);
+  const ExperimentModels models = load_models(spec);
+  const PipelineParams pp = pipeline_params_for(spec, {});
+  ASSERT_TRUE(pp.floor.follow);
+  const Pipeline pipe(models.models, make_detector("geometric", models, pp.encode, false, nullptr), pp);
+  Frame f;
+  f.camera = spec.sensor.camera;
+  f.depth_mm = cv::Mat(f.camera.height, f.camera.width, CV_32F, cv::Scalar(0));
+  f.ir = cv::Mat(f.depth_mm.size(), CV_32F, cv::Scalar(1000));  // the bin: darker than Eq. 2's threshold
+  Isometry3 T_world_cam = experiment_T_world_cam(spec);
+  T_world_cam.translation().z() += 20;
+  paint_plane(f.depth_mm, f.camera, T_world_cam.inverse(), 0, [&](double x, double y) {
+    return std::abs(x) <= spec.bin.inner_x_mm / 2 && std::abs(y) <= spec.bin.inner_y_mm / 2;
+  });
+  const PipelineResult r = pipe.detect(f);
+  EXPECT_TRUE(r.floor.measured);
+  EXPECT_EQ(r.floor.shift_mm, 20);
+  EXPECT_EQ(r.encode.depth_min_mm, pp.encode.depth_min_mm + 20);
+  EXPECT_EQ(r.encode.depth_max_mm, pp.encode.depth_max_mm + 20);
+  EXPECT_FALSE(r.filter.found);
+  EXPECT_EQ(r.filter.t_mm, pp.encode.depth_max_mm + 20 + 1);
+  // Off (the config without the key): the config's area.
+  PipelineParams off = pp;
+  off.floor.follow = false;
+  const PipelineResult r0 = Pipeline(models.models, make_detector("geometric", models, off.encode, false, nullptr), off).detect(f);
+  EXPECT_FALSE(r0.floor.measured);
+  EXPECT_EQ(r0.filter.t_mm, pp.encode.depth_max_mm + 1);
+}
+
+TEST(Floor, NoFloorInViewOrFollowingOffKeepsTheConfigsWorkingArea) {
+  const CameraModel cam;
+  const FloorParams p = floor_260x200(camera_over_floor(690));
+  const cv::Mat none(cam.height, cam.width, CV_32F, cv::Scalar(0));
+  FloorShift s = measure_floor_shift(none, cam, p);
+  EXPECT_FALSE(s.measured);
+  EXPECT_EQ(s.shift_mm, 0);
+  cv::Mat depth = none.clone();
+  paint_plane(depth, cam, camera_over_floor(710), 0, [](double, double) { return true; });
+  FloorParams off = p;
+  off.follow = false;
+  s = measure_floor_shift(depth, cam, off);
+  EXPECT_FALSE(s.measured);
+  EXPECT_EQ(s.shift_mm, 0);
+  // Depth 100 mm off the floor (the bin's wall tops, a hand) is not read as floor.
+  depth.setTo(590);
+  EXPECT_FALSE(measure_floor_shift(depth, cam, p).measured);
+  FloorParams bad = p;
+  bad.half_x_mm = 10;  // under edge_mm
+  try {
+    measure_floor_shift(depth, cam, bad);
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("half sizes"), std::string::npos) << e.what();
+  }
 }
 
 TEST(CocoRle, KnownAnswerAndRoundTrip) {
@@ -544,6 +709,54 @@ TEST(Dataset, RandomizedAlbedosScaleTheIrOfTheirSurfaces) {
   EXPECT_GT(objects, 1000);
   EXPECT_GT(bin, 10000);
   EXPECT_THROW(scene::SimWorld(src.pile(), exact, T_world_cam, 0.3, {1.0, 1.0}), Error);  // one per model
+}
+
+// encode: follow_floor: each frame's images are encoded over the working
+// area shifted by the floor its depth shows, which scene_camera records;
+// for a camera moved up or down that is its height's change.
+TEST(Dataset, FollowingTheFloorEncodesEachFrameOverItsShiftedWorkingArea) {
+  const fs::path cfg = temp("cfg_floor") / "floor.yaml";
+  fs::create_directories(cfg.parent_path());
+  std::ofstream(cfg) << read_file(small_config()) << "randomize:\n  camera_offset_mm: [0, 0, 30]\nencode:\n  follow_floor: true\n";
+  const ExperimentSpec spec = load_experiment(cfg);
+  ASSERT_TRUE(spec.encode_follow_floor);
+  EXPECT_NE(experiment_to_json(spec).find("\"follow_floor\":true"), std::string::npos);
+  EXPECT_EQ(experiment_to_json(load_experiment(small_config())).find("follow_floor"), std::string::npos);
+  const fs::path out = temp("floor");
+  DatasetOptions o = options(out, 3, 1);
+  o.config = cfg;
+  run_dataset(o);
+  const EncodeParams enc = encode_params_for(spec);
+  const cv::Rect roi = bin_roi(spec);
+  std::set<double> shifts;
+  for (int s = 0; s < 3; ++s) {
+    const fs::path sd = out / "train_pbr" / ("00000" + std::to_string(s));
+    const json cam = json::parse(read_file(sd / "scene_camera.json"))["0"];
+    const SceneLook look = scene_look(spec, 1, mix_seed(spec.seed, static_cast<uint64_t>(s)));
+    ASSERT_TRUE(cam.contains("binpick_floor_shift_mm")) << s;
+    const double shift = cam["binpick_floor_shift_mm"].get<double>();
+    EXPECT_NEAR(shift, look.camera_offset_mm.z(), 1.5) << "scene " << s;  // the camera straight down: its height
+    shifts.insert(shift);
+    // Eq. 1 over the shifted range, pixel by pixel (ch1 is the PNG's blue).
+    cv::Mat depth;
+    cv::imread((sd / "depth/000000.png").string(), cv::IMREAD_UNCHANGED).convertTo(depth, CV_32F, 0.1);
+    const cv::Mat img = cv::imread((out / "darknet/images" / ("00000" + std::to_string(s) + "_000000.png")).string());
+    ASSERT_EQ(img.size(), roi.size());
+    int differ = 0;
+    for (int v = 0; v < roi.height; ++v)
+      for (int u = 0; u < roi.width; ++u) {
+        const double d = depth.at<float>(v + roi.y, u + roi.x);
+        const double x = (d - enc.depth_min_mm - shift) / (enc.depth_max_mm - enc.depth_min_mm);
+        const int ch1 = d > 0 ? static_cast<int>(std::lround(255 * std::clamp(x, 0.0, 1.0))) : 0;
+        differ += img.at<cv::Vec3b>(v, u)[0] != ch1;
+      }
+    EXPECT_EQ(differ, 0) << "scene " << s;
+  }
+  EXPECT_EQ(shifts.size(), 3u);
+  // Without the key no frame records a shift.
+  const fs::path plain = temp("floor_off");
+  run_dataset(options(plain, 1, 1));
+  EXPECT_FALSE(json::parse(read_file(plain / "train_pbr/000000/scene_camera.json"))["0"].contains("binpick_floor_shift_mm"));
 }
 
 // What randomize: cannot take is refused before anything is written.

@@ -95,6 +95,7 @@ ExperimentSpec from_yaml(YamlMap y, const std::filesystem::path& file) {
     throw make_error(enc.where("depth_max_mm"), "must be greater than depth_min_mm", "Fix the working area");
   s.encode.ir_max = enc.number("ir_max", s.encode.ir_max, NumberRange::positive());
   s.encode.ir_threshold = enc.number("ir_threshold", s.encode.ir_threshold, NumberRange::non_negative());
+  s.encode_follow_floor = enc.boolean("follow_floor", false);
   YamlMap ds = y.map("dataset");
   const std::string labels = ds.string("labels", "visible");
   if (labels == "visible") s.dataset.labels = DatasetSpec::Labels::Visible;
@@ -197,6 +198,7 @@ std::string experiment_to_json(const ExperimentSpec& s) {
   j["encode"] = {{"depth_min_mm", s.encode.depth_min_mm}, {"depth_max_mm", s.encode.depth_max_mm},
                  {"depth_range", s.encode_depth_range_auto ? "auto" : "config"},
                  {"ir_max", s.encode.ir_max}, {"ir_threshold", s.encode.ir_threshold}};
+  if (s.encode_follow_floor) j["encode"]["follow_floor"] = true;  // only when set: other configs resolve as before
   j["dataset"] = {{"labels", s.dataset.labels == DatasetSpec::Labels::Visible ? "visible" : "topmost"},
                   {"min_visib_fract", s.dataset.min_visib_fract}, {"valid_fraction", s.dataset.valid_fraction},
                   {"dont_care_band", s.dataset.dont_care_band},

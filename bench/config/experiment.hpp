@@ -109,6 +109,10 @@ struct ExperimentSpec {
   // and the bin (wall tops to floor), see bench/dataset.
   EncodeParams encode;
   bool encode_depth_range_auto = true;
+  // encode: follow_floor: the working area shifts by how much deeper each
+  // frame shows the bin floor than this camera would (FloorParams). Off: the
+  // paper's fixed range.
+  bool encode_follow_floor = false;
   RandomizeSpec randomize;
   DatasetSpec dataset;
   PipelineSpec pipeline;

@@ -194,7 +194,10 @@ json write_frame(const Layout& L, const DatasetOptions& o, const ExperimentSpec&
                          {"binpick_id", ob.id}});
   }
   const std::string image = "images/" + frame_key(scene, frame) + ".png";
-  const cv::Mat encoded = encode_frame(depth, f.sensor.frame.ir, enc);
+  // The working area this frame's pipeline would use (encode: follow_floor).
+  const FloorShift floor = measure_floor_shift(depth, cam, floor_params_for(spec));
+  if (floor.measured) rec["scene_camera"]["binpick_floor_shift_mm"] = floor.shift_mm;  // bop_toolkit ignores it
+  const cv::Mat encoded = encode_frame(depth, f.sensor.frame.ir, shifted(enc, floor));
   if (o.coco) {
     images.emplace_back(L.root / image, encoded);
     rec["image"] = image;
@@ -462,6 +465,15 @@ EncodeParams encode_params_for(const ExperimentSpec& spec) {
   e.depth_min_mm = std::max(0.0, lo - 10);
   e.depth_max_mm = hi + 10;
   return e;
+}
+
+FloorParams floor_params_for(const ExperimentSpec& spec) {
+  FloorParams f;
+  f.follow = spec.encode_follow_floor;
+  f.T_cam_bin = experiment_T_world_cam(spec).inverse();  // the world is the bin's frame: floor top at z = 0
+  f.half_x_mm = spec.bin.inner_x_mm / 2;
+  f.half_y_mm = spec.bin.inner_y_mm / 2;
+  return f;
 }
 
 DatasetReport run_dataset(const DatasetOptions& o) {

@@ -28,6 +28,7 @@
 #include <string>
 
 #include "bench/config/experiment.hpp"
+#include "pipeline/encode/floor.hpp"
 
 namespace binpick {
 
@@ -81,5 +82,9 @@ double silhouette_sigma_for(const ExperimentSpec& spec);
 // Working area of the encoder for this camera and bin: from the nearest wall
 // top to the farthest floor corner, 10 mm margin each side.
 EncodeParams encode_params_for(const ExperimentSpec& spec);
+
+// The bin floor as this camera sees it, for the working area to follow
+// (FloorParams::follow = the config's encode: follow_floor).
+FloorParams floor_params_for(const ExperimentSpec& spec);
 
 }  // namespace binpick

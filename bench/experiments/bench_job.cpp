@@ -287,6 +287,7 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
   run.capture_frames = capture_frames;
   run.average_frames = std::max(1, o.average_frames);
   run.detector = detector_override.empty() ? spec.bench.detector : detector_override;
+  run.follows_floor = pp.floor.follow;
   OracleDetector* oracle = nullptr;
   const auto detector = make_detector(run.detector, models, pp.encode, true, &oracle);
   if (const std::string w = detector_area_mismatch(*detector, run.detector, spec); !w.empty()) warn_once(w);
@@ -373,6 +374,12 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
       const auto t0 = std::chrono::steady_clock::now();
       const PipelineResult r = w.pipe->process(f);
       const double frame_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+      const auto note_floor = [&](const PipelineResult& x) {
+        if (!run.follows_floor) return;
+        if (x.floor.measured) tr.floor_shift_mm.push_back(x.floor.shift_mm);
+        else ++tr.floor_unmeasured;
+      };
+      note_floor(r);
       ++out.frames;
       out.detector_runs += r.filter.detector_runs + r.deeper_runs + r.relook_runs;
       for (double StageTimes::*m : {&StageTimes::encode, &StageTimes::filter_detect, &StageTimes::back_project,
@@ -402,6 +409,7 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
           more.push_back(w.pipe->process(fuse_frames(frames)));
           more_ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t1).count();
           const PipelineResult& m = more.back();
+          note_floor(m);
           ++out.frames;
           out.detector_runs += m.filter.detector_runs + m.deeper_runs + m.relook_runs;
           for (double StageTimes::*t : {&StageTimes::encode, &StageTimes::filter_detect, &StageTimes::back_project,
@@ -549,6 +557,33 @@ struct Written {
   std::vector<std::pair<std::string, std::vector<unsigned char>>> pngs;
 };
 
+struct FloorStats {
+  double median = 0, min = 0, max = 0;
+  int frames = 0, unmeasured = 0;
+};
+
+FloorStats floor_stats(const ConfigRun& run) {
+  FloorStats f;
+  std::vector<double> all;
+  for (const TestResult& t : run.tests) {
+    all.insert(all.end(), t.floor_shift_mm.begin(), t.floor_shift_mm.end());
+    f.unmeasured += t.floor_unmeasured;
+  }
+  f.frames = static_cast<int>(all.size());
+  if (all.empty()) return f;
+  std::sort(all.begin(), all.end());
+  f.median = all[all.size() / 2], f.min = all.front(), f.max = all.back();
+  return f;
+}
+
+std::string floor_line(const ConfigRun& run) {
+  const FloorStats f = floor_stats(run);
+  char b[200];
+  std::snprintf(b, sizeof(b), "median %+g mm (%+g to %+g) over %d frames; %d frames with too little floor in view kept the config's",
+                f.median, f.min, f.max, f.frames, f.unmeasured);
+  return b;
+}
+
 Written summarise(const ConfigRun& run, const std::string& class_name) {
   Written w;
   BenchTotals& t = w.totals;
@@ -642,6 +677,7 @@ Written summarise(const ConfigRun& run, const std::string& class_name) {
   if (!run.randomized.empty())
     md << "| cell randomized per pile (the config's randomize:; the crop and the encoder's range are the config's) | "
        << run.randomized << " |\n";
+  if (run.follows_floor) md << "| working area shifted per frame to the bin floor it shows (encode: follow_floor) | " << floor_line(run) << " |\n";
   if (run.average_frames > 1)
     md << "| pipeline frames per pick whose poses of the picked object are averaged (the paper: 1) | "
        << run.average_frames << " (poses averaged per pick: "
@@ -747,6 +783,11 @@ Written summarise(const ConfigRun& run, const std::string& class_name) {
                {"detector_runs_per_frame", run.detector_runs / n}, {"capture_frames", run.capture_frames}};
   if (run.average_frames > 1) w.summary["average_frames"] = run.average_frames;  // absent: one frame, as before
   if (!run.randomized.empty()) w.summary["randomized"] = run.randomized;  // absent: the config's cell exactly
+  if (run.follows_floor) {  // absent: the config's working area
+    const FloorStats f = floor_stats(run);
+    w.summary["floor_shift_mm"] = {{"median", f.median}, {"min", f.min}, {"max", f.max}, {"frames", f.frames},
+                                   {"unmeasured_frames", f.unmeasured}};
+  }
   return w;
 }
 

@@ -27,6 +27,10 @@ struct TestResult {
   int pickable_frames = 0;  // frames with a topmost object in the bin
   int left_in_bin = 0, objects = 0;
   std::string stop;  // why the loop ended
+  // encode: follow_floor: each pipeline frame's shift of the working area
+  // (FloorShift), and how many frames showed too little floor to read one.
+  std::vector<double> floor_shift_mm;
+  int floor_unmeasured = 0;
 };
 
 struct Overlay {
@@ -49,6 +53,7 @@ struct ConfigRun {
   long averaged_poses = 0;  // poses that went into the picks' averages, summed
   int jobs = 1;             // piles run side by side (BenchOptions::jobs; times only)
   std::string randomized;   // the config's randomize: ranges, as the report says them; empty: unset
+  bool follows_floor = false;  // encode: follow_floor (TestResult::floor_shift_mm)
   std::vector<Overlay> overlays;  // in (test, pick) order
   metrics::ArScores ar;
 };

@@ -92,10 +92,12 @@ json to_json(const VariantRun& v) {
   json r = {{"variant", v.variant}, {"class_name", v.class_name}};
   run_fields(v.run, Writer{r});
   if (!v.run.randomized.empty()) r["randomized"] = v.run.randomized;  // absent in shards of unrandomized configs
+  if (v.run.follows_floor) r["follows_floor"] = true;                  // likewise
   r["tests"] = json::array();
   for (const TestResult& t : v.run.tests) {
     json tj;
     test_fields(t, Writer{tj});
+    if (v.run.follows_floor) tj["floor_shift_mm"] = t.floor_shift_mm, tj["floor_unmeasured"] = t.floor_unmeasured;
     tj["picks"] = json::array();
     for (const PickScore& p : t.picks) {
       json pj;
@@ -116,9 +118,14 @@ VariantRun from_json(const json& r, const fs::path& dir) {
   v.class_name = r.at("class_name").get<std::string>();
   run_fields(v.run, Reader{r});
   if (r.contains("randomized")) v.run.randomized = r.at("randomized").get<std::string>();
+  v.run.follows_floor = r.value("follows_floor", false);
   for (const json& tj : r.at("tests")) {
     TestResult t;
     test_fields(t, Reader{tj});
+    if (v.run.follows_floor) {
+      t.floor_shift_mm = tj.at("floor_shift_mm").get<std::vector<double>>();
+      t.floor_unmeasured = tj.at("floor_unmeasured").get<int>();
+    }
     for (const json& pj : tj.at("picks")) {
       PickScore p;
       pick_fields(p, Reader{pj});

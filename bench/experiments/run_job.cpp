@@ -110,6 +110,7 @@ cv::Mat pipeline_overlay(const Frame& f, const cv::Mat& encoded, const PipelineR
 
 PipelineParams pipeline_params_for(const ExperimentSpec& spec, PipelineParams base) {
   base.encode = encode_params_for(spec);
+  base.floor = floor_params_for(spec);
   base.reg.silhouette_sigma_mm = silhouette_sigma_for(spec);
   base.verify.relook = spec.pipeline.relook;
   base.plane.delta_mm = spec.pipeline.plane_delta_mm;
@@ -350,6 +351,9 @@ RunReport run_pipeline_job(const RunOptions& o) {
                  {"filter_levels", r.filter.levels}, {"detections", r.objects.size()},
                  {"time_ms", times_json(r.times)}};
     if (runs_per_image > 1) line["average"] = runs_per_image;  // absent at 1: one-frame output is unchanged
+    if (pipe.params().floor.follow)  // encode: follow_floor; absent otherwise
+      line["floor"] = {{"measured", r.floor.measured}, {"shift_mm", r.floor.shift_mm},
+                       {"floor_pixels", r.floor.floor_pixels}, {"pixels", r.floor.pixels}};
     frames += line.dump() + "\n";
     for (size_t i = 0; i < r.objects.size(); ++i) {
       const ObjectEstimate& e = r.objects[i];
