@@ -22,6 +22,7 @@
 #include "pipeline/sources/file_source.hpp"
 #include "pipeline/types/atomic_file.hpp"
 #include "pipeline/types/error.hpp"
+#include "pipeline/types/rng.hpp"
 #include "tests/scratch_dir.hpp"
 
 using namespace binpick;
@@ -329,6 +330,49 @@ TEST(PickLoop, ARandomizedCellKeepsTheOraclePileAllTrue) {
   const auto summary = nlohmann::json::parse(read_file(o.out / "summary.json"));
   EXPECT_NE(summary.dump().find("turned by up to 3 deg (tilt) and 5 deg (roll)"), std::string::npos) << summary.dump();
   EXPECT_NE(read_file(o.out / "report.md").find("cell randomized per pile"), std::string::npos);
+}
+
+// encode: follow_floor in a cell whose camera height is off: the oracle's
+// picks stay all TP, the report and summary give each frame's shift (the
+// camera's height change, to a mm or two), and shards carry them to the merge.
+TEST(PickLoop, FollowingTheFloorReportsEachFramesShiftAndShardsMergeThem) {
+  const fs::path cfg =
+      pile_config("circular_ring", 6, 4, "  follow_floor: true\nrandomize:\n  camera_offset_mm: [0, 0, 30]\n");
+  BenchOptions o = oracle_options(cfg, temp("floor_bench"));
+  o.tests = 2;
+  o.command = "bench_test";
+  const auto totals = run_bench(o);
+  ASSERT_EQ(totals.size(), 1u);
+  EXPECT_EQ(totals[0].tp, totals[0].picks) << read_file(o.out / "per_pick.csv");
+  const auto summary = nlohmann::json::parse(read_file(o.out / "summary.json")).at(0);
+  ASSERT_TRUE(summary.contains("floor_shift_mm")) << summary.dump();
+  const auto& f = summary["floor_shift_mm"];
+  EXPECT_EQ(f["frames"].get<int>() + f["unmeasured_frames"].get<int>(), totals[0].picks);  // a frame per pick
+  const ExperimentSpec spec = load_experiment(cfg);
+  std::vector<double> heights;
+  for (int t = 0; t < 2; ++t) heights.push_back(scene_look(spec, 1, mix_seed(spec.seed, t)).camera_offset_mm.z());
+  for (const char* k : {"min", "max"}) {
+    const double v = f[k].get<double>();
+    EXPECT_TRUE(std::abs(v - heights[0]) <= 2 || std::abs(v - heights[1]) <= 2) << k << " " << v;
+  }
+  EXPECT_NE(read_file(o.out / "report.md").find("bin floor it shows (encode: follow_floor)"), std::string::npos);
+  BenchOptions shard = o;
+  shard.shard = true, shard.shard_count = 2, shard.rerun_command = "bench_test";
+  for (int i = 0; i < 2; ++i) {
+    shard.out = temp("floor_shard_" + std::to_string(i)), shard.shard_index = i;
+    run_bench(shard);
+  }
+  BenchOptions m;
+  m.out = temp("floor_merged");
+  m.merge = {scratch("floor_shard_0"), scratch("floor_shard_1")};
+  run_bench(m);
+  EXPECT_EQ(read_file(m.out / "summary.json"), read_file(o.out / "summary.json"));
+  // Without the key: no shifts, no row.
+  BenchOptions plain = oracle_options(pile_config("circular_ring", 6, 4), temp("floor_off"));
+  plain.tests = 1;
+  run_bench(plain);
+  EXPECT_FALSE(nlohmann::json::parse(read_file(plain.out / "summary.json")).at(0).contains("floor_shift_mm"));
+  EXPECT_EQ(read_file(plain.out / "report.md").find("follow_floor"), std::string::npos);
 }
 
 TEST(PickLoop, IdenticalSeedsGiveIdenticalOutput) {
