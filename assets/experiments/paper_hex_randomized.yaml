@@ -2,8 +2,9 @@
 # not quite its config: each pile is seen from its own camera, moved and
 # turned as far as a hand-measured mount may be, with its own albedos and
 # sensor noise (the `randomize:` section below, the same as
-# assets/detectors/test_hex_ring_randomized.yaml's). The crop and the
-# encoder's range stay this config's. README, "A cell that is not quite its
+# assets/detectors/test_hex_ring_randomized.yaml's). The crop stays this
+# config's; the encoder's range follows the floor each frame shows
+# (encode: follow_floor). README, "A cell that is not quite its
 # config"; results/randomized_cell.
 name: paper_hex_randomized
 seed: 1
@@ -27,6 +28,11 @@ encode:
   # 0.3 at 690 mm), a ring's top face about 23400 (albedo 0.55), so this
   # threshold removes the bin and keeps ring faces tilted up to ~50 degrees.
   ir_threshold: 14000
+  # The working area shifts by how much deeper each frame shows the bin
+  # floor than this config's camera would (README, "The working area that
+  # follows the floor"): a camera 20 mm higher than measured no longer hides
+  # the rings on the floor from every level of the depth filter.
+  follow_floor: true
 bench:
   # The paper's experiment (4.1): 5 piles, each picked until nothing is detected.
   tests: 5

@@ -675,8 +675,9 @@ Written summarise(const ConfigRun& run, const std::string& class_name) {
   md << "| detector runs per frame (depth filter, deeper levels, relook) | " << f1(run.detector_runs / n) << " |\n";
   md << "| sensor frames per pick (fused per pixel: the median of the surface most frames see; the paper: 1) | " << run.capture_frames << " |\n";
   if (!run.randomized.empty())
-    md << "| cell randomized per pile (the config's randomize:; the crop and the encoder's range are the config's) | "
-       << run.randomized << " |\n";
+    md << "| cell randomized per pile (the config's randomize:; the crop"
+       << (run.follows_floor ? " is the config's, the encoder's range follows the floor" : " and the encoder's range are the config's")
+       << ") | " << run.randomized << " |\n";
   if (run.follows_floor) md << "| working area shifted per frame to the bin floor it shows (encode: follow_floor) | " << floor_line(run) << " |\n";
   if (run.average_frames > 1)
     md << "| pipeline frames per pick whose poses of the picked object are averaged (the paper: 1) | "
