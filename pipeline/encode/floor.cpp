@@ -149,8 +149,9 @@ FloorShift measure_floor_shift(const cv::Mat& depth, const CameraModel& cam, con
   if (cells.size() < 3) return s;
   // Every plane through three cells; the one that most cells lie on, of
   // those that at most kDeeperShare of the cells lie deeper than: the
-  // floor is the deepest surface, a cell now and then deeper is the lens's
-  // multipath at a wall's foot. Then refitted to the cells on it.
+  // floor is the deepest surface, but a cell now and then reads deeper (two
+  // cells next to a wall, 14 mm deeper, in one randomized frame: the
+  // sensor's multipath). Then refitted to the cells on it.
   constexpr double kDeeperShare = 0.1;
   const auto res = [](const FloorPixel& q, const Eigen::Vector3d& pl) { return q.r - pl.dot(Eigen::Vector3d(1, q.x, q.y)); };
   Eigen::Vector3d plane = Eigen::Vector3d::Zero();
@@ -189,7 +190,7 @@ FloorShift measure_floor_shift(const cv::Mat& depth, const CameraModel& cam, con
   plane = fit_plane(px, plane, 2, [&](const FloorPixel& q, const Eigen::Vector3d& pl) { return std::abs(res(q, pl)) <= kFitBand; }, &used);
   // Its pixels: within kBand of it.
   int inliers = 0;
-  for (const FloorPixel& q : px) inliers += std::abs(q.r - plane.dot(Eigen::Vector3d(1, q.x, q.y))) <= kBand;
+  for (const FloorPixel& q : px) inliers += std::abs(res(q, plane)) <= kBand;
   s.floor_pixels = inliers;
   if (inliers < p.min_share * px.size()) return s;
   // The shift: the fitted floor's mean over the floor's pixels.
