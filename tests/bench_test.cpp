@@ -367,6 +367,16 @@ TEST(PickLoop, FollowingTheFloorReportsEachFramesShiftAndShardsMergeThem) {
   m.merge = {scratch("floor_shard_0"), scratch("floor_shard_1")};
   run_bench(m);
   EXPECT_EQ(read_file(m.out / "summary.json"), read_file(o.out / "summary.json"));
+  // --sweep follow_floor,fixed_area: on and off over the config's key (by name only, not in `all`).
+  BenchOptions sweep = o;
+  sweep.tests = 1, sweep.sweep = "follow_floor,fixed_area", sweep.out = temp("floor_sweep");
+  run_bench(sweep);
+  const auto swept = nlohmann::json::parse(read_file(sweep.out / "summary.json"));
+  ASSERT_EQ(swept.size(), 2u);
+  EXPECT_TRUE(swept[0].contains("floor_shift_mm"));
+  EXPECT_FALSE(swept[1].contains("floor_shift_mm"));
+  for (const BenchVariant& v : bench_variants())
+    EXPECT_EQ(v.in_all, !v.follow_floor.has_value()) << v.name;
   // Without the key: no shifts, no row.
   BenchOptions plain = oracle_options(pile_config("circular_ring", 6, 4), temp("floor_off"));
   plain.tests = 1;

@@ -270,7 +270,8 @@ Pick score_pick_with(const ObjectEstimate& e, const scene::FrameGroundTruth& gt,
 }
 
 ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::string& detector_override,
-                     double noise_scale, const PipelineParams& pipeline_params, int capture_override, int overlays) {
+                     double noise_scale, const PipelineParams& pipeline_params, int capture_override, int overlays,
+                     std::optional<bool> follow_floor) {
   ExperimentSpec spec = load_experiment(config, o.sensor);
   if (o.seed >= 0) spec.seed = static_cast<uint64_t>(o.seed);
   spec.sensor.scale_noise(noise_scale);
@@ -278,6 +279,7 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
   const int tests = o.tests > 0 ? o.tests : spec.bench.tests;
   const int capture_frames = capture_override > 0 ? capture_override : spec.bench.capture_frames;
   PipelineParams pp = pipeline_params_for(spec, pipeline_params);
+  if (follow_floor) pp.floor.follow = *follow_floor;  // a --sweep variant's, over the config's
   // Fused frames keep one frame's delta (3 mm): 0.3 x the ring's height
   // (PipelineParams::delta_height_frac; 1.5 mm for the hex ring) lost hex TP
   // (bench/experiments/NOTES.md, "Fused captures").
@@ -811,22 +813,34 @@ PickScore score_pick(const ObjectEstimate& e, const scene::FrameGroundTruth& gt,
 
 std::vector<BenchVariant> bench_variants() {
   using P = PipelineParams;
-  const auto same = [](P&) {};
   std::vector<BenchVariant> v;
-  v.push_back({"default", "", 1, same, 0});
-  v.push_back({"depth_only", "", 1, [](P& p) { p.channels = P::Channels::DepthOnly; }, 0});
-  v.push_back({"ir_only", "", 1, [](P& p) { p.channels = P::Channels::IrOnly; }, 0});
-  v.push_back({"no_filter", "", 1, [](P& p) { p.filter.enabled = false; }, 0});
-  v.push_back({"no_plane", "", 1, [](P& p) { p.plane.enabled = false; }, 0});
-  v.push_back({"no_verify", "", 1, [](P& p) { p.verify.enabled = false; }, 0});
-  v.push_back({"geometric", "geometric", 1, same, 0});
-  v.push_back({"oracle", "oracle", 1, same, 0});
+  const auto add = [&](const char* name, std::function<void(P&)> change = [](P&) {}) {
+    BenchVariant b;
+    b.name = name;
+    b.change = std::move(change);
+    v.push_back(b);
+    return &v.back();
+  };
+  add("default");
+  add("depth_only", [](P& p) { p.channels = P::Channels::DepthOnly; });
+  add("ir_only", [](P& p) { p.channels = P::Channels::IrOnly; });
+  add("no_filter", [](P& p) { p.filter.enabled = false; });
+  add("no_plane", [](P& p) { p.plane.enabled = false; });
+  add("no_verify", [](P& p) { p.verify.enabled = false; });
+  add("geometric")->detector = "geometric";
+  add("oracle")->detector = "oracle";
   for (const double s : {0.0, 0.5, 2.0, 4.0}) {
     char name[32];
     std::snprintf(name, sizeof(name), "noise_%g", s);
-    v.push_back({name, "", s, same, 0});
+    add(name)->noise_scale = s;
   }
-  v.push_back({"capture_5", "", 1, same, 5});
+  add("capture_5")->capture_frames = 5;
+  // By name only: in the paper's cell they pick as the default does.
+  for (const bool on : {true, false}) {
+    BenchVariant* f = add(on ? "follow_floor" : "fixed_area");
+    f->follow_floor = on;
+    f->in_all = false;
+  }
   return v;
 }
 
@@ -963,14 +977,14 @@ std::vector<BenchTotals> run_bench(const BenchOptions& o) {
 
   std::vector<BenchVariant> variants;
   if (o.sweep.empty()) {
-    variants.push_back({"", "", 1, [](PipelineParams&) {}, 0});
+    variants.push_back(BenchVariant{});  // the command as it is
   } else {
     const auto known = bench_variants();
     std::stringstream ss(o.sweep);
     for (std::string name; std::getline(ss, name, ',');) {
       bool found = false;
       for (const auto& v : known)
-        if (name == "all" || v.name == name) variants.push_back(v), found = true;
+        if ((name == "all" && v.in_all) || v.name == name) variants.push_back(v), found = true;
       if (!found) {
         std::string list;
         for (const auto& v : known) list += " " + v.name;
@@ -988,7 +1002,7 @@ std::vector<BenchTotals> run_bench(const BenchOptions& o) {
       runs.push_back({v.name, models.models.front().class_name,
                       run_config(c, o, v.detector.empty() ? o.detector : v.detector, o.noise_scale * v.noise_scale,
                                  pipeline, v.capture_frames > 0 ? v.capture_frames : o.capture_frames,
-                                 o.sweep.empty() ? o.overlays : 0)});
+                                 o.sweep.empty() ? o.overlays : 0, v.follow_floor)});
     }
   if (!o.shard) return write_report(o.out, o.command, o.sweep, runs);
   write_shard(o.out, shard_header(o), runs);

@@ -165,9 +165,12 @@ struct BenchVariant {
   double noise_scale = 1;  // x the command's --noise-scale
   std::function<void(PipelineParams&)> change = [](PipelineParams&) {};
   int capture_frames = 0;  // frames fused per pick; 0 = the command's
+  std::optional<bool> follow_floor;  // encode: follow_floor on / off; unset = each config's
+  bool in_all = true;                // one of `--sweep all` (the paper's ablations)
 };
 // default, depth_only, ir_only, no_filter, no_plane, no_verify, geometric,
-// oracle, noise_0, noise_0.5, noise_2, noise_4, capture_5.
+// oracle, noise_0, noise_0.5, noise_2, noise_4, capture_5 (these are `all`);
+// follow_floor, fixed_area (the config's working area: follow_floor off).
 std::vector<BenchVariant> bench_variants();
 
 struct BenchTotals {
