@@ -464,6 +464,30 @@ TEST(Cli, RunOnSimulatedFramesWritesBopCsvJsonlAndOverlays) {
   EXPECT_GE(lines(binpick::read_file(c / "estimates.csv")), 3);
 }
 
+// encode: follow_floor: each frame's line in frames.jsonl gives the shift
+// it read (the simulated camera is the config's: 0); without the key, no field.
+TEST(Cli, RunGivesEachFramesFloorShiftWhenTheConfigFollowsTheFloor) {
+  const fs::path cfg = fresh("run_floor") / "small.yaml";
+  write(cfg, kSmallHex + "encode:\n  follow_floor: true\n");
+  const fs::path out = fresh("run_floor_out");
+  CmdResult r = run("run --source sim:" + cfg.string() + " --detector oracle --frames 2 --overlays 0 --out " + out.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::istringstream frames(binpick::read_file(out / "frames.jsonl"));
+  int n = 0;
+  for (std::string line; std::getline(frames, line); ++n) {
+    const auto j = nlohmann::json::parse(line);
+    ASSERT_TRUE(j.contains("floor")) << line;
+    EXPECT_TRUE(j["floor"]["measured"].get<bool>()) << line;
+    EXPECT_EQ(j["floor"]["shift_mm"].get<double>(), 0) << line;
+  }
+  EXPECT_EQ(n, 2);
+  const fs::path plain_cfg = fresh("run_floor_plain") / "small.yaml", plain = fresh("run_floor_plain_out");
+  write(plain_cfg, kSmallHex);
+  r = run("run --source sim:" + plain_cfg.string() + " --detector oracle --frames 1 --overlays 0 --out " + plain.string());
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_EQ(binpick::read_file(plain / "frames.jsonl").find("\"floor\""), std::string::npos);
+}
+
 TEST(Cli, RunReplaysARecordedBopScene) {
   const fs::path base = fresh("run_file");
   const fs::path cfg = base / "small.yaml", ds = base / "ds", out = base / "out";
