@@ -127,7 +127,7 @@ PipelineResult Pipeline::detect(const Frame& frame) const {
   const auto t0 = std::chrono::steady_clock::now();
   PipelineResult r;
   // 2.1 Encode.
-  r.floor = measure_floor_shift(frame.depth_mm, frame.camera, p_.floor);
+  r.floor = measure_floor_shift(frame.depth_mm, frame.ir, frame.camera, p_.floor);
   r.encode = shifted(p_.encode, r.floor);
   r.encoded = encode_frame(frame.depth_mm, frame.ir, r.encode);
   const cv::Mat seen = detector_view(r.encoded, p_.channels);

@@ -138,7 +138,7 @@ TEST(Floor, TheConfigsOwnFloorReadsNoShiftAndARaisedCameraItsHeight) {
   for (const double raise : {0.0, 20.0, -17.0, 1.0}) {
     cv::Mat depth(cam.height, cam.width, CV_32F, cv::Scalar(0));
     paint_plane(depth, cam, camera_over_floor(690 + raise), 0, floor);
-    const FloorShift s = measure_floor_shift(depth, cam, p);
+    const FloorShift s = measure_floor_shift(depth, cv::Mat(), cam, p);
     EXPECT_TRUE(s.measured) << raise;
     const double expected = raise == 1.0 ? 0.0 : raise;  // under min_shift_mm (2): the sensor's error, not the camera's
     EXPECT_EQ(s.shift_mm, expected);
@@ -184,7 +184,7 @@ TEST(Floor, ATurnedCameraOverAPileReadsTheFloorsMeanShift) {
   for (int v = 0; v < depth.rows; ++v)
     for (int u = 0; u < depth.cols; ++u)
       if (float& d = depth.at<float>(v, u); d > 0) d = std::round(d + 1.3 * rng.normal());
-  const FloorShift s = measure_floor_shift(depth, cam, p);
+  const FloorShift s = measure_floor_shift(depth, cv::Mat(), cam, p);
   ASSERT_TRUE(s.measured);
   EXPECT_NEAR(s.shift_mm, expected, 1.5);  // whole mm, from cells 1 mm bins wide
   EXPECT_LT(s.floor_pixels, 0.6 * s.pixels);  // the rings are not the floor
@@ -228,27 +228,60 @@ TEST(Floor, APipelineThatFollowsTheFloorEncodesAndFiltersOverTheShiftedArea) {
   EXPECT_EQ(r0.filter.t_mm, pp.encode.depth_max_mm + 1);
 }
 
+// Eq. 2 removes the bin by its darkness; a tote brighter than the config's
+// passes its threshold. With ir_over_floor (1.1) the threshold stays that x
+// the floor's median IR, and where the floor is darker than that, the config's.
+TEST(Floor, IrOverFloorRaisesEq2sThresholdAboveABrightFloor) {
+  const CameraModel cam;
+  FloorParams p = floor_260x200(camera_over_floor(690));
+  p.ir_over_floor = 1.1;  // encode: ir_over_floor: 1.1 (off by default)
+  cv::Mat depth(cam.height, cam.width, CV_32F, cv::Scalar(0));
+  paint_plane(depth, cam, camera_over_floor(690), 0, [](double x, double y) { return std::abs(x) <= 130 && std::abs(y) <= 100; });
+  const EncodeParams config{600, 710, 30000, 14000};
+  for (const float floor_ir : {15000.f, 12000.f}) {
+    const cv::Mat ir(depth.size(), CV_32F, cv::Scalar(floor_ir));
+    const FloorShift s = measure_floor_shift(depth, ir, cam, p);
+    ASSERT_TRUE(s.measured);
+    EXPECT_EQ(s.floor_ir, floor_ir);
+    EXPECT_FLOAT_EQ(s.ir_threshold_min, 1.1 * floor_ir);
+    const EncodeParams e = shifted(config, s);
+    EXPECT_FLOAT_EQ(e.ir_threshold, floor_ir > 14000 / 1.1 ? 1.1 * floor_ir : 14000) << floor_ir;
+    // In ch3 the floor is background either way.
+    cv::Mat ch3;
+    cv::extractChannel(encode_frame(depth, ir, e), ch3, 2);
+    EXPECT_EQ(cv::countNonZero(ch3), 0) << floor_ir;
+  }
+  // Without IR, or off: the config's threshold (the floor's IR still read).
+  const FloorShift no_ir = measure_floor_shift(depth, cv::Mat(), cam, p);
+  EXPECT_EQ(no_ir.floor_ir, 0);
+  EXPECT_EQ(shifted(config, no_ir).ir_threshold, 14000);
+  p.ir_over_floor = 0;
+  const FloorShift off = measure_floor_shift(depth, cv::Mat(depth.size(), CV_32F, cv::Scalar(15000)), cam, p);
+  EXPECT_EQ(off.floor_ir, 15000);
+  EXPECT_EQ(shifted(config, off).ir_threshold, 14000);
+}
+
 TEST(Floor, NoFloorInViewOrFollowingOffKeepsTheConfigsWorkingArea) {
   const CameraModel cam;
   const FloorParams p = floor_260x200(camera_over_floor(690));
   const cv::Mat none(cam.height, cam.width, CV_32F, cv::Scalar(0));
-  FloorShift s = measure_floor_shift(none, cam, p);
+  FloorShift s = measure_floor_shift(none, cv::Mat(), cam, p);
   EXPECT_FALSE(s.measured);
   EXPECT_EQ(s.shift_mm, 0);
   cv::Mat depth = none.clone();
   paint_plane(depth, cam, camera_over_floor(710), 0, [](double, double) { return true; });
   FloorParams off = p;
   off.follow = false;
-  s = measure_floor_shift(depth, cam, off);
+  s = measure_floor_shift(depth, cv::Mat(), cam, off);
   EXPECT_FALSE(s.measured);
   EXPECT_EQ(s.shift_mm, 0);
   // Depth 100 mm off the floor (the bin's wall tops, a hand) is not read as floor.
   depth.setTo(590);
-  EXPECT_FALSE(measure_floor_shift(depth, cam, p).measured);
+  EXPECT_FALSE(measure_floor_shift(depth, cv::Mat(), cam, p).measured);
   FloorParams bad = p;
   bad.half_x_mm = 10;  // under edge_mm
   try {
-    measure_floor_shift(depth, cam, bad);
+    measure_floor_shift(depth, cv::Mat(), cam, bad);
     ADD_FAILURE() << "no error";
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("half sizes"), std::string::npos) << e.what();
@@ -722,6 +755,20 @@ TEST(Dataset, FollowingTheFloorEncodesEachFrameOverItsShiftedWorkingArea) {
   ASSERT_TRUE(spec.encode_follow_floor);
   EXPECT_NE(experiment_to_json(spec).find("\"follow_floor\":true"), std::string::npos);
   EXPECT_EQ(experiment_to_json(load_experiment(small_config())).find("follow_floor"), std::string::npos);
+  // ir_over_floor reads the floor that follow_floor finds: alone it is a clear error.
+  const fs::path bad = temp("cfg_floor_bad") / "bad.yaml";
+  fs::create_directories(bad.parent_path());
+  std::ofstream(bad) << read_file(small_config()) << "encode:\n  ir_over_floor: 1.1\n";
+  try {
+    load_experiment(bad);
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("encode.ir_over_floor"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("follow_floor: true"), std::string::npos) << e.what();
+  }
+  std::ofstream(bad) << read_file(small_config()) << "encode:\n  follow_floor: true\n  ir_over_floor: 1.1\n";
+  EXPECT_NE(experiment_to_json(load_experiment(bad)).find("\"ir_over_floor\":1.1"), std::string::npos);
+  EXPECT_EQ(floor_params_for(load_experiment(bad)).ir_over_floor, 1.1);
   const fs::path out = temp("floor");
   DatasetOptions o = options(out, 3, 1);
   o.config = cfg;

@@ -96,6 +96,10 @@ ExperimentSpec from_yaml(YamlMap y, const std::filesystem::path& file) {
   s.encode.ir_max = enc.number("ir_max", s.encode.ir_max, NumberRange::positive());
   s.encode.ir_threshold = enc.number("ir_threshold", s.encode.ir_threshold, NumberRange::non_negative());
   s.encode_follow_floor = enc.boolean("follow_floor", false);
+  s.encode_ir_over_floor = enc.number("ir_over_floor", 0, NumberRange::closed(0, 10));
+  if (s.encode_ir_over_floor > 0 && !s.encode_follow_floor)
+    throw make_error(enc.where("ir_over_floor"), "reads the floor's IR, which only follow_floor finds",
+                     "Add follow_floor: true to the encode section, or remove ir_over_floor");
   YamlMap ds = y.map("dataset");
   const std::string labels = ds.string("labels", "visible");
   if (labels == "visible") s.dataset.labels = DatasetSpec::Labels::Visible;
@@ -199,6 +203,7 @@ std::string experiment_to_json(const ExperimentSpec& s) {
                  {"depth_range", s.encode_depth_range_auto ? "auto" : "config"},
                  {"ir_max", s.encode.ir_max}, {"ir_threshold", s.encode.ir_threshold}};
   if (s.encode_follow_floor) j["encode"]["follow_floor"] = true;  // only when set: other configs resolve as before
+  if (s.encode_ir_over_floor > 0) j["encode"]["ir_over_floor"] = s.encode_ir_over_floor;
   j["dataset"] = {{"labels", s.dataset.labels == DatasetSpec::Labels::Visible ? "visible" : "topmost"},
                   {"min_visib_fract", s.dataset.min_visib_fract}, {"valid_fraction", s.dataset.valid_fraction},
                   {"dont_care_band", s.dataset.dont_care_band},

@@ -113,6 +113,9 @@ struct ExperimentSpec {
   // frame shows the bin floor than this camera would (FloorParams). Off: the
   // paper's fixed range.
   bool encode_follow_floor = false;
+  // encode: ir_over_floor (with follow_floor): Eq. 2's threshold at least
+  // this x the floor's median IR each frame (FloorParams). 0: off.
+  double encode_ir_over_floor = 0;
   RandomizeSpec randomize;
   DatasetSpec dataset;
   PipelineSpec pipeline;

@@ -195,8 +195,11 @@ json write_frame(const Layout& L, const DatasetOptions& o, const ExperimentSpec&
   }
   const std::string image = "images/" + frame_key(scene, frame) + ".png";
   // The working area this frame's pipeline would use (encode: follow_floor).
-  const FloorShift floor = measure_floor_shift(depth, cam, floor_params_for(spec));
-  if (floor.measured) rec["scene_camera"]["binpick_floor_shift_mm"] = floor.shift_mm;  // bop_toolkit ignores it
+  const FloorShift floor = measure_floor_shift(depth, f.sensor.frame.ir, cam, floor_params_for(spec));
+  if (floor.measured) {  // bop_toolkit ignores these
+    rec["scene_camera"]["binpick_floor_shift_mm"] = floor.shift_mm;
+    rec["scene_camera"]["binpick_floor_ir"] = floor.floor_ir;
+  }
   const cv::Mat encoded = encode_frame(depth, f.sensor.frame.ir, shifted(enc, floor));
   if (o.coco) {
     images.emplace_back(L.root / image, encoded);
@@ -470,6 +473,7 @@ EncodeParams encode_params_for(const ExperimentSpec& spec) {
 FloorParams floor_params_for(const ExperimentSpec& spec) {
   FloorParams f;
   f.follow = spec.encode_follow_floor;
+  f.ir_over_floor = spec.encode_ir_over_floor;
   f.T_cam_bin = experiment_T_world_cam(spec).inverse();  // the world is the bin's frame: floor top at z = 0
   f.half_x_mm = spec.bin.inner_x_mm / 2;
   f.half_y_mm = spec.bin.inner_y_mm / 2;

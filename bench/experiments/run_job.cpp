@@ -353,7 +353,8 @@ RunReport run_pipeline_job(const RunOptions& o) {
     if (runs_per_image > 1) line["average"] = runs_per_image;  // absent at 1: one-frame output is unchanged
     if (pipe.params().floor.follow)  // encode: follow_floor; absent otherwise
       line["floor"] = {{"measured", r.floor.measured}, {"shift_mm", r.floor.shift_mm},
-                       {"floor_pixels", r.floor.floor_pixels}, {"pixels", r.floor.pixels}};
+                       {"floor_pixels", r.floor.floor_pixels}, {"pixels", r.floor.pixels},
+                       {"floor_ir", r.floor.floor_ir}, {"ir_threshold", r.encode.ir_threshold}};
     frames += line.dump() + "\n";
     for (size_t i = 0; i < r.objects.size(); ++i) {
       const ObjectEstimate& e = r.objects[i];

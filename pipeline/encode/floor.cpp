@@ -109,14 +109,16 @@ std::vector<FloorPixel> floor_pixels(const cv::Mat& depth, const CameraModel& ca
       if (!(z > 0) || std::abs(f.x()) > hx || std::abs(f.y()) > hy) continue;
       const double r = d - z;
       if (std::abs(r) <= p.max_shift_mm)
-        out.push_back({static_cast<float>(xy.x()), static_cast<float>(xy.y()), static_cast<float>(r)});
+        out.push_back({static_cast<float>(xy.x()), static_cast<float>(xy.y()), static_cast<float>(r), v * depth.cols + u});
     }
   return out;
 }
 
-FloorShift measure_floor_shift(const cv::Mat& depth, const CameraModel& cam, const FloorParams& p) {
+FloorShift measure_floor_shift(const cv::Mat& depth, const cv::Mat& ir, const CameraModel& cam, const FloorParams& p) {
   FloorShift s;
   if (!p.follow) return s;
+  if (!ir.empty() && (ir.type() != CV_32F || ir.size() != depth.size()))
+    throw make_error("floor", "IR must be a CV_32F image of the depth's size", "Pass a binpick Frame");
   const std::vector<FloorPixel> px = floor_pixels(depth, cam, p);
   s.pixels = static_cast<int>(px.size());
   if (px.empty()) return s;
@@ -140,11 +142,11 @@ FloorShift measure_floor_shift(const cv::Mat& depth, const CameraModel& cam, con
     cell_xy[c] += Eigen::Vector2d(q.x, q.y);
   }
   const size_t min_cell_px = px.size() / (4 * kCells * kCells) + 1;
-  std::vector<FloorPixel> cells;  // x, y: the cell's centre; r: its deepest surface
+  std::vector<FloorPixel> cells;  // x, y: the cell's centre; r: its deepest surface; at: none
   for (size_t c = 0; c < cell_r.size(); ++c)
     if (cell_r[c].size() >= min_cell_px) {
       const Eigen::Vector2d m = cell_xy[c] / static_cast<double>(cell_r[c].size());
-      cells.push_back({static_cast<float>(m.x()), static_cast<float>(m.y()), static_cast<float>(deepest_peak(cell_r[c], p.max_shift_mm))});
+      cells.push_back({static_cast<float>(m.x()), static_cast<float>(m.y()), static_cast<float>(deepest_peak(cell_r[c], p.max_shift_mm)), -1});
     }
   if (cells.size() < 3) return s;
   // Every plane through three cells; the one that most cells lie on, of
@@ -189,10 +191,18 @@ FloorShift measure_floor_shift(const cv::Mat& depth, const CameraModel& cam, con
   constexpr double kFitBand = 2.0;
   plane = fit_plane(px, plane, 2, [&](const FloorPixel& q, const Eigen::Vector3d& pl) { return std::abs(res(q, pl)) <= kFitBand; }, &used);
   // Its pixels: within kBand of it.
+  std::vector<float> floor_ir;
+  for (const FloorPixel& q : px)
+    if (std::abs(res(q, plane)) <= kBand && !ir.empty()) floor_ir.push_back(ir.at<float>(q.at / ir.cols, q.at % ir.cols));
   int inliers = 0;
   for (const FloorPixel& q : px) inliers += std::abs(res(q, plane)) <= kBand;
   s.floor_pixels = inliers;
   if (inliers < p.min_share * px.size()) return s;
+  if (!floor_ir.empty()) {
+    std::nth_element(floor_ir.begin(), floor_ir.begin() + floor_ir.size() / 2, floor_ir.end());
+    s.floor_ir = floor_ir[floor_ir.size() / 2];
+    s.ir_threshold_min = p.ir_over_floor > 0 ? p.ir_over_floor * s.floor_ir : 0;
+  }
   // The shift: the fitted floor's mean over the floor's pixels.
   double mean = 0;
   for (const FloorPixel& q : px) mean += plane.dot(Eigen::Vector3d(1, q.x, q.y));
@@ -209,6 +219,7 @@ EncodeParams shifted(const EncodeParams& e, const FloorShift& s) {
   EncodeParams out = e;
   out.depth_min_mm += s.shift_mm;
   out.depth_max_mm += s.shift_mm;
+  out.ir_threshold = std::max(out.ir_threshold, s.ir_threshold_min);
   return out;
 }
 

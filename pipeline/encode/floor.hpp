@@ -7,6 +7,7 @@
 // surface of the bin, and enough of it shows between and through the parts:
 // the shift of the working area is how much deeper (or shallower) the frame
 // sees it than the config's camera would.
+#include <cstdint>
 #include <vector>
 
 #include "pipeline/encode/encode.hpp"
@@ -28,6 +29,13 @@ struct FloorParams {
   // cell's working area by 1 mm now and then.
   double min_shift_mm = 2;
   double min_share = 0.02;   // the floor must show in this share of its pixels
+  // > 0: Eq. 2's threshold stays at least this x the floor's median IR.
+  // The bin is the background, and a tote brighter than the config's
+  // (or a nearer camera) shows its floor in ch3 otherwise, where a
+  // detector may box it; but parts as dark as that floor then vanish from
+  // ch3 too (README, "The working area that follows the floor"). 0 (the
+  // default): the config's threshold.
+  double ir_over_floor = 0;
 };
 
 struct FloorShift {
@@ -35,6 +43,8 @@ struct FloorShift {
   double shift_mm = 0;    // added to Depth_min and Depth_max
   int floor_pixels = 0;   // pixels read as floor
   int pixels = 0;         // pixels of the config's floor with valid depth within max_shift_mm
+  double floor_ir = 0;    // the median IR of the floor's pixels (0: no IR given)
+  double ir_threshold_min = 0;  // ir_over_floor x floor_ir: Eq. 2's threshold is at least this (0: off)
 };
 
 // A pixel whose ray from the config's camera meets the floor (edge_mm inside
@@ -42,12 +52,16 @@ struct FloorShift {
 // the floor's there (r), when that is within max_shift_mm.
 struct FloorPixel {
   float x, y, r;
+  int32_t at;  // v * width + u
 };
 std::vector<FloorPixel> floor_pixels(const cv::Mat& depth_mm, const CameraModel& camera, const FloorParams& p);
 
-FloorShift measure_floor_shift(const cv::Mat& depth_mm, const CameraModel& camera, const FloorParams& p);
+// `ir` (CV_32F, or empty) gives the floor's brightness.
+FloorShift measure_floor_shift(const cv::Mat& depth_mm, const cv::Mat& ir, const CameraModel& camera,
+                               const FloorParams& p);
 
-// The working area shifted by s.shift_mm.
+// The working area shifted by s.shift_mm, and Eq. 2's threshold raised to
+// s.ir_threshold_min where it is lower.
 EncodeParams shifted(const EncodeParams& e, const FloorShift& s);
 
 }  // namespace binpick
