@@ -122,11 +122,11 @@ FloorShift measure_floor_shift(const cv::Mat& depth, const cv::Mat& ir, const Ca
   const std::vector<FloorPixel> px = floor_pixels(depth, cam, p);
   s.pixels = static_cast<int>(px.size());
   if (px.empty()) return s;
-  // A camera turned a little sees the floor as a plane in (x/z, y/z, r),
-  // up to 6 mm from one wall to the other at 3 degrees: as deep as the
-  // rings lying on it are high. So the floor is first found in cells small
-  // enough to be flat, each's deepest surface (FloorPixel's x, y: its
-  // centre), then the plane through those.
+  // A camera turned a little sees the floor as a plane in (x/z, y/z, r):
+  // at 3 degrees the paper's floor lies 14 mm deeper at one wall than at
+  // the other, more than the rings lying on it are high. So the floor is
+  // first found in cells small enough to be flat, each's deepest surface,
+  // then the plane through those.
   constexpr int kCells = 6;
   constexpr double kBand = 3.0, kCellBand = 2.5;
   float x0 = px[0].x, x1 = x0, y0 = px[0].y, y1 = y0;
