@@ -73,19 +73,29 @@ Eigen::Vector3d fit_plane(const std::vector<Point>& pts, Eigen::Vector3d plane, 
 
 }  // namespace
 
-std::vector<FloorPixel> floor_pixels(const cv::Mat& depth, const CameraModel& cam, const FloorParams& p) {
-  if (depth.type() != CV_32F || depth.cols != cam.width || depth.rows != cam.height)
-    throw make_error("floor", "depth must be a CV_32F image of the camera's size", "Pass a binpick Frame");
+namespace {
+
+// A pixel whose ray from the config's camera meets the floor: where, its
+// normalized coordinates and the floor's depth there.
+struct FloorRay {
+  int32_t at;
+  float x, y;
+  double z;
+};
+
+bool same_camera(const CameraModel& a, const CameraModel& b) {
+  return a.width == b.width && a.height == b.height && a.fx == b.fx && a.fy == b.fy && a.cx == b.cx && a.cy == b.cy &&
+         a.k1 == b.k1 && a.k2 == b.k2 && a.k3 == b.k3 && a.p1 == b.p1 && a.p2 == b.p2;
+}
+
+std::vector<FloorRay> trace_floor_rays(const CameraModel& cam, const FloorParams& p) {
   const Isometry3 T_bin_cam = p.T_cam_bin.inverse();
   const Eigen::Vector3d o = T_bin_cam.translation();
   const Eigen::Matrix3d R = T_bin_cam.linear();
   const double hx = p.half_x_mm - p.edge_mm, hy = p.half_y_mm - p.edge_mm;
-  if (!(hx > 0) || !(hy > 0) || !(p.max_shift_mm > 0))
-    throw make_error("floor", "the floor's half sizes must exceed edge_mm, and max_shift_mm must be > 0",
-                     "Pass the bin's inner half sizes (FloorParams)");
   // Only the pixels within the floor's projected box (grown for the lens's
   // distortion) can see it.
-  double u0 = depth.cols, v0 = depth.rows, u1 = -1, v1 = -1;
+  double u0 = cam.width, v0 = cam.height, u1 = -1, v1 = -1;
   for (int k = 0; k < 4; ++k) {
     const Eigen::Vector3d c = p.T_cam_bin * Eigen::Vector3d(k & 1 ? hx : -hx, k & 2 ? hy : -hy, 0);
     if (!(c.z() > 0)) return {};
@@ -95,22 +105,57 @@ std::vector<FloorPixel> floor_pixels(const cv::Mat& depth, const CameraModel& ca
   constexpr int kMargin = 8;
   const cv::Rect box = cv::Rect(cv::Point(int(std::floor(u0)) - kMargin, int(std::floor(v0)) - kMargin),
                                 cv::Point(int(std::ceil(u1)) + kMargin + 1, int(std::ceil(v1)) + kMargin + 1)) &
-                       cv::Rect(0, 0, depth.cols, depth.rows);
-  std::vector<FloorPixel> out;
+                       cv::Rect(0, 0, cam.width, cam.height);
+  std::vector<FloorRay> rays;
   for (int v = box.y; v < box.y + box.height; ++v)
     for (int u = box.x; u < box.x + box.width; ++u) {
-      const float d = depth.at<float>(v, u);
-      if (!(d > 0)) continue;
       const Eigen::Vector2d xy = cam.pixel_to_normalized({u, v});
       const Eigen::Vector3d dir = R * Eigen::Vector3d(xy.x(), xy.y(), 1);
       if (!(dir.z() < 0)) continue;
       const double z = -o.z() / dir.z();  // the floor point's depth: the ray has z = 1 in the camera
       const Eigen::Vector3d f = o + z * dir;
       if (!(z > 0) || std::abs(f.x()) > hx || std::abs(f.y()) > hy) continue;
-      const double r = d - z;
-      if (std::abs(r) <= p.max_shift_mm)
-        out.push_back({static_cast<float>(xy.x()), static_cast<float>(xy.y()), static_cast<float>(r), v * depth.cols + u});
+      rays.push_back({v * cam.width + u, static_cast<float>(xy.x()), static_cast<float>(xy.y()), z});
     }
+  return rays;
+}
+
+// The rays depend on the camera and the floor, not the frame: each thread
+// keeps the last ones it traced (undistorting every pixel was 2 ms a frame).
+const std::vector<FloorRay>& floor_rays(const CameraModel& cam, const FloorParams& p) {
+  struct Cache {
+    bool valid = false;
+    CameraModel cam;
+    Isometry3 T_cam_bin;
+    double half_x = 0, half_y = 0, edge = 0;
+    std::vector<FloorRay> rays;
+  };
+  thread_local Cache c;
+  if (!c.valid || !same_camera(c.cam, cam) || c.T_cam_bin.matrix() != p.T_cam_bin.matrix() ||
+      c.half_x != p.half_x_mm || c.half_y != p.half_y_mm || c.edge != p.edge_mm) {
+    c.rays = trace_floor_rays(cam, p);
+    c.cam = cam, c.T_cam_bin = p.T_cam_bin, c.half_x = p.half_x_mm, c.half_y = p.half_y_mm, c.edge = p.edge_mm;
+    c.valid = true;
+  }
+  return c.rays;
+}
+
+}  // namespace
+
+std::vector<FloorPixel> floor_pixels(const cv::Mat& depth, const CameraModel& cam, const FloorParams& p) {
+  if (depth.type() != CV_32F || depth.cols != cam.width || depth.rows != cam.height)
+    throw make_error("floor", "depth must be a CV_32F image of the camera's size", "Pass a binpick Frame");
+  if (!(p.half_x_mm - p.edge_mm > 0) || !(p.half_y_mm - p.edge_mm > 0) || !(p.max_shift_mm > 0))
+    throw make_error("floor", "the floor's half sizes must exceed edge_mm, and max_shift_mm must be > 0",
+                     "Pass the bin's inner half sizes (FloorParams)");
+  std::vector<FloorPixel> out;
+  const cv::Mat whole = depth.isContinuous() ? depth : depth.clone();  // FloorRay::at indexes it row after row
+  const float* d = whole.ptr<float>(0);
+  for (const FloorRay& ray : floor_rays(cam, p)) {
+    if (!(d[ray.at] > 0)) continue;
+    const double r = d[ray.at] - ray.z;
+    if (std::abs(r) <= p.max_shift_mm) out.push_back({ray.x, ray.y, static_cast<float>(r), ray.at});
+  }
   return out;
 }
 
