@@ -208,6 +208,8 @@ FloorShift measure_floor_shift(const cv::Mat& depth, const cv::Mat& ir, const Ca
   const int max_deeper = static_cast<int>(kDeeperShare * nc);
   Eigen::Vector3d centre(1, 0, 0);
   for (const FloorPixel& q : cells) centre += Eigen::Vector3d(0, q.x, q.y) / static_cast<double>(nc);
+  std::vector<double> cx(nc), cy(nc), cr(nc);
+  for (size_t m = 0; m < nc; ++m) cx[m] = cells[m].x, cy[m] = cells[m].y, cr[m] = cells[m].r;
   for (size_t i = 0; i < nc; ++i)
     for (size_t j = i + 1; j < nc; ++j)
       for (size_t k = j + 1; k < nc; ++k) {
@@ -218,10 +220,10 @@ FloorShift measure_floor_shift(const cv::Mat& depth, const cv::Mat& ir, const Ca
         if (std::abs(A.determinant()) < 1e-6) continue;  // (nearly) in a line
         const Eigen::Vector3d pl = A.partialPivLu().solve(b);
         int on = 0, deeper = 0;
-        for (const FloorPixel& q : cells) {
-          const double e = res(q, pl);
+        for (size_t m = 0; m < nc; ++m) {  // res(cells[m], pl), without branches: 7140 planes of 36 cells
+          const double e = cr[m] - ((pl[0] + pl[1] * cx[m]) + pl[2] * cy[m]);
           on += std::abs(e) <= kCellBand;
-          if (e > kCellBand && ++deeper > max_deeper) break;
+          deeper += e > kCellBand;
         }
         if (deeper > max_deeper) continue;
         const double depth = pl.dot(centre);  // the plane's mean over the cells
