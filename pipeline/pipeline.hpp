@@ -83,7 +83,9 @@ struct PipelineParams {
   // 1655 of 1793 picks without, 1676 of 1792 with; seeds 41-48 1092 / 1194
   // and 1090 / 1193 (level); the 100 piles of seeds 5-21 2744 / 2984 and
   // 2761 / 2983 (bench/experiments/NOTES.md, "The IR background"). Off, or a frame without IR:
-  // depth alone.
+  // depth alone. It keeps the config's threshold where encode: ir_over_floor
+  // raises the frame's: the raised one made no gain (NOTES.md, "The
+  // silhouette and the raised threshold").
   bool silhouette_ir_background = true;
   // Objects whose model has no symmetry that turns it over (z to -z; the
   // paper's rings have one) are posed twice from each detection: from the
