@@ -935,6 +935,70 @@ TEST(PickLoop, PoolPrefersVerifiedThenSoftFailures) {
             (std::vector<size_t>{1, 3, 4, 5, 6}));
   EXPECT_EQ(pick_pool({est(true, "box"), est(true, "occluded"), est(false, "")}), (std::vector<size_t>{0, 1, 2}));
   EXPECT_TRUE(pick_pool({}).empty());
+  // Skipped estimates are in no tier; the tiers fall through as without them.
+  EXPECT_EQ(pick_pool({est(true, ""), est(true, "support"), est(true, "")}, {true, false, true}),
+            (std::vector<size_t>{1}));
+  EXPECT_EQ(pick_pool({est(true, "box"), est(true, "")}, {false, true}), (std::vector<size_t>{0}));
+  EXPECT_TRUE(pick_pool({est(true, "")}, {true}).empty());
+}
+
+// BenchSpec::skip_failed_spots: an estimate within a failed spot's radius
+// (inclusive) of it is skipped; a spot marks every estimate near it.
+TEST(PickLoop, FailedSpotsMarkTheEstimatesWithinTheirRadius) {
+  const auto at = [](double x, double y, double z) {
+    ObjectEstimate e;
+    e.reg.T_cam_obj.translation() = Eigen::Vector3d(x, y, z);
+    return e;
+  };
+  const std::vector<ObjectEstimate> objects = {at(0, 0, 700), at(26, 0, 700), at(26.01, 0, 700), at(100, 50, 690)};
+  EXPECT_EQ(at_failed_spots(objects, {}), (std::vector<bool>{false, false, false, false}));
+  EXPECT_EQ(at_failed_spots(objects, {{Eigen::Vector3d(0, 0, 700), 26}}), (std::vector<bool>{true, true, false, false}));
+  EXPECT_EQ(at_failed_spots(objects, {{Eigen::Vector3d(0, 0, 700), 26}, {Eigen::Vector3d(100, 50, 700), 10}}),
+            (std::vector<bool>{true, true, false, true}));
+}
+
+// A bin brighter than Eq. 2's threshold (ir_albedo 0.5): the shipped round
+// model boxes the floor, a pick there takes nothing out, and the next frame
+// shows the same box. The paper's loop picks it again and again up to
+// max_picks; with skip_failed_spots each such spot is picked once.
+TEST(PickLoop, APickThatTakesNothingOutIsNotMadeAtItsSpotAgain) {
+  const std::string bright = "bin:\n  ir_albedo: 0.5\nbench:\n  detector: yolo:" + std::string(BINPICK_SOURCE_DIR) +
+                             "/assets/detectors/circular_ring\n";
+  const auto run = [&](const std::string& extra, const std::string& name) {
+    BenchOptions o = oracle_options(pile_config("circular_ring", 6, 4, bright + extra), temp(name));
+    o.detector.clear();  // the config's: YOLO
+    o.tests = 2;
+    run_bench(o);
+    return std::make_pair(read_file(o.out / "per_pick.csv"), read_file(o.out / "report.md"));
+  };
+  const auto [paper, paper_md] = run("", "failed_spots_off");
+  const auto [skip, skip_md] = run("  skip_failed_spots: true\n", "failed_spots_on");
+  // Test 2's picks: result and reason (columns 17 and 18), no_object ones counted.
+  const auto test2 = [](const std::string& csv, int* no_object) {
+    std::istringstream in(csv);
+    std::string line, out;
+    *no_object = 0;
+    std::getline(in, line);
+    while (std::getline(in, line)) {
+      std::vector<std::string> c;
+      std::stringstream ls(line);
+      for (std::string f; std::getline(ls, f, ',');) c.push_back(f);
+      if (c.size() < 18 || c[1] != "2") continue;
+      out += c[16] + " " + c[17] + ";";
+      *no_object += c[17] == "no_object";
+    }
+    return out;
+  };
+  int off_n = 0, on_n = 0;
+  const std::string off = test2(paper, &off_n), on = test2(skip, &on_n);
+  EXPECT_GE(off_n, 5) << off;  // the same floor box, picked to max_picks (12)
+  EXPECT_LT(on_n, off_n) << on;
+  // The same picks up to and including the first that took nothing.
+  const size_t first = off.find("no_object;");
+  ASSERT_NE(first, std::string::npos);
+  EXPECT_EQ(on.substr(0, first + 10), off.substr(0, first + 10));
+  EXPECT_NE(paper_md.find("| why each test ended | bin empty, max_picks |"), std::string::npos);
+  EXPECT_EQ(skip_md.find("max_picks |"), std::string::npos);
 }
 
 // Known answers for the regression gates (bench --min-precision,

@@ -4,8 +4,9 @@
 # sensor noise (the `randomize:` section below, the same as
 # assets/detectors/test_hex_ring_randomized.yaml's). The crop stays this
 # config's; the encoder's range follows the floor each frame shows
-# (encode: follow_floor). README, "A cell that is not quite its
-# config"; results/randomized_cell.
+# (encode: follow_floor), and a pick that takes nothing out is not made
+# at its spot again (bench: skip_failed_spots). README, "A cell that is
+# not quite its config"; results/randomized_cell.
 name: paper_hex_randomized
 seed: 1
 bin:
@@ -39,6 +40,10 @@ bench:
   detector: yolo:../detectors/hex_ring_randomized   # the hex model fine-tuned on randomized piles (assets/detectors/README.md)
   mask_iou_min: 0.5    # TP: the projected model matches the object's visible mask
   mssd_max_frac: 0.1   # ... and MSSD <= 0.1 x diameter (symmetry-aware)
+  # A pick that takes nothing out (a box on a tote brighter than Eq. 2's
+  # threshold) is not made at its spot again, as a cell whose gripper
+  # reports an empty grasp does (the paper's loop picks it again).
+  skip_failed_spots: true
 randomize:                        # per pile, from its seed
   camera_offset_mm: [20, 20, 30]  # +-20 mm across, +-30 mm in height
   camera_tilt_deg: 3

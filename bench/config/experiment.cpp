@@ -146,6 +146,7 @@ ExperimentSpec from_yaml(YamlMap y, const std::filesystem::path& file) {
   s.bench.mssd_max_frac = bn.number("mssd_max_frac", s.bench.mssd_max_frac, NumberRange::positive());
   s.bench.max_picks = static_cast<int>(bn.integer("max_picks", s.bench.max_picks, 0, 100000));
   s.bench.capture_frames = static_cast<int>(bn.integer("capture_frames", s.bench.capture_frames, 1, 100));
+  s.bench.skip_failed_spots = bn.boolean("skip_failed_spots", s.bench.skip_failed_spots);
   if (total == 0)
     throw make_error(y.where("objects"), "the experiment has zero objects",
                      "Give at least one entry with count >= 1");
@@ -225,6 +226,7 @@ std::string experiment_to_json(const ExperimentSpec& s) {
   j["bench"] = {{"tests", s.bench.tests}, {"detector", s.bench.detector}, {"mask_iou_min", s.bench.mask_iou_min},
                 {"mssd_max_frac", s.bench.mssd_max_frac}, {"max_picks", s.bench.max_picks},
                 {"capture_frames", s.bench.capture_frames}};
+  if (s.bench.skip_failed_spots) j["bench"]["skip_failed_spots"] = true;  // only when set: older configs resolve as before
   j["objects"] = nlohmann::ordered_json::array();
   for (const auto& o : s.objects) j["objects"].push_back({{"model", o.model_ref}, {"count", o.count}});
   return j.dump();

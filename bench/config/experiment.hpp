@@ -69,6 +69,12 @@ struct BenchSpec {
   // Frames captured per pick of the static bin and fused by their per-pixel
   // median (pipeline/sources/temporal_fusion.hpp); 1 = the paper's one frame.
   int capture_frames = 1;
+  // A pick that takes nothing out of the bin (its box holds no object: the
+  // bin is unchanged, so the next frame shows the same detection) marks its
+  // spot, and later picks of the test skip estimates within half their
+  // model's diameter of it, as a cell whose gripper reports an empty grasp
+  // does. Off: the paper's loop, which picks there again up to max_picks.
+  bool skip_failed_spots = false;
 };
 
 // Pipeline settings that depend on the objects (pipeline/verify/verify.hpp).

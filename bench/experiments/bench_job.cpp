@@ -29,18 +29,28 @@
 namespace binpick {
 namespace fs = std::filesystem;
 
-std::vector<size_t> pick_pool(const std::vector<ObjectEstimate>& objects) {
+std::vector<size_t> pick_pool(const std::vector<ObjectEstimate>& objects, const std::vector<bool>& skip) {
+  const auto open = [&](size_t j) { return j >= skip.size() || !skip[j]; };
   std::vector<size_t> pool;
   for (size_t j = 0; j < objects.size(); ++j)
-    if (objects[j].verify.checked && objects[j].verify.pass) pool.push_back(j);
+    if (open(j) && objects[j].verify.checked && objects[j].verify.pass) pool.push_back(j);
   if (pool.empty())
     for (size_t j = 0; j < objects.size(); ++j) {
       const VerifyResult& v = objects[j].verify;
-      if (v.checked && v.reason != "box" && v.reason != "occluded") pool.push_back(j);
+      if (open(j) && v.checked && v.reason != "box" && v.reason != "occluded") pool.push_back(j);
     }
   if (pool.empty())
-    for (size_t j = 0; j < objects.size(); ++j) pool.push_back(j);
+    for (size_t j = 0; j < objects.size(); ++j)
+      if (open(j)) pool.push_back(j);
   return pool;
+}
+
+std::vector<bool> at_failed_spots(const std::vector<ObjectEstimate>& objects, const std::vector<FailedSpot>& spots) {
+  std::vector<bool> at(objects.size(), false);
+  for (size_t j = 0; j < objects.size(); ++j)
+    for (const FailedSpot& s : spots)
+      at[j] = at[j] || (objects[j].reg.T_cam_obj.translation() - s.p_cam).norm() <= s.radius_mm;
+  return at;
 }
 
 int level_contact_px(const scene::FrameGroundTruth& gt, const cv::Mat& depth_exact_mm, int id, int radius_px,
@@ -347,6 +357,7 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
     tr.test = test;
     tr.objects = static_cast<int>(pile.objects().size());
     const int max_picks = spec.bench.max_picks > 0 ? spec.bench.max_picks : 2 * tr.objects;
+    std::vector<FailedSpot> failed_spots;  // camera frame: the camera stays put through a test
     for (int k = 0;; ++k) {
       const auto in_bin = [&] {
         int n = 0;
@@ -392,8 +403,13 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
         tr.stop = "nothing detected";
         break;
       }
-      // One detected object at random (seeded), from pick_pool.
-      const std::vector<size_t> pool = pick_pool(r.objects);
+      // One detected object at random (seeded), from pick_pool, away from
+      // the spots where a pick took nothing (BenchSpec::skip_failed_spots).
+      const std::vector<size_t> pool = pick_pool(r.objects, at_failed_spots(r.objects, failed_spots));
+      if (pool.empty()) {
+        tr.stop = "only failed spots";
+        break;
+      }
       Rng rng(mix_seed(seed, 200000 + static_cast<uint64_t>(k)));
       const size_t chosen = pool[std::min(pool.size() - 1, static_cast<size_t>(rng.uniform() * pool.size()))];
       ObjectEstimate picked = r.objects[chosen];
@@ -449,6 +465,9 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
         ++(p.tp ? tp_overlays : fp_overlays);
       }
       if (p.gt_id >= 0) pile.remove(p.gt_id);
+      else if (spec.bench.skip_failed_spots && picked.ok)  // a pick without a pose marks no spot
+        failed_spots.push_back(
+            {picked.reg.T_cam_obj.translation(), models.models[static_cast<size_t>(picked.detection.class_id)].diameter_mm / 2});
       if (o.progress)
         std::fprintf(stderr, "bench %s: test %d/%d, pick %d, %s\n", spec.name.c_str(), test + 1, tests, k + 1,
                      p.tp ? "TP" : ("FP " + p.reason).c_str());

@@ -109,8 +109,17 @@ PickScore score_pick(const ObjectEstimate& estimate, const scene::FrameGroundTru
 // rim, support, behind, angle, bounds or "under" check); else all. Paper benchmark, seeds 1-4, one
 // frame, TP without -> with the middle tier: circular 372 -> 382 of 397
 // (picks where nothing verified: 9 / 23 -> 15 / 19 TP), hex 548 -> 547 of
-// 598.
-std::vector<size_t> pick_pool(const std::vector<ObjectEstimate>& objects);
+// 598. Estimates whose `skip` is true are in no tier (BenchSpec::skip_failed_spots).
+std::vector<size_t> pick_pool(const std::vector<ObjectEstimate>& objects, const std::vector<bool>& skip = {});
+
+// Where a pick took nothing out of the bin (BenchSpec::skip_failed_spots):
+// its pose's position in the camera frame, and half its model's diameter.
+struct FailedSpot {
+  Eigen::Vector3d p_cam = Eigen::Vector3d::Zero();
+  double radius_mm = 0;
+};
+// Per estimate: whether a pose lies within a failed spot's radius of it.
+std::vector<bool> at_failed_spots(const std::vector<ObjectEstimate>& objects, const std::vector<FailedSpot>& spots);
 
 struct BenchOptions {
   std::vector<std::filesystem::path> configs;
