@@ -991,7 +991,7 @@ TEST(PickLoop, APickThatTakesNothingOutIsNotMadeAtItsSpotAgain) {
   };
   int off_n = 0, on_n = 0;
   const std::string off = test2(paper, &off_n), on = test2(skip, &on_n);
-  EXPECT_GE(off_n, 5) << off;  // the same floor box, picked to max_picks (12)
+  EXPECT_GE(off_n, 5) << off;  // picks on the floor, to max_picks (12)
   EXPECT_LT(on_n, off_n) << on;
   // The same picks up to and including the first that took nothing.
   const size_t first = off.find("no_object;");

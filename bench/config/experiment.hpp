@@ -69,7 +69,7 @@ struct BenchSpec {
   // Frames captured per pick of the static bin and fused by their per-pixel
   // median (pipeline/sources/temporal_fusion.hpp); 1 = the paper's one frame.
   int capture_frames = 1;
-  // A pick that takes nothing out of the bin (its box holds no object: the
+  // A pick that takes nothing out of the bin (no object shows in its box: the
   // bin is unchanged, so the next frame shows the same detection) marks its
   // spot, and later picks of the test skip estimates within half their
   // model's diameter of it, as a cell whose gripper reports an empty grasp
