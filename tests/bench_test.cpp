@@ -999,6 +999,26 @@ TEST(PickLoop, APickThatTakesNothingOutIsNotMadeAtItsSpotAgain) {
   EXPECT_EQ(on.substr(0, first + 10), off.substr(0, first + 10));
   EXPECT_NE(paper_md.find("| why each test ended | bin empty, max_picks |"), std::string::npos);
   EXPECT_EQ(skip_md.find("max_picks |"), std::string::npos);
+  // The report counts the spots (one per pick that took nothing out: gt_id
+  // -1, column 6, in every test) and the estimates skipped there.
+  int spots = 0;
+  {
+    std::istringstream in(skip);
+    std::string line;
+    std::getline(in, line);
+    while (std::getline(in, line)) {
+      std::vector<std::string> c;
+      std::stringstream ls(line);
+      for (std::string f; std::getline(ls, f, ',');) c.push_back(f);
+      spots += c.size() >= 18 && c[5] == "-1" && c[17] == "no_object";
+    }
+  }
+  EXPECT_GE(spots, on_n);
+  EXPECT_EQ(paper_md.find("skip_failed_spots"), std::string::npos);
+  EXPECT_NE(skip_md.find("| spots where a pick took nothing out, not picked again (bench: skip_failed_spots) | " +
+                         std::to_string(spots) + "; estimates skipped there in later frames: "),
+            std::string::npos)
+      << skip_md;
 }
 
 // Known answers for the regression gates (bench --min-precision,

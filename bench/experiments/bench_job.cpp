@@ -300,6 +300,7 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
   run.average_frames = std::max(1, o.average_frames);
   run.detector = detector_override.empty() ? spec.bench.detector : detector_override;
   run.follows_floor = pp.floor.follow;
+  run.skips_failed_spots = spec.bench.skip_failed_spots;
   OracleDetector* oracle = nullptr;
   const auto detector = make_detector(run.detector, models, pp.encode, true, &oracle);
   if (const std::string w = detector_area_mismatch(*detector, run.detector, spec); !w.empty()) warn_once(w);
@@ -405,7 +406,9 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
       }
       // One detected object at random (seeded), from pick_pool, away from
       // the spots where a pick took nothing (BenchSpec::skip_failed_spots).
-      const std::vector<size_t> pool = pick_pool(r.objects, at_failed_spots(r.objects, failed_spots));
+      const std::vector<bool> at_failed = at_failed_spots(r.objects, failed_spots);
+      tr.skipped_estimates += static_cast<int>(std::count(at_failed.begin(), at_failed.end(), true));
+      const std::vector<size_t> pool = pick_pool(r.objects, at_failed);
       if (pool.empty()) {
         tr.stop = "only failed spots";
         break;
@@ -468,6 +471,7 @@ ConfigRun run_config(const fs::path& config, const BenchOptions& o, const std::s
       else if (spec.bench.skip_failed_spots && picked.ok)  // a pick without a pose marks no spot
         failed_spots.push_back(
             {picked.reg.T_cam_obj.translation(), models.models[static_cast<size_t>(picked.detection.class_id)].diameter_mm / 2});
+      tr.failed_spots = static_cast<int>(failed_spots.size());
       if (o.progress)
         std::fprintf(stderr, "bench %s: test %d/%d, pick %d, %s\n", spec.name.c_str(), test + 1, tests, k + 1,
                      p.tp ? "TP" : ("FP " + p.reason).c_str());
@@ -700,6 +704,12 @@ Written summarise(const ConfigRun& run, const std::string& class_name) {
        << (run.follows_floor ? " is the config's, the encoder's range follows the floor" : " and the encoder's range are the config's")
        << ") | " << run.randomized << " |\n";
   if (run.follows_floor) md << "| working area shifted per frame to the bin floor it shows (encode: follow_floor) | " << floor_line(run) << " |\n";
+  if (run.skips_failed_spots) {
+    int spots = 0, skipped = 0;
+    for (const TestResult& t : run.tests) spots += t.failed_spots, skipped += t.skipped_estimates;
+    md << "| spots where a pick took nothing out, not picked again (bench: skip_failed_spots) | " << spots
+       << "; estimates skipped there in later frames: " << skipped << " |\n";
+  }
   if (run.average_frames > 1)
     md << "| pipeline frames per pick whose poses of the picked object are averaged (the paper: 1) | "
        << run.average_frames << " (poses averaged per pick: "
@@ -805,6 +815,11 @@ Written summarise(const ConfigRun& run, const std::string& class_name) {
                {"detector_runs_per_frame", run.detector_runs / n}, {"capture_frames", run.capture_frames}};
   if (run.average_frames > 1) w.summary["average_frames"] = run.average_frames;  // absent: one frame, as before
   if (!run.randomized.empty()) w.summary["randomized"] = run.randomized;  // absent: the config's cell exactly
+  if (run.skips_failed_spots) {  // absent: the paper's loop
+    int spots = 0, skipped = 0;
+    for (const TestResult& t : run.tests) spots += t.failed_spots, skipped += t.skipped_estimates;
+    w.summary["failed_spots"] = {{"spots", spots}, {"skipped_estimates", skipped}};
+  }
   if (run.follows_floor) {  // absent: the config's working area
     const FloorStats f = floor_stats(run);
     w.summary["floor_shift_mm"] = {{"median", f.median}, {"min", f.min}, {"max", f.max}, {"frames", f.frames},

@@ -31,6 +31,9 @@ struct TestResult {
   // (FloorShift), and how many frames showed too little floor to read one.
   std::vector<double> floor_shift_mm;
   int floor_unmeasured = 0;
+  // bench: skip_failed_spots: the spots where a pick took nothing out, and
+  // the estimates later frames had there (left out of their pick pools).
+  int failed_spots = 0, skipped_estimates = 0;
 };
 
 struct Overlay {
@@ -54,6 +57,7 @@ struct ConfigRun {
   int jobs = 1;             // piles run side by side (BenchOptions::jobs; times only)
   std::string randomized;   // the config's randomize: ranges, as the report says them; empty: unset
   bool follows_floor = false;  // encode: follow_floor (TestResult::floor_shift_mm)
+  bool skips_failed_spots = false;  // bench: skip_failed_spots (TestResult::failed_spots)
   std::vector<Overlay> overlays;  // in (test, pick) order
   metrics::ArScores ar;
 };

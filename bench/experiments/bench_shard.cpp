@@ -93,11 +93,13 @@ json to_json(const VariantRun& v) {
   run_fields(v.run, Writer{r});
   if (!v.run.randomized.empty()) r["randomized"] = v.run.randomized;  // absent in shards of unrandomized configs
   if (v.run.follows_floor) r["follows_floor"] = true;                  // likewise
+  if (v.run.skips_failed_spots) r["skips_failed_spots"] = true;        // likewise
   r["tests"] = json::array();
   for (const TestResult& t : v.run.tests) {
     json tj;
     test_fields(t, Writer{tj});
     if (v.run.follows_floor) tj["floor_shift_mm"] = t.floor_shift_mm, tj["floor_unmeasured"] = t.floor_unmeasured;
+    if (v.run.skips_failed_spots) tj["failed_spots"] = t.failed_spots, tj["skipped_estimates"] = t.skipped_estimates;
     tj["picks"] = json::array();
     for (const PickScore& p : t.picks) {
       json pj;
@@ -119,12 +121,17 @@ VariantRun from_json(const json& r, const fs::path& dir) {
   run_fields(v.run, Reader{r});
   if (r.contains("randomized")) v.run.randomized = r.at("randomized").get<std::string>();
   v.run.follows_floor = r.value("follows_floor", false);
+  v.run.skips_failed_spots = r.value("skips_failed_spots", false);
   for (const json& tj : r.at("tests")) {
     TestResult t;
     test_fields(t, Reader{tj});
     if (v.run.follows_floor) {
       t.floor_shift_mm = tj.at("floor_shift_mm").get<std::vector<double>>();
       t.floor_unmeasured = tj.at("floor_unmeasured").get<int>();
+    }
+    if (v.run.skips_failed_spots) {
+      t.failed_spots = tj.at("failed_spots").get<int>();
+      t.skipped_estimates = tj.at("skipped_estimates").get<int>();
     }
     for (const json& pj : tj.at("picks")) {
       PickScore p;
