@@ -582,6 +582,14 @@ struct Written {
   std::vector<std::pair<std::string, std::vector<unsigned char>>> pngs;
 };
 
+// BenchSpec::skip_failed_spots over the run's tests: the failed spots and the
+// estimates skipped there.
+std::pair<int, int> failed_spot_totals(const ConfigRun& run) {
+  std::pair<int, int> n{0, 0};
+  for (const TestResult& t : run.tests) n.first += t.failed_spots, n.second += t.skipped_estimates;
+  return n;
+}
+
 struct FloorStats {
   double median = 0, min = 0, max = 0;
   int frames = 0, unmeasured = 0;
@@ -705,8 +713,7 @@ Written summarise(const ConfigRun& run, const std::string& class_name) {
        << ") | " << run.randomized << " |\n";
   if (run.follows_floor) md << "| working area shifted per frame to the bin floor it shows (encode: follow_floor) | " << floor_line(run) << " |\n";
   if (run.skips_failed_spots) {
-    int spots = 0, skipped = 0;
-    for (const TestResult& t : run.tests) spots += t.failed_spots, skipped += t.skipped_estimates;
+    const auto [spots, skipped] = failed_spot_totals(run);
     md << "| spots where a pick took nothing out, not picked again (bench: skip_failed_spots) | " << spots
        << "; estimates skipped there in later frames: " << skipped << " |\n";
   }
@@ -816,8 +823,7 @@ Written summarise(const ConfigRun& run, const std::string& class_name) {
   if (run.average_frames > 1) w.summary["average_frames"] = run.average_frames;  // absent: one frame, as before
   if (!run.randomized.empty()) w.summary["randomized"] = run.randomized;  // absent: the config's cell exactly
   if (run.skips_failed_spots) {  // absent: the paper's loop
-    int spots = 0, skipped = 0;
-    for (const TestResult& t : run.tests) spots += t.failed_spots, skipped += t.skipped_estimates;
+    const auto [spots, skipped] = failed_spot_totals(run);
     w.summary["failed_spots"] = {{"spots", spots}, {"skipped_estimates", skipped}};
   }
   if (run.follows_floor) {  // absent: the config's working area
